@@ -1,0 +1,30 @@
+"""The six road-user classes, as small ints inside and strings at the edges."""
+
+from __future__ import annotations
+
+import numpy as np
+
+ROAD_USER_CLASSES: tuple[str, ...] = ("person", "bicycle", "car", "motorcycle", "bus", "truck")
+CLASS_ID: dict[str, int] = {name: i for i, name in enumerate(ROAD_USER_CLASSES)}
+VEHICLE_CLASS_IDS = np.array([CLASS_ID[c] for c in ("car", "motorcycle", "bus", "truck")])
+
+#: COCO-80 index of each road-user class, in ROAD_USER_CLASSES order.
+COCO_INDEX: tuple[int, ...] = (0, 1, 2, 3, 5, 7)
+
+#: JamCam annotation types (CVAT "type" attribute) mapped onto our classes.
+ANNOTATION_TYPE_TO_CLASS = {
+    "car": "car", "van": "car", "bus": "bus", "truck": "truck",
+    "motorbike": "motorcycle", "undefined": "car",
+}
+
+
+def coco_to_road_user(num_coco_classes: int = 80) -> np.ndarray:
+    """Lookup table: COCO class index -> road-user class id, or -1 for classes we drop."""
+    table = np.full(num_coco_classes, -1, dtype=np.int64)
+    table[list(COCO_INDEX)] = np.arange(len(COCO_INDEX))
+    return table
+
+
+def class_names(ids: np.ndarray) -> np.ndarray:
+    """Vectorised id -> name (object array)."""
+    return np.asarray(ROAD_USER_CLASSES, dtype=object)[np.asarray(ids, dtype=np.int64)]

@@ -1,0 +1,163 @@
+"""onnxruntime detectors: YOLOX, Ultralytics-style YOLO (v5 / v8 / 11) and FastestDet exports.
+
+Each model family has an adapter (preprocess + decode) at this edge; the rest of topview only sees Detections.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from topview.classes import coco_to_road_user
+from topview.detect.base import nms_per_class
+from topview.types import Detections
+
+_COCO_TO_OURS = coco_to_road_user(80)
+
+
+@dataclass(frozen=True)
+class _Letterbox:
+    """How a frame was placed into the network input: input = frame * scale + (pad_x, pad_y)."""
+
+    scale_x: float
+    scale_y: float
+    pad_x: float
+    pad_y: float
+
+
+def _letterbox(image: np.ndarray, size: tuple[int, int], centred: bool) -> tuple[np.ndarray, _Letterbox]:
+    h, w = image.shape[:2]
+    in_w, in_h = size
+    scale = min(in_w / w, in_h / h)
+    new_w, new_h = round(w * scale), round(h * scale)
+    canvas = np.full((in_h, in_w, 3), 114, dtype=np.uint8)
+    pad_x = (in_w - new_w) // 2 if centred else 0
+    pad_y = (in_h - new_h) // 2 if centred else 0
+    canvas[pad_y:pad_y + new_h, pad_x:pad_x + new_w] = cv2.resize(image, (new_w, new_h),
+                                                                  interpolation=cv2.INTER_LINEAR)
+    return canvas, _Letterbox(new_w / w, new_h / h, pad_x, pad_y)
+
+
+def _yolox_grid(in_w: int, in_h: int, strides=(8, 16, 32)) -> tuple[np.ndarray, np.ndarray]:
+    grids, expanded = [], []
+    for s in strides:
+        gy, gx = np.meshgrid(np.arange(in_h // s), np.arange(in_w // s), indexing="ij")
+        grids.append(np.stack([gx, gy], -1).reshape(-1, 2))
+        expanded.append(np.full((grids[-1].shape[0], 1), s))
+    return np.concatenate(grids).astype(np.float32), np.concatenate(expanded).astype(np.float32)
+
+
+class OnnxDetector:
+    """A COCO detector run by onnxruntime, reporting the six road-user classes only.
+
+    Args:
+        model_path: the ``.onnx`` file.
+        kind: ``yolox`` | ``ultralytics`` | ``fastestdet`` (how to pre-process and decode).
+        score_threshold: boxes below this score are dropped (keep it low for ByteTrack's second stage).
+        nms_iou: IoU above which a lower-scored box of the same class is suppressed.
+        batch_size: frames per call to :meth:`detect` from the pipeline.
+        threads: onnxruntime intra-op threads (default: all cores).
+    """
+
+    def __init__(self, model_path: Path | str, kind: str = "yolox", score_threshold: float = 0.1,
+                 nms_iou: float = 0.45, batch_size: int = 8, threads: int | None = None):
+        import onnxruntime as ort  # lazy: heavy import
+
+        if kind not in ("yolox", "ultralytics", "fastestdet"):
+            raise ValueError(f"unknown detector kind {kind!r}; expected yolox, ultralytics or fastestdet")
+        self.model_path = Path(model_path)
+        self.kind = kind
+        self.name = self.model_path.stem
+        self.score_threshold = float(score_threshold)
+        self.nms_iou = float(nms_iou)
+        self.batch_size = int(batch_size)
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads or os.cpu_count() or 1
+        options.inter_op_num_threads = 1
+        try:
+            self.session = ort.InferenceSession(str(self.model_path), options, providers=["CPUExecutionProvider"])
+        except Exception as err:  # onnxruntime raises its own exception types
+            raise ValueError(f"{self.model_path}: onnxruntime cannot load this model: {err}") from None
+        inp = self.session.get_inputs()[0]
+        self._input_name = inp.name
+        shape = inp.shape
+        self.input_hw = (int(shape[2]), int(shape[3]))
+        self._fixed_batch = isinstance(shape[0], int)
+        if kind == "yolox":
+            self._grid, self._strides = _yolox_grid(self.input_hw[1], self.input_hw[0])
+
+    # -- pre-processing -------------------------------------------------------------------------------------
+    def _prepare(self, image: np.ndarray) -> tuple[np.ndarray, _Letterbox]:
+        in_h, in_w = self.input_hw
+        if self.kind == "fastestdet":
+            h, w = image.shape[:2]
+            tensor = cv2.resize(image, (in_w, in_h), interpolation=cv2.INTER_LINEAR).astype(np.float32) / 255.0
+            return tensor.transpose(2, 0, 1), _Letterbox(in_w / w, in_h / h, 0, 0)
+        if self.kind == "yolox":
+            canvas, box = _letterbox(image, (in_w, in_h), centred=False)
+            return canvas.astype(np.float32).transpose(2, 0, 1), box
+        canvas, box = _letterbox(image, (in_w, in_h), centred=True)
+        return (canvas[..., ::-1].astype(np.float32) / 255.0).transpose(2, 0, 1), box
+
+    def _run(self, batch: np.ndarray) -> np.ndarray:
+        if self._fixed_batch:
+            return np.concatenate([self.session.run(None, {self._input_name: batch[i:i + 1]})[0]
+                                   for i in range(len(batch))])
+        return self.session.run(None, {self._input_name: batch})[0]
+
+    # -- decoding: raw tensor of one image -> (cxcywh in input px, 80 class scores) --------------------------
+    def _decode(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.kind == "yolox":
+            xy = (raw[:, :2] + self._grid) * self._strides
+            wh = np.exp(raw[:, 2:4]) * self._strides
+            return np.column_stack([xy, wh]), raw[:, 4:5] * raw[:, 5:]
+        if self.kind == "fastestdet":
+            in_h, in_w = self.input_hw
+            c, gh, gw = raw.shape
+            gy, gx = np.meshgrid(np.arange(gh), np.arange(gw), indexing="ij")
+            cx = (gx + np.tanh(raw[1])) / gw * in_w
+            cy = (gy + np.tanh(raw[2])) / gh * in_h
+            w = 1 / (1 + np.exp(-raw[3])) * in_w
+            h = 1 / (1 + np.exp(-raw[4])) * in_h
+            boxes = np.stack([cx, cy, w, h], -1).reshape(-1, 4)
+            obj = raw[0].reshape(-1, 1)
+            cls = raw[5:].reshape(80, -1).T
+            return boxes, (obj ** 0.6) * (cls ** 0.4)
+        # Ultralytics: v8 / 11 give (84, N) with no objectness; v5 gives (N, 85) with objectness.
+        if raw.shape[0] in (84, 85) and raw.shape[1] > raw.shape[0]:
+            raw = raw.T
+        if raw.shape[1] == 85:
+            return raw[:, :4], raw[:, 4:5] * raw[:, 5:]
+        return raw[:, :4], raw[:, 4:]
+
+    def detect(self, images_bgr: Sequence[np.ndarray], frame_indices: Sequence[int]) -> Detections:
+        """Detect road users in a batch of frames; boxes in each frame's own pixels."""
+        if len(images_bgr) != len(frame_indices):
+            raise ValueError(f"{len(images_bgr)} images but {len(frame_indices)} frame indices")
+        if not len(images_bgr):
+            return Detections.empty()
+        prepared = [self._prepare(im) for im in images_bgr]
+        raw = self._run(np.stack([p[0] for p in prepared]))
+        parts = []
+        for k, (frame_index, image) in enumerate(zip(frame_indices, images_bgr)):
+            cxcywh, scores80 = self._decode(raw[k])
+            # Keep only the six road-user classes, best class per box.
+            ours = scores80[:, [0, 1, 2, 3, 5, 7]]
+            class_id = ours.argmax(1)
+            score = ours[np.arange(len(ours)), class_id]
+            sel = score >= self.score_threshold
+            cxcywh, class_id, score = cxcywh[sel], class_id[sel], score[sel]
+            box = prepared[k][1]
+            xyxy = np.column_stack([cxcywh[:, :2] - cxcywh[:, 2:] / 2, cxcywh[:, :2] + cxcywh[:, 2:] / 2])
+            xyxy = (xyxy - [box.pad_x, box.pad_y, box.pad_x, box.pad_y]) / [box.scale_x, box.scale_y,
+                                                                               box.scale_x, box.scale_y]
+            h, w = image.shape[:2]
+            xyxy = np.clip(xyxy, 0, [w, h, w, h])
+            keep = nms_per_class(xyxy, score, class_id, self.score_threshold, self.nms_iou)
+            parts.append(Detections(np.full(len(keep), frame_index), xyxy[keep], score[keep], class_id[keep]))
+        return Detections.concatenate(parts)

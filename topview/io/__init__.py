@@ -1,0 +1,1 @@
+"""I/O at the edges: video, images, manifest, model files, MOT tables."""

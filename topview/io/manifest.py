@@ -1,0 +1,227 @@
+"""``data_manifest.yaml``: cameras, clip archive, models, detector/tracker settings, outputs, analytics.
+
+Validated by pydantic; every error names the file, the key (``cameras[2].lat``) and what is wrong.
+"""
+
+from __future__ import annotations
+
+import glob as globlib
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from topview.io.video import CAMERA_ID_RE, camera_id_from_name
+
+CAMERA_ID_PATTERN = r"^\d{5}\.\d{5}$"
+
+
+class ManifestError(ValueError):
+    """A manifest that cannot be used; the message says which file, which key and why."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class CalibrationOverride(_Strict):
+    """Per-camera calibration values set by hand (the paper's z / x values) or surveyed (homography)."""
+
+    mode: Literal["metric", "paper", "explicit"] | None = None
+    z: float | None = Field(None, gt=0, description="paper mode: depth stretch")
+    x: float | None = Field(None, description="paper mode: lateral shift")
+    homography: list[list[float]] | None = Field(None, description="3x3 image -> ground (metres)")
+    image_points: list[tuple[float, float]] | None = None
+    ground_points: list[tuple[float, float]] | None = None
+    road_bearing_deg: float | None = Field(None, ge=0, lt=360)
+
+    @model_validator(mode="after")
+    def _check_pairs(self) -> "CalibrationOverride":
+        if self.homography is not None and (len(self.homography) != 3 or any(len(r) != 3 for r in self.homography)):
+            raise ValueError("homography must be a 3x3 list of lists")
+        if (self.image_points is None) != (self.ground_points is None):
+            raise ValueError("image_points and ground_points must be given together")
+        if self.image_points is not None:
+            if len(self.image_points) != len(self.ground_points):
+                raise ValueError(f"{len(self.image_points)} image_points but {len(self.ground_points)} ground_points")
+            if len(self.image_points) < 4:
+                raise ValueError(f"need at least 4 image/ground point pairs, got {len(self.image_points)}")
+        return self
+
+
+class Camera(_Strict):
+    id: str = Field(pattern=CAMERA_ID_PATTERN, description="TfL JamCam id such as 00001.03601")
+    name: str = ""
+    lat: float = Field(ge=-90, le=90)
+    lon: float = Field(ge=-180, le=180)
+    view: str = ""
+    heading_deg: float | None = Field(None, ge=0, lt=360, description="view direction, clockwise from north")
+    calibration: CalibrationOverride | None = None
+
+
+class CameraMetadata(_Strict):
+    """TfL's camera dumps, merged into the camera table (manifest entries win)."""
+
+    tfl_csv: Path | None = None
+    tfl_geojson: Path | None = None
+
+
+class Clips(_Strict):
+    archive_root: Path | None = None
+    glob: str = "**/*.mp4"
+    files: list[Path] = Field(default_factory=list)
+    naming: str = Field("{date}/{camera_id}/*.mp4", description="day layout under archive_root")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "Clips":
+        if self.archive_root is None and not self.files:
+            raise ValueError("give either archive_root (with glob) or an explicit list of files")
+        return self
+
+
+class ModelFile(_Strict):
+    file: str
+    sha256: str | None = Field(None, pattern=r"^[0-9a-f]{64}$")
+    url: str | None = None
+    kind: Literal["yolox", "ultralytics", "fastestdet", "torch"] = "yolox"
+
+
+class DetectorSettings(_Strict):
+    model: str = "yolox_nano"
+    score_threshold: float = Field(0.1, ge=0, le=1)
+    nms_iou: float = Field(0.45, gt=0, le=1)
+    batch_size: int = Field(8, ge=1, le=256)
+    input_size: int | None = Field(None, ge=32, description="override the model's square input (dynamic models)")
+
+
+class TrackerSettings(_Strict):
+    name: Literal["bytetrack", "deepsort"] = "bytetrack"
+    high_score: float = Field(0.5, ge=0, le=1)
+    low_score: float = Field(0.1, ge=0, le=1)
+    new_track_score: float = Field(0.6, ge=0, le=1)
+    match_iou: float = Field(0.2, gt=0, le=1)
+    max_age_frames: int = Field(30, ge=1)
+    min_hits: int | None = Field(None, ge=1, description="matches to confirm a track (tracker default if unset)")
+
+
+class Outputs(_Strict):
+    root: Path = Path("out")
+    rerun: bool = True
+    log_frames: bool = True
+
+
+class Analytics(_Strict):
+    grid_cell_m: float = Field(1.0, gt=0)
+    proximity_threshold_m: float = Field(2.0, gt=0)
+
+
+class Dataset(_Strict):
+    name: str
+    source: str
+    images: int | None = None
+    split: str | None = None
+    available: bool = False
+    path: Path | None = None
+
+
+class Manifest(_Strict):
+    cameras: list[Camera] = Field(default_factory=list)
+    camera_metadata: CameraMetadata | None = None
+    clips: Clips | None = None
+    models: dict[str, ModelFile] = Field(default_factory=dict)
+    detector: DetectorSettings = Field(default_factory=DetectorSettings)
+    tracker: TrackerSettings = Field(default_factory=TrackerSettings)
+    outputs: Outputs = Field(default_factory=Outputs)
+    analytics: Analytics = Field(default_factory=Analytics)
+    datasets: list[Dataset] = Field(default_factory=list)
+
+    #: where the file was read from (relative paths inside it resolve against its folder)
+    source: Path | None = Field(None, exclude=True)
+
+    @field_validator("cameras")
+    @classmethod
+    def _unique_ids(cls, cameras: list[Camera]) -> list[Camera]:
+        seen: set[str] = set()
+        for cam in cameras:
+            if cam.id in seen:
+                raise ValueError(f"camera id {cam.id} is listed twice")
+            seen.add(cam.id)
+        return cameras
+
+    def resolve(self, path: Path | str) -> Path:
+        """A path from the manifest, relative to the manifest's own folder."""
+        path = Path(path).expanduser()
+        if path.is_absolute() or self.source is None:
+            return path
+        return (self.source.parent / path).resolve()
+
+    def camera_table(self) -> dict[str, Camera]:
+        """All known cameras: TfL metadata first, then the manifest's own entries on top."""
+        from topview.io.tfl_cameras import load_tfl_cameras
+
+        table: dict[str, Camera] = {}
+        if self.camera_metadata is not None:
+            table.update(load_tfl_cameras(
+                csv_path=self.resolve(self.camera_metadata.tfl_csv) if self.camera_metadata.tfl_csv else None,
+                geojson_path=self.resolve(self.camera_metadata.tfl_geojson) if self.camera_metadata.tfl_geojson else None,
+            ))
+        table.update({c.id: c for c in self.cameras})
+        return table
+
+    def clip_paths(self) -> list[Path]:
+        """Every clip the manifest names, sorted, de-duplicated."""
+        if self.clips is None:
+            return []
+        paths = [self.resolve(p) for p in self.clips.files]
+        if self.clips.archive_root is not None:
+            root = self.resolve(self.clips.archive_root)
+            paths += [Path(p) for p in globlib.glob(str(root / self.clips.glob), recursive=True)]
+        return sorted({p.resolve() for p in paths})
+
+
+def _format_location(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
+def parse_manifest(data: Any, source: Path | str = "<manifest>") -> Manifest:
+    """Validate already-loaded YAML data; errors list every bad key."""
+    source = Path(source)
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ManifestError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    try:
+        manifest = Manifest.model_validate(data)
+    except ValidationError as err:
+        lines = []
+        for e in err.errors():
+            given = e.get("input")
+            shown = "" if isinstance(given, (dict, list)) else f" (got {given!r})"
+            lines.append(f"  {_format_location(e['loc'])}: {e['msg']}{shown}")
+        raise ManifestError(f"{source}: invalid manifest, {len(lines)} problem(s):\n" + "\n".join(lines)) from None
+    manifest.source = source.resolve() if source.exists() else None
+    return manifest
+
+
+def load_manifest(path: Path | str) -> Manifest:
+    """Read and validate a manifest file."""
+    path = Path(path)
+    if not path.exists():
+        raise ManifestError(f"{path}: manifest file does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ManifestError(f"{path}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
+    return parse_manifest(data, path)
+
+
+__all__ = [
+    "CAMERA_ID_RE", "Camera", "CalibrationOverride", "Manifest", "ManifestError", "camera_id_from_name",
+    "load_manifest", "parse_manifest",
+]

@@ -1,0 +1,89 @@
+"""Resolve model files by name: explicit path -> $TOPVIEW_MODELS -> user cache -> URL (sha256-checked, pooch)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+from topview.io.manifest import ModelFile
+
+#: Models known without a manifest (the shared offline set). sha256 from shared/models/README.md.
+BUILTIN_MODELS: dict[str, ModelFile] = {
+    "yolox_nano": ModelFile(file="yolox_nano_416x416.onnx", kind="yolox",
+                            sha256="695e750a5d5754bb5a8d5325643b59282191a7e7a564e435a415fd3c578eab14"),
+    "yolov8n_int8": ModelFile(file="yolov8n_int8.onnx", kind="ultralytics",
+                              sha256="83de8f0d2cd521e00ae2b138c340a03dece35b060b3898509bdc69afff417312"),
+    "fastestdet": ModelFile(file="FastestDet.onnx", kind="fastestdet",
+                            sha256="31cb14c017fce347cb4c846ec62fdf00d76bb3beecdf4be21e7116ac67feb880"),
+    "mobilenet_v2_imagenet": ModelFile(file="mobilenet_v2_imagenet_features.pt", kind="torch",
+                                       sha256="2f518e773d4402dde55f981ae3078a72ba95c3adccae1d55051a4be844d50197"),
+}
+
+
+class ModelNotFoundError(FileNotFoundError):
+    """No copy of a model file anywhere we look; says where we looked and how to get it."""
+
+
+def user_cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "topview" / "models"
+
+
+def sha256_of(path: Path) -> str:
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def resolve_model(name_or_path: str | Path, models: dict[str, ModelFile] | None = None,
+                  models_dir: Path | str | None = None, allow_download: bool = True) -> tuple[Path, ModelFile]:
+    """Find a model file. ``name_or_path`` is a manifest model name, a file name, or a path.
+
+    Returns the local path and its :class:`ModelFile` entry (kind tells the decoder to use).
+    """
+    catalogue = {**BUILTIN_MODELS, **(models or {})}
+    candidate = Path(name_or_path).expanduser()
+    if candidate.suffix and candidate.exists():
+        entry = next((m for m in catalogue.values() if m.file == candidate.name), None)
+        return candidate, entry or ModelFile(file=candidate.name, kind=_guess_kind(candidate))
+    entry = catalogue.get(str(name_or_path)) or next(
+        (m for m in catalogue.values() if m.file == str(name_or_path)), None)
+    if entry is None:
+        raise ModelNotFoundError(
+            f"unknown model {str(name_or_path)!r}: not a file, and not a name in the manifest's models "
+            f"(known: {', '.join(sorted(catalogue))})")
+    searched: list[Path] = []
+    dirs = [Path(models_dir)] if models_dir else []
+    if os.environ.get("TOPVIEW_MODELS"):
+        dirs += [Path(d) for d in os.environ["TOPVIEW_MODELS"].split(os.pathsep) if d]
+    dirs.append(user_cache_dir())
+    for folder in dirs:
+        path = folder.expanduser() / entry.file
+        searched.append(path)
+        if path.is_file():
+            return path, entry
+    if entry.url and allow_download:
+        import pooch  # lazy: only online users reach this
+
+        path = pooch.retrieve(entry.url, known_hash=f"sha256:{entry.sha256}" if entry.sha256 else None,
+                              fname=entry.file, path=user_cache_dir())
+        return Path(path), entry
+    raise ModelNotFoundError(
+        f"model {str(name_or_path)!r} ({entry.file}) not found; looked in: "
+        + ", ".join(str(p) for p in searched)
+        + ". Put the file in one of these folders, set TOPVIEW_MODELS to the folder that holds it, pass its path, "
+        + ("or go online so it can be downloaded from its URL." if entry.url else
+           "or give it a url and sha256 under `models:` in data_manifest.yaml so it can be downloaded."))
+
+
+def _guess_kind(path: Path) -> str:
+    name = path.name.lower()
+    if name.endswith(".pt"):
+        return "torch"
+    if "yolox" in name:
+        return "yolox"
+    if "fastestdet" in name:
+        return "fastestdet"
+    return "ultralytics"

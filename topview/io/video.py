@@ -1,0 +1,146 @@
+"""Stream frames from a clip, never holding the whole clip in memory.
+
+Bad clips raise :class:`ClipError` naming the file and what is wrong with it, so a batch run can log the
+clip and go on with the next one.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from topview.types import ClipInfo
+
+#: TfL JamCam camera ids look like ``00001.03601``; archive names carry them (``..._00001.03601.mp4``,
+#: ``00001.03601-clip1.mp4``, ``JamCams_00001.03601``).
+CAMERA_ID_RE = re.compile(r"(?<!\d)(\d{5}\.\d{5})(?!\d)")
+_START_TIME_RE = re.compile(r"(\d{4}-\d{2}-\d{2})[_T](\d{2})[-:](\d{2})[-:](\d{2})(?:\.(\d+))?")
+
+
+class ClipError(ValueError):
+    """A clip that cannot be read: the message names the file and the reason."""
+
+    def __init__(self, path: Path | str, reason: str):
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")
+
+
+def camera_id_from_name(path: Path | str) -> str | None:
+    """The TfL camera id in a file name, or None when the name carries none."""
+    match = CAMERA_ID_RE.search(Path(path).name)
+    return match.group(1) if match else None
+
+
+def start_time_from_name(path: Path | str) -> datetime | None:
+    """Clip start time (UTC) from archive names like ``2019-06-28_13-02-35.503167_...``."""
+    match = _START_TIME_RE.search(Path(path).name)
+    if not match:
+        return None
+    date, hh, mm, ss, frac = match.groups()
+    micro = int((frac or "0")[:6].ljust(6, "0"))
+    return datetime.fromisoformat(f"{date}T{hh}:{mm}:{ss}").replace(microsecond=micro, tzinfo=timezone.utc)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One decoded frame: 0-based index, seconds from clip start, BGR uint8 pixels."""
+
+    index: int
+    t_s: float
+    image_bgr: np.ndarray
+
+
+class ClipReader:
+    """Open a clip, check it, then stream its frames.
+
+    >>> with ClipReader("clip.mp4") as clip:          # doctest: +SKIP
+    ...     for frame in clip.frames(max_frames=50):
+    ...         ...
+    """
+
+    def __init__(self, path: Path | str, camera_id: str | None = None):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise ClipError(self.path, "file does not exist")
+        if not self.path.is_file():
+            raise ClipError(self.path, "not a regular file")
+        if self.path.stat().st_size == 0:
+            raise ClipError(self.path, "file is empty (0 bytes)")
+        self._cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        if not self._cap.isOpened():
+            raise ClipError(self.path, "not a readable video (the decoder could not open it; truncated or not a video?)")
+        fps = float(self._cap.get(cv2.CAP_PROP_FPS))
+        width = int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        height = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        count = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        if width <= 0 or height <= 0:
+            self.close()
+            raise ClipError(self.path, f"video stream has no picture size ({width}x{height})")
+        if count <= 0:
+            self.close()
+            raise ClipError(self.path, "video stream has no frames")
+        if not (0 < fps < 1000):
+            self.close()
+            raise ClipError(self.path, f"implausible frame rate {fps!r}")
+        self.info = ClipInfo(
+            path=self.path,
+            camera_id=camera_id or camera_id_from_name(self.path),
+            fps=fps,
+            width=width,
+            height=height,
+            frame_count=count,
+            start_time_utc=start_time_from_name(self.path),
+        )
+        self._started = False
+
+    def frames(self, max_frames: int | None = None, strict: bool = True) -> Iterator[Frame]:
+        """Yield frames in order. With ``strict``, a clip that ends before its stated frame count raises
+        :class:`ClipError` after the frames it did decode (so they are not lost to the caller)."""
+        if self._started:
+            raise RuntimeError(f"{self.path}: frames() can be iterated once per ClipReader")
+        self._started = True
+        wanted = self.info.frame_count if max_frames is None else min(max_frames, self.info.frame_count)
+        decoded = 0
+        while decoded < wanted:
+            ok, image = self._cap.read()
+            if not ok or image is None:
+                break
+            # Frame-index time, not the container's rounded millisecond clock: fps may be 29.97.
+            yield Frame(decoded, decoded / self.info.fps, image)
+            decoded += 1
+        if decoded == 0:
+            raise ClipError(self.path, "no frame could be decoded")
+        if strict and decoded < wanted:
+            raise ClipError(
+                self.path, f"truncated: decoded {decoded} of {wanted} frames stated by the container"
+            )
+
+    def close(self) -> None:
+        if getattr(self, "_cap", None) is not None:
+            self._cap.release()
+            self._cap = None
+
+    def __enter__(self) -> "ClipReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def batched(frames: Iterator[Frame], size: int) -> Iterator[list[Frame]]:
+    """Group a frame stream into lists of at most ``size`` frames."""
+    batch: list[Frame] = []
+    for frame in frames:
+        batch.append(frame)
+        if len(batch) == size:
+            yield batch
+            batch = []
+    if batch:
+        yield batch

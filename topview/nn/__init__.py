@@ -1,0 +1,1 @@
+"""Small torch building blocks shared by the appearance embedder and the VP regressor (no torchvision)."""

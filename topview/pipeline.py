@@ -1,0 +1,128 @@
+"""One clip through read -> detect -> track -> write, with per-stage timings.
+
+The stages are plain functions on plain data; this module only wires them and puts outputs on disk.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from topview.detect import Detector, make_detector
+from topview.io.manifest import Manifest, parse_manifest
+from topview.io.video import ClipReader, batched
+from topview.outputs.atomic import atomic_path
+from topview.outputs.rerun_log import write_recording
+from topview.outputs.tables import write_tracks_mot, write_tracks_parquet
+from topview.track import make_tracker
+from topview.types import ClipInfo, Detections
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class StageTimes:
+    """Wall seconds spent per stage for one clip."""
+
+    decode_s: float = 0.0
+    detect_s: float = 0.0
+    track_s: float = 0.0
+    write_s: float = 0.0
+    frames: int = 0
+
+    def as_dict(self) -> dict[str, float]:
+        return {"decode_s": self.decode_s, "detect_s": self.detect_s, "track_s": self.track_s,
+                "write_s": self.write_s, "frames": self.frames}
+
+
+@dataclass
+class ClipResult:
+    info: ClipInfo
+    tracks: pd.DataFrame
+    detections: Detections
+    times: StageTimes
+    out_dir: Path | None = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames: int | None = None,
+                     batch_size: int = 8, on_frames: Callable[[int], None] | None = None,
+                     ) -> tuple[pd.DataFrame, Detections, StageTimes]:
+    """Stream a clip through a detector and a tracker; returns Tracks, all raw detections, timings."""
+    times = StageTimes()
+    found: list[Detections] = []
+    frames = reader.frames(max_frames=max_frames)
+    while True:
+        t0 = time.perf_counter()
+        batch = next(batched(frames, batch_size), None)
+        times.decode_s += time.perf_counter() - t0
+        if batch is None:
+            break
+        t0 = time.perf_counter()
+        dets = detector.detect([f.image_bgr for f in batch], [f.index for f in batch])
+        times.detect_s += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for f in batch:
+            tracker.update(dets.for_frame(f.index), f.index, f.image_bgr)
+        times.track_s += time.perf_counter() - t0
+        found.append(dets)
+        times.frames += len(batch)
+        if on_frames:
+            on_frames(len(batch))
+    t0 = time.perf_counter()
+    tracks = tracker.result(reader.info.fps)
+    times.track_s += time.perf_counter() - t0
+    return tracks, Detections.concatenate(found), times
+
+
+def clip_output_dir(out_root: Path, info: ClipInfo) -> Path:
+    return Path(out_root) / (info.camera_id or "unknown_camera") / info.path.stem
+
+
+def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path | str = "out",
+             detector: str | Detector | None = None, tracker: str | None = None, max_frames: int | None = None,
+             write_rerun: bool | None = None, log_frames: bool | None = None,
+             on_frames: Callable[[int], None] | None = None) -> ClipResult:
+    """Run one clip end to end and write ``<out>/<camera id>/<clip stem>/``.
+
+    A clip whose camera is not in the manifest still runs; the result carries a warning and its geographic
+    outputs stay empty.
+    """
+    manifest = manifest or parse_manifest({})
+    detector = detector or manifest.detector.model
+    det = make_detector(detector, manifest) if isinstance(detector, str) else detector
+    tracker_name = tracker or manifest.tracker.name
+    trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models)
+    warnings: list[str] = []
+    with ClipReader(clip) as reader:
+        info = reader.info
+        if info.camera_id is None or info.camera_id not in manifest.camera_table():
+            msg = (f"{info.path.name}: camera {info.camera_id or '(no id in file name)'} is not in the manifest; "
+                   f"tracking runs, geographic outputs will be empty")
+            log.warning(msg)
+            warnings.append(msg)
+        tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
+                                               batch_size=getattr(det, "batch_size", 8), on_frames=on_frames)
+    out_dir = clip_output_dir(Path(out_root), info)
+    t0 = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    meta = {"clip": str(info.path), "camera_id": info.camera_id or "", "fps": info.fps,
+            "detector": getattr(det, "name", str(detector)), "tracker": tracker_name, "frames": times.frames}
+    write_tracks_parquet(tracks, out_dir / "tracks.parquet", metadata={"topview": json.dumps(meta)})
+    write_tracks_mot(tracks, out_dir / "tracks.mot.txt")
+    if write_rerun if write_rerun is not None else manifest.outputs.rerun:
+        frames_on = log_frames if log_frames is not None else manifest.outputs.log_frames
+        write_recording(out_dir / "recording.rrd", clip_id=f"{info.camera_id}/{info.path.stem}", tracks=tracks,
+                        num_frames=times.frames, video_path=info.path if frames_on else None, fps=info.fps)
+    times.write_s = time.perf_counter() - t0
+    with atomic_path(out_dir / "run.json") as tmp:
+        tmp.write_text(json.dumps({**meta, "times": times.as_dict(), "warnings": warnings,
+                                   "observations": len(tracks),
+                                   "tracks": int(tracks["track_id"].nunique())}, indent=2))
+    return ClipResult(info, tracks, dets, times, out_dir, warnings)

@@ -1,0 +1,29 @@
+"""Trackers: per-frame Detections -> a Tracks table. Pick one by name with :func:`make_tracker`."""
+
+from __future__ import annotations
+
+from topview.track.base import Tracker
+
+TRACKERS = ("bytetrack", "deepsort")
+
+
+def make_tracker(name: str, settings=None, models=None, **overrides) -> Tracker:
+    """A fresh tracker by name; ``settings`` is the manifest's ``tracker`` section (or None for defaults)."""
+    kwargs = settings.model_dump(exclude={"name"}, exclude_none=True) if settings is not None else {}
+    kwargs.update(overrides)
+    if name == "bytetrack":
+        from topview.track.bytetrack import ByteTracker
+
+        return ByteTracker(**kwargs)
+    if name == "deepsort":
+        from topview.io.models import resolve_model
+        from topview.track.deepsort import DeepSortTracker
+        from topview.track.embedder import MobileNetEmbedder
+
+        weights, _ = resolve_model("mobilenet_v2_imagenet", models=models)
+        kwargs.setdefault("min_score", kwargs.get("high_score", 0.4))
+        return DeepSortTracker(MobileNetEmbedder(weights), **kwargs)
+    raise ValueError(f"unknown tracker {name!r}; choose one of: {', '.join(TRACKERS)}")
+
+
+__all__ = ["TRACKERS", "Tracker", "make_tracker"]

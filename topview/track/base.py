@@ -1,0 +1,147 @@
+"""What every tracker shares: a struct-of-arrays track store, the Kalman step, and the final table.
+
+Tracks are held as numpy arrays (one row per live track) so prediction and gating are batched; the per-frame
+loop is the only Python loop, as frames arrive one by one.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+import pandas as pd
+
+from topview.classes import ROAD_USER_CLASSES
+from topview.track import kalman
+from topview.types import Detections
+
+TENTATIVE, CONFIRMED, LOST = 0, 1, 2
+
+
+class Tracker(Protocol):
+    name: str
+
+    def update(self, detections: Detections, frame: int, image_bgr: np.ndarray | None = None) -> None: ...
+
+    def result(self, fps: float) -> pd.DataFrame: ...
+
+
+class TrackStore:
+    """Live tracks as parallel arrays, plus the log of every matched observation."""
+
+    def __init__(self, feature_momentum: float = 0.9):
+        self.uid = np.zeros(0, dtype=np.int64)
+        self.mean = np.zeros((0, 8))
+        self.cov = np.zeros((0, 8, 8))
+        self.state = np.zeros(0, dtype=np.int64)
+        self.hits = np.zeros(0, dtype=np.int64)
+        self.misses = np.zeros(0, dtype=np.int64)  # frames since last matched
+        self.feature: np.ndarray | None = None
+        self.momentum = feature_momentum
+        self._next_uid = 1
+        self.confirmed_uids: set[int] = set()
+        self._log: list[tuple[np.ndarray, ...]] = []
+
+    def __len__(self) -> int:
+        return len(self.uid)
+
+    def boxes(self, index: np.ndarray | slice = slice(None)) -> np.ndarray:
+        return kalman.xyah_to_xyxy(self.mean[index, :4])
+
+    def predict(self) -> None:
+        if len(self):
+            # Keep the aspect/height velocity of a lost box from driving it negative.
+            self.mean[self.state == LOST, 7] = 0
+            self.mean, self.cov = kalman.predict(self.mean, self.cov)
+            self.misses += 1
+
+    def correct(self, rows: np.ndarray, dets: Detections, det_index: np.ndarray, frame: int,
+                features: np.ndarray | None = None) -> None:
+        """Update tracks ``rows`` with detections ``det_index`` and log the observations."""
+        if not len(rows):
+            return
+        z = kalman.xyxy_to_xyah(dets.xyxy_px[det_index])
+        self.mean[rows], self.cov[rows] = kalman.update(self.mean[rows], self.cov[rows], z)
+        self.hits[rows] += 1
+        self.misses[rows] = 0
+        if features is not None and self.feature is not None:
+            f = self.momentum * self.feature[rows] + (1 - self.momentum) * features[det_index]
+            self.feature[rows] = f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
+        self._log_rows(rows, dets, det_index, frame)
+
+    def spawn(self, dets: Detections, det_index: np.ndarray, frame: int, confirmed: bool,
+              features: np.ndarray | None = None) -> None:
+        n = len(det_index)
+        if not n:
+            return
+        mean, cov = kalman.initiate(kalman.xyxy_to_xyah(dets.xyxy_px[det_index]))
+        start = len(self)
+        self.uid = np.concatenate([self.uid, np.arange(self._next_uid, self._next_uid + n)])
+        self._next_uid += n
+        self.mean = np.concatenate([self.mean, mean])
+        self.cov = np.concatenate([self.cov, cov])
+        self.state = np.concatenate([self.state, np.full(n, CONFIRMED if confirmed else TENTATIVE)])
+        self.hits = np.concatenate([self.hits, np.ones(n, dtype=np.int64)])
+        self.misses = np.concatenate([self.misses, np.zeros(n, dtype=np.int64)])
+        if features is not None:
+            new = features[det_index]
+            self.feature = new if self.feature is None or not len(self.feature) else np.concatenate([self.feature, new])
+        rows = np.arange(start, start + n)
+        self._log_rows(rows, dets, det_index, frame)
+
+    def promote(self, min_hits: int) -> None:
+        ready = (self.state == TENTATIVE) & (self.hits >= min_hits)
+        self.state[ready] = CONFIRMED
+        self.state[(self.state == LOST) & (self.misses == 0)] = CONFIRMED
+        self.confirmed_uids.update(self.uid[self.state == CONFIRMED].tolist())
+
+    def remove(self, drop: np.ndarray) -> None:
+        keep = ~drop
+        for name in ("uid", "mean", "cov", "state", "hits", "misses"):
+            setattr(self, name, getattr(self, name)[keep])
+        if self.feature is not None and len(self.feature):
+            self.feature = self.feature[keep]
+
+    def _log_rows(self, rows: np.ndarray, dets: Detections, det_index: np.ndarray, frame: int) -> None:
+        self._log.append((np.full(len(rows), frame), self.uid[rows], dets.xyxy_px[det_index],
+                          dets.score[det_index], dets.class_id[det_index]))
+
+    def table(self, fps: float) -> pd.DataFrame:
+        """Observations of confirmed tracks, with 1-based public ids in order of first appearance and the class
+        decided over the whole track (score-weighted vote)."""
+        if not self._log:
+            return empty_tracks()
+        frame, uid, xyxy, score, cls = (np.concatenate(p) for p in zip(*self._log))
+        keep = np.isin(uid, np.fromiter(self.confirmed_uids, dtype=np.int64, count=len(self.confirmed_uids)))
+        frame, uid, xyxy, score, cls = frame[keep], uid[keep], xyxy[keep], score[keep], cls[keep]
+        if not len(frame):
+            return empty_tracks()
+        table = pd.DataFrame({"frame": frame, "uid": uid, "score": score, "class_id": cls,
+                              "x1": xyxy[:, 0], "y1": xyxy[:, 1], "x2": xyxy[:, 2], "y2": xyxy[:, 3]})
+        return finalize_tracks(table, fps)
+
+
+def finalize_tracks(table: pd.DataFrame, fps: float) -> pd.DataFrame:
+    """Public ids (1-based, by first frame) and the track-level class from a score-weighted vote."""
+    first = table.groupby("uid")["frame"].min().sort_values(kind="stable")
+    public = pd.Series(np.arange(1, len(first) + 1), index=first.index)
+    votes = table.groupby(["uid", "class_id"])["score"].sum().unstack(fill_value=0.0)
+    track_class = pd.Series(votes.columns.to_numpy()[votes.to_numpy().argmax(1)], index=votes.index)
+    out = pd.DataFrame({
+        "frame": table["frame"].to_numpy(np.int64),
+        "t_s": table["frame"].to_numpy() / fps,
+        "track_id": public.loc[table["uid"]].to_numpy(np.int64),
+        "class": np.asarray(ROAD_USER_CLASSES, dtype=object)[track_class.loc[table["uid"]].to_numpy()],
+        "score": table["score"].to_numpy(float),
+        "x1": table["x1"].to_numpy(float), "y1": table["y1"].to_numpy(float),
+        "x2": table["x2"].to_numpy(float), "y2": table["y2"].to_numpy(float),
+    })
+    out["class"] = out["class"].astype(str)
+    return out.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
+
+
+def empty_tracks() -> pd.DataFrame:
+    return pd.DataFrame({"frame": pd.Series(dtype=np.int64), "t_s": pd.Series(dtype=float),
+                         "track_id": pd.Series(dtype=np.int64), "class": pd.Series(dtype=str),
+                         "score": pd.Series(dtype=float), **{c: pd.Series(dtype=float)
+                                                             for c in ("x1", "y1", "x2", "y2")}})

@@ -1,0 +1,81 @@
+"""ByteTrack (Zhang et al. 2022): Kalman motion, then two-stage IoU association, high- then low-score boxes.
+
+Low-score boxes never start a track, but they keep existing tracks alive through occlusion and blur, which is
+where JamCam's small, far vehicles live.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topview.track.base import CONFIRMED, LOST, TENTATIVE, TrackStore
+from topview.track.matching import assign, iou_matrix
+from topview.types import Detections
+
+
+class ByteTracker:
+    """Args:
+        high_score: boxes at or above this are first-stage candidates.
+        low_score: boxes between this and ``high_score`` are used in the second stage only.
+        new_track_score: a high box unmatched after both stages starts a track only at or above this.
+        match_iou: minimum IoU for the first-stage match.
+        second_match_iou: minimum IoU for the second (low-score) stage.
+        max_age_frames: a lost track is kept this many frames for re-association.
+        min_hits: matches before a new track is confirmed (its earlier boxes are then kept too).
+    """
+
+    name = "bytetrack"
+
+    def __init__(self, high_score: float = 0.5, low_score: float = 0.1, new_track_score: float = 0.6,
+                 match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 30,
+                 min_hits: int = 2, **_unused):
+        if not 0 <= low_score <= high_score <= 1:
+            raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
+        self.high_score, self.low_score, self.new_track_score = high_score, low_score, new_track_score
+        self.match_iou, self.second_match_iou = match_iou, second_match_iou
+        self.max_age_frames, self.min_hits = max_age_frames, min_hits
+        self.tracks = TrackStore()
+        self._frames_seen = 0
+
+    def update(self, detections: Detections, frame: int, image_bgr: np.ndarray | None = None) -> None:
+        t = self.tracks
+        t.predict()
+        high = np.flatnonzero(detections.score >= self.high_score)
+        low = np.flatnonzero((detections.score >= self.low_score) & (detections.score < self.high_score))
+
+        # Stage 1: confirmed and lost tracks against high-score boxes.
+        pool = np.flatnonzero(t.state != TENTATIVE)
+        cost = 1 - iou_matrix(t.boxes(pool), detections.xyxy_px[high])
+        m1, un_tracks, un_high = assign(cost, 1 - self.match_iou)
+        t.correct(pool[m1[:, 0]], detections, high[m1[:, 1]], frame)
+
+        # Stage 2: still-unmatched tracks that were tracked last frame, against low-score boxes.
+        rest = pool[un_tracks]
+        rest = rest[t.state[rest] == CONFIRMED]
+        cost = 1 - iou_matrix(t.boxes(rest), detections.xyxy_px[low])
+        m2, _, _ = assign(cost, 1 - self.second_match_iou)
+        t.correct(rest[m2[:, 0]], detections, low[m2[:, 1]], frame)
+
+        # Stage 3: tentative tracks against the high boxes left over.
+        left_high = high[un_high]
+        tentative = np.flatnonzero(t.state == TENTATIVE)
+        cost = 1 - iou_matrix(t.boxes(tentative), detections.xyxy_px[left_high])
+        m3, _, un_new = assign(cost, 0.7)
+        t.correct(tentative[m3[:, 0]], detections, left_high[m3[:, 1]], frame)
+
+        matched_now = t.misses == 0
+        t.state[(t.state == CONFIRMED) & ~matched_now] = LOST
+        drop = ((t.state == TENTATIVE) & ~matched_now) | ((t.state == LOST) & (t.misses > self.max_age_frames))
+        t.promote(self.min_hits)
+        t.remove(drop)
+
+        seeds = left_high[un_new]
+        seeds = seeds[detections.score[seeds] >= self.new_track_score]
+        # Tracks born on the first frame are confirmed at once (nothing earlier could have confirmed them).
+        t.spawn(detections, seeds, frame, confirmed=self._frames_seen == 0)
+        t.promote(self.min_hits)
+        self._frames_seen += 1
+
+    def result(self, fps: float) -> pd.DataFrame:
+        return self.tracks.table(fps)
