@@ -5,7 +5,9 @@ Validated by pydantic; every error names the file, the key (``cameras[2].lat``) 
 
 from __future__ import annotations
 
+import functools
 import glob as globlib
+import logging
 from pathlib import Path
 from typing import Any, Literal
 
@@ -15,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from topview.io.video import CAMERA_ID_RE, camera_id_from_name
 
 CAMERA_ID_PATTERN = r"^\d{5}\.\d{5}$"
+log = logging.getLogger(__name__)
 
 
 class ManifestError(ValueError):
@@ -98,10 +101,11 @@ class DetectorSettings(_Strict):
 class TrackerSettings(_Strict):
     name: Literal["bytetrack", "deepsort"] = "bytetrack"
     high_score: float = Field(0.5, ge=0, le=1)
-    low_score: float = Field(0.1, ge=0, le=1)
-    new_track_score: float = Field(0.6, ge=0, le=1)
+    low_score: float = Field(0.05, ge=0, le=1)
+    new_track_score: float = Field(0.5, ge=0, le=1)
     match_iou: float = Field(0.2, gt=0, le=1)
-    max_age_frames: int = Field(30, ge=1)
+    max_age_frames: int = Field(60, ge=1)
+    interpolate_gap_frames: int = Field(40, ge=0)
     min_hits: int | None = Field(None, ge=1, description="matches to confirm a track (tracker default if unset)")
 
 
@@ -162,10 +166,18 @@ class Manifest(_Strict):
 
         table: dict[str, Camera] = {}
         if self.camera_metadata is not None:
-            table.update(load_tfl_cameras(
-                csv_path=self.resolve(self.camera_metadata.tfl_csv) if self.camera_metadata.tfl_csv else None,
-                geojson_path=self.resolve(self.camera_metadata.tfl_geojson) if self.camera_metadata.tfl_geojson else None,
-            ))
+            found = {}
+            for key in ("tfl_csv", "tfl_geojson"):
+                value = getattr(self.camera_metadata, key)
+                if value is None:
+                    continue
+                path = self.resolve(value)
+                if path.is_file():
+                    found[key.replace("tfl_", "") + "_path"] = path
+                else:
+                    log.warning("%s: camera_metadata.%s: %s does not exist; TfL cameras from it are unknown",
+                                self.source or "<manifest>", key, path)
+            table.update(load_tfl_cameras(**found))
         table.update({c.id: c for c in self.cameras})
         return table
 

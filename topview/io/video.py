@@ -15,11 +15,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from topview.io.images import frame_problem
 from topview.types import ClipInfo
 
 #: TfL JamCam camera ids look like ``00001.03601``; archive names carry them (``..._00001.03601.mp4``,
 #: ``00001.03601-clip1.mp4``, ``JamCams_00001.03601``).
 CAMERA_ID_RE = re.compile(r"(?<!\d)(\d{5}\.\d{5})(?!\d)")
+STILL_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".gif", ".webp", ".tif", ".tiff"}
 _START_TIME_RE = re.compile(r"(\d{4}-\d{2}-\d{2})[_T](\d{2})[-:](\d{2})[-:](\d{2})(?:\.(\d+))?")
 
 
@@ -73,6 +75,9 @@ class ClipReader:
             raise ClipError(self.path, "not a regular file")
         if self.path.stat().st_size == 0:
             raise ClipError(self.path, "file is empty (0 bytes)")
+        if self.path.suffix.lower() in STILL_SUFFIXES:
+            raise ClipError(self.path, f"a still image ({self.path.suffix}), not a video clip; "
+                                       f"stills go through topview.io.images.read_image")
         self._cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
         if not self._cap.isOpened():
             raise ClipError(self.path, "not a readable video (the decoder could not open it; truncated or not a video?)")
@@ -112,6 +117,10 @@ class ClipReader:
             ok, image = self._cap.read()
             if not ok or image is None:
                 break
+            if decoded == 0:
+                problem = frame_problem(image, allow_greyscale=True)
+                if problem:
+                    raise ClipError(self.path, f"first frame unusable: {problem}")
             # Frame-index time, not the container's rounded millisecond clock: fps may be 29.97.
             yield Frame(decoded, decoded / self.info.fps, image)
             decoded += 1
@@ -119,8 +128,8 @@ class ClipReader:
             raise ClipError(self.path, "no frame could be decoded")
         if strict and decoded < wanted:
             raise ClipError(
-                self.path, f"truncated: decoded {decoded} of {wanted} frames stated by the container"
-            )
+                self.path, f"truncated or corrupt stream: decoded {decoded} of {wanted} frames stated by the "
+                f"container, then the decoder stopped")
 
     def close(self) -> None:
         if getattr(self, "_cap", None) is not None:

@@ -106,7 +106,7 @@ class TrackStore:
         self._log.append((np.full(len(rows), frame), self.uid[rows], dets.xyxy_px[det_index],
                           dets.score[det_index], dets.class_id[det_index]))
 
-    def table(self, fps: float) -> pd.DataFrame:
+    def table(self, fps: float, max_gap: int = 0) -> pd.DataFrame:
         """Observations of confirmed tracks, with 1-based public ids in order of first appearance and the class
         decided over the whole track (score-weighted vote)."""
         if not self._log:
@@ -118,11 +118,43 @@ class TrackStore:
             return empty_tracks()
         table = pd.DataFrame({"frame": frame, "uid": uid, "score": score, "class_id": cls,
                               "x1": xyxy[:, 0], "y1": xyxy[:, 1], "x2": xyxy[:, 2], "y2": xyxy[:, 3]})
-        return finalize_tracks(table, fps)
+        return finalize_tracks(interpolate_gaps(table, max_gap), fps)
+
+
+def interpolate_gaps(table: pd.DataFrame, max_gap: int) -> pd.DataFrame:
+    """Fill the frames a track was lost for (up to ``max_gap``) by linear interpolation of its box.
+
+    As ByteTrack's offline post-processing: a vehicle hidden behind a bus for ten frames was still there.
+    Filled rows get ``interpolated=True`` and the lower of the two neighbouring scores.
+    """
+    table = table.sort_values(["uid", "frame"], kind="stable").reset_index(drop=True)
+    table["interpolated"] = False
+    if max_gap < 2 or len(table) < 2:
+        return table
+    uid, frame = table["uid"].to_numpy(), table["frame"].to_numpy()
+    gap = np.diff(frame)
+    fill = np.flatnonzero((uid[1:] == uid[:-1]) & (gap > 1) & (gap <= max_gap))
+    if not len(fill):
+        return table
+    counts = gap[fill] - 1
+    start = np.repeat(fill, counts)
+    step = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + 1
+    w = step / np.repeat(gap[fill], counts)
+    cols = ["x1", "y1", "x2", "y2"]
+    a, b = table.loc[start, cols].to_numpy(), table.loc[start + 1, cols].to_numpy()
+    filled = pd.DataFrame(a + (b - a) * w[:, None], columns=cols)
+    filled["frame"] = frame[start] + step
+    filled["uid"] = uid[start]
+    filled["score"] = np.minimum(table["score"].to_numpy()[start], table["score"].to_numpy()[start + 1])
+    filled["class_id"] = table["class_id"].to_numpy()[start]
+    filled["interpolated"] = True
+    return pd.concat([table, filled[table.columns]], ignore_index=True)
 
 
 def finalize_tracks(table: pd.DataFrame, fps: float) -> pd.DataFrame:
     """Public ids (1-based, by first frame) and the track-level class from a score-weighted vote."""
+    if "interpolated" not in table:
+        table = table.assign(interpolated=False)
     first = table.groupby("uid")["frame"].min().sort_values(kind="stable")
     public = pd.Series(np.arange(1, len(first) + 1), index=first.index)
     votes = table.groupby(["uid", "class_id"])["score"].sum().unstack(fill_value=0.0)
@@ -135,6 +167,7 @@ def finalize_tracks(table: pd.DataFrame, fps: float) -> pd.DataFrame:
         "score": table["score"].to_numpy(float),
         "x1": table["x1"].to_numpy(float), "y1": table["y1"].to_numpy(float),
         "x2": table["x2"].to_numpy(float), "y2": table["y2"].to_numpy(float),
+        "interpolated": table["interpolated"].to_numpy(bool),
     })
     out["class"] = out["class"].astype(str)
     return out.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
@@ -143,5 +176,6 @@ def finalize_tracks(table: pd.DataFrame, fps: float) -> pd.DataFrame:
 def empty_tracks() -> pd.DataFrame:
     return pd.DataFrame({"frame": pd.Series(dtype=np.int64), "t_s": pd.Series(dtype=float),
                          "track_id": pd.Series(dtype=np.int64), "class": pd.Series(dtype=str),
-                         "score": pd.Series(dtype=float), **{c: pd.Series(dtype=float)
-                                                             for c in ("x1", "y1", "x2", "y2")}})
+                         "score": pd.Series(dtype=float),
+                         **{c: pd.Series(dtype=float) for c in ("x1", "y1", "x2", "y2")},
+                         "interpolated": pd.Series(dtype=bool)})

@@ -23,18 +23,20 @@ class ByteTracker:
         second_match_iou: minimum IoU for the second (low-score) stage.
         max_age_frames: a lost track is kept this many frames for re-association.
         min_hits: matches before a new track is confirmed (its earlier boxes are then kept too).
+        interpolate_gap_frames: fill gaps of up to this many frames in a track by interpolation (0: off).
     """
 
     name = "bytetrack"
 
     def __init__(self, high_score: float = 0.5, low_score: float = 0.1, new_track_score: float = 0.6,
                  match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 30,
-                 min_hits: int = 2, **_unused):
+                 min_hits: int = 2, interpolate_gap_frames: int = 40, **_unused):
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         self.high_score, self.low_score, self.new_track_score = high_score, low_score, new_track_score
         self.match_iou, self.second_match_iou = match_iou, second_match_iou
         self.max_age_frames, self.min_hits = max_age_frames, min_hits
+        self.interpolate_gap_frames = interpolate_gap_frames
         self.tracks = TrackStore()
         self._frames_seen = 0
 
@@ -78,4 +80,4 @@ class ByteTracker:
         self._frames_seen += 1
 
     def result(self, fps: float) -> pd.DataFrame:
-        return self.tracks.table(fps)
+        return self.tracks.table(fps, max_gap=self.interpolate_gap_frames)

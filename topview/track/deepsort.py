@@ -26,16 +26,18 @@ class DeepSortTracker:
         max_age_frames: frames a track survives without a match.
         min_hits: matches before a track is confirmed (DeepSORT's n_init).
         motion_weight: weight of the (normalised) Mahalanobis distance in the appearance-stage cost.
+        interpolate_gap_frames: fill gaps of up to this many frames in a track by interpolation (0: off).
     """
 
     name = "deepsort"
 
     def __init__(self, embedder: Callable[[np.ndarray, np.ndarray], np.ndarray], min_score: float = 0.4,
                  max_cosine: float = 0.3, match_iou: float = 0.3, max_age_frames: int = 30, min_hits: int = 3,
-                 motion_weight: float = 0.02, **_unused):
+                 motion_weight: float = 0.02, interpolate_gap_frames: int = 40, **_unused):
         self.embed = embedder
         self.min_score, self.max_cosine, self.match_iou = min_score, max_cosine, match_iou
         self.max_age_frames, self.min_hits, self.motion_weight = max_age_frames, min_hits, motion_weight
+        self.interpolate_gap_frames = interpolate_gap_frames
         self.tracks = TrackStore(feature_momentum=0.9)
         self._frames_seen = 0
 
@@ -78,4 +80,4 @@ class DeepSortTracker:
         self._frames_seen += 1
 
     def result(self, fps: float) -> pd.DataFrame:
-        return self.tracks.table(fps)
+        return self.tracks.table(fps, max_gap=self.interpolate_gap_frames)

@@ -1,0 +1,75 @@
+# topview data manifest: cameras, the clip archive, model files, detector/tracker settings, outputs, analytics.
+# Relative paths resolve against this file's folder. Validated by topview.io.manifest (pydantic).
+
+# TfL's own camera metadata, merged into the camera table (entries under `cameras:` below win).
+camera_metadata:
+  tfl_csv: ../shared/data/tfl_cameras/tfl_place_type_jamcam_2020.csv
+  tfl_geojson: ../shared/data/tfl_cameras/jamcams.geojson
+
+# Cameras we know more about than TfL publishes (heading, calibration overrides). Values from TfL's metadata;
+# add `heading_deg:` or `calibration:` here once surveyed.
+cameras:
+  - id: "00001.03601"
+    name: Blackfriars Rd/Stamford St
+    lat: 51.5072
+    lon: -0.10443
+    view: NORTH-Blackfriars Rd
+
+# The clip archive: a root and a glob, and/or an explicit list of files.
+clips:
+  archive_root: ../shared/data
+  glob: "jamcam_*/**/*.mp4"
+  naming: "{date}/{camera_id}/*.mp4"
+
+# Model files, resolved by name: explicit path -> $TOPVIEW_MODELS -> ~/.cache/topview/models -> url (sha256-checked).
+models:
+  yolox_nano:
+    file: yolox_nano_416x416.onnx
+    sha256: 695e750a5d5754bb5a8d5325643b59282191a7e7a564e435a415fd3c578eab14
+    kind: yolox
+  yolov8n_int8:
+    file: yolov8n_int8.onnx
+    sha256: 83de8f0d2cd521e00ae2b138c340a03dece35b060b3898509bdc69afff417312
+    kind: ultralytics
+  fastestdet:
+    file: FastestDet.onnx
+    sha256: 31cb14c017fce347cb4c846ec62fdf00d76bb3beecdf4be21e7116ac67feb880
+    kind: fastestdet
+  mobilenet_v2_imagenet:
+    file: mobilenet_v2_imagenet_features.pt
+    sha256: 2f518e773d4402dde55f981ae3078a72ba95c3adccae1d55051a4be844d50197
+    kind: torch
+
+detector:
+  model: yolox_nano
+  score_threshold: 0.05   # low on purpose: ByteTrack's second stage uses the 0.05-0.5 boxes
+  nms_iou: 0.45
+  batch_size: 8
+
+# Defaults chosen on the labelled JamCam clips (pipelines/evaluate_tracking.py); see README.
+tracker:
+  name: bytetrack
+  high_score: 0.5
+  low_score: 0.05
+  new_track_score: 0.5
+  match_iou: 0.2
+  max_age_frames: 60
+  interpolate_gap_frames: 40
+
+outputs:
+  root: out
+  rerun: true
+  log_frames: true
+
+analytics:
+  grid_cell_m: 1.0
+  proximity_threshold_m: 2.0
+
+# VP training data: the paper's six datasets (Table "Datasets for Training VP Model"), none available here.
+datasets:
+  - {name: London Streetview, source: "Google Street View (paper ref. 49)", images: 46281, split: "80/10/10", available: false}
+  - {name: Boston Streetview, source: "Google Street View (paper ref. 49)", images: 38215, split: "80/10/10", available: false}
+  - {name: Norway Streetview, source: "Google Street View (paper ref. 49)", images: 84447, split: "80/10/10", available: false}
+  - {name: Flickr, source: "paper ref. 50", images: 959, split: "80/10/10", available: false}
+  - {name: AVA, source: "paper ref. 50", images: 1315, split: "80/10/10", available: false}
+  - {name: TfL London CCTV, source: "paper ref. 51", images: 1359, split: "80/10/10", available: false}

@@ -1,0 +1,28 @@
+"""Shared fixtures. Tests that need ../shared (real data, model files) skip with a reason when it is absent."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = Path(os.environ.get("TOPVIEW_SHARED", ROOT.parent / "shared"))
+DATA = SHARED / "data"
+MODELS = Path(os.environ.get("TOPVIEW_MODELS", SHARED / "models"))
+LABELLED = DATA / "jamcam_labelled"
+CLIP_03601 = LABELLED / "videos" / "2019-06-28_13-02-35.503167_00001.03601.mp4"
+GT_03601 = LABELLED / "mot_gt" / "2019-06-28_13-02-35.503167_00001.03601.txt"
+
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"real data not found at {DATA} (../shared absent)")
+needs_models = pytest.mark.skipif(not (MODELS / "yolox_nano_416x416.onnx").is_file(),
+                                  reason=f"model files not found in {MODELS} (../shared/models absent)")
+
+
+@pytest.fixture(autouse=True)
+def _models_env(monkeypatch):
+    """Models resolve from the shared folder, never from a download."""
+    if MODELS.is_dir():
+        monkeypatch.setenv("TOPVIEW_MODELS", str(MODELS))
+    monkeypatch.setenv("XDG_CACHE_HOME", "/nonexistent-topview-cache")

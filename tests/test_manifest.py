@@ -1,0 +1,85 @@
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import DATA, ROOT, needs_data
+from topview.io.manifest import ManifestError, load_manifest, parse_manifest
+from topview.io.tfl_cameras import load_tfl_cameras
+
+GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
+
+
+@pytest.mark.parametrize("data, where, what", [
+    ({"cameras": [{**GOOD_CAMERA, "lat": 123}]}, "cameras[0].lat", "less than or equal to 90"),
+    ({"cameras": [{**GOOD_CAMERA, "id": "1.2"}]}, "cameras[0].id", "should match pattern"),
+    ({"cameras": [GOOD_CAMERA, {**GOOD_CAMERA, "lon": 0}]}, "cameras", "listed twice"),
+    ({"cameras": [{"id": "00001.03601", "name": "no coordinates"}]}, "cameras[0].lat", "Field required"),
+    ({"detector": {"score_threshold": 2}}, "detector.score_threshold", "less than or equal to 1"),
+    ({"tracker": {"name": "sort"}}, "tracker.name", "'bytetrack' or 'deepsort'"),
+    ({"models": {"m": {"file": "a.onnx", "sha256": "xyz"}}}, "models.m.sha256", "should match pattern"),
+    ({"clips": {"glob": "*.mp4"}}, "clips", "archive_root"),
+    ({"cameras": [{**GOOD_CAMERA, "calibration": {"image_points": [[0, 0]], "ground_points": [[0, 0]]}}]},
+     "cameras[0].calibration", "at least 4"),
+    ({"detecter": {}}, "detecter", "Extra inputs are not permitted"),
+])
+def test_errors_name_file_key_and_problem(tmp_path, data, where, what):
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ManifestError) as err:
+        load_manifest(path)
+    message = str(err.value)
+    assert str(path) in message and where in message and what in message, message
+
+
+def test_yaml_syntax_error_gives_line(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("cameras:\n  - id: 1\n   name: [unclosed\n")
+    with pytest.raises(ManifestError, match=r"bad.yaml: not valid YAML at line \d+"):
+        load_manifest(path)
+
+
+def test_missing_file_is_clear(tmp_path):
+    with pytest.raises(ManifestError, match="does not exist"):
+        load_manifest(tmp_path / "nope.yaml")
+
+
+def test_defaults_and_relative_paths(tmp_path):
+    (tmp_path / "clips").mkdir()
+    for name in ("a_00001.00001.mp4", "b_00001.00002.mp4"):
+        (tmp_path / "clips" / name).write_bytes(b"")
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({"clips": {"archive_root": "clips", "glob": "*.mp4",
+                                              "files": ["clips/a_00001.00001.mp4"]}}))
+    m = load_manifest(path)
+    assert m.tracker.name == "bytetrack" and m.analytics.proximity_threshold_m == 2.0
+    assert [p.name for p in m.clip_paths()] == ["a_00001.00001.mp4", "b_00001.00002.mp4"]
+
+
+@needs_data
+def test_project_manifest_validates_and_merges_tfl_cameras():
+    m = load_manifest(ROOT / "data_manifest.yaml")
+    table = m.camera_table()
+    assert len(table) > 900
+    assert table["00001.03601"].name == "Blackfriars Rd/Stamford St"
+    assert len(m.datasets) == 6 and not any(d.available for d in m.datasets)
+    assert any(p.name.endswith("00001.07355.mp4") for p in m.clip_paths())
+
+
+@needs_data
+def test_tfl_loader_matches_media_index():
+    import json
+
+    index = json.loads((DATA / "jamcam_media_index.json").read_text())
+    table = load_tfl_cameras(DATA / "tfl_cameras/tfl_place_type_jamcam_2020.csv",
+                             DATA / "tfl_cameras/jamcams.geojson")
+    for entry in index.values():
+        cam = table[entry["camera_id"]]
+        assert cam.lat == pytest.approx(entry["tfl_geojson_2024"]["lat"], abs=1e-4)
+        assert cam.lon == pytest.approx(entry["tfl_geojson_2024"]["lon"], abs=1e-4)
+
+
+def test_missing_metadata_file_warns_not_crashes(tmp_path, caplog):
+    m = parse_manifest({"camera_metadata": {"tfl_csv": str(tmp_path / "missing.csv")}, "cameras": [GOOD_CAMERA]})
+    assert list(m.camera_table()) == ["00001.03601"]
+    assert "does not exist" in caplog.text

@@ -1,0 +1,97 @@
+"""``topview`` command line. Each sub-command is a thin shell over a library function."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from topview import __version__
+
+log = logging.getLogger("topview")
+
+EPILOG = """examples:
+  topview run clip.mp4 --out out/                       # YOLOX-Nano + ByteTrack, writes out/<camera>/<clip>/
+  topview run clip.mp4 --tracker deepsort --max-frames 100
+  topview run clip.mp4 --detector replay:gt.txt         # replay boxes from a MOT file instead of detecting
+  rerun out/<camera>/<clip>/recording.rrd               # inspect the result in the Rerun viewer
+
+Model files are found by name: --detector path, then $TOPVIEW_MODELS, then ~/.cache/topview/models.
+"""
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from topview.io.manifest import ManifestError, load_manifest, parse_manifest
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import ClipError, ClipReader
+    from topview.pipeline import run_clip
+
+    try:
+        if args.manifest.exists():
+            manifest = load_manifest(args.manifest)
+        elif args.manifest == Path("data_manifest.yaml"):
+            log.warning("no ./data_manifest.yaml; using built-in defaults (no cameras known)")
+            manifest = parse_manifest({})
+        else:
+            manifest = load_manifest(args.manifest)
+    except ManifestError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    status = 0
+    for clip in args.clips:
+        try:
+            with ClipReader(clip) as reader:
+                total = reader.info.frame_count if args.max_frames is None else min(args.max_frames,
+                                                                                    reader.info.frame_count)
+            with tqdm(total=total, desc=Path(clip).name[-30:], unit="frame", disable=args.quiet) as bar:
+                result = run_clip(clip, manifest, out_root=args.out, detector=args.detector, tracker=args.tracker,
+                                  max_frames=args.max_frames, write_rerun=not args.no_rerun,
+                                  log_frames=False if args.no_frames else None, on_frames=bar.update)
+        except (ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            status = 1
+            continue
+        n_tracks = result.tracks["track_id"].nunique()
+        t = result.times
+        print(f"{clip}: {t.frames} frames, {n_tracks} tracks, {len(result.tracks)} observations -> {result.out_dir}"
+              f"  [decode {t.decode_s:.1f}s, detect {t.detect_s:.1f}s, track {t.track_s:.1f}s, write {t.write_s:.1f}s]")
+    return status
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
+                                     "from uncalibrated traffic CCTV clips (TfL JamCam).",
+                                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"topview {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="detect and track road users in clips; write tracks and a Rerun recording",
+                         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("clips", nargs="+", metavar="CLIP", help="video file(s), e.g. a TfL JamCam .mp4")
+    run.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"),
+                     help="cameras, models and settings (default: ./data_manifest.yaml)")
+    run.add_argument("--out", type=Path, default=Path("out"), help="output root (default: ./out)")
+    run.add_argument("--detector", default=None,
+                     help="model name from the manifest, an .onnx path, or replay:FILE.txt (MOT boxes)")
+    run.add_argument("--tracker", choices=["bytetrack", "deepsort"], default=None,
+                     help="tracker (default: the manifest's, bytetrack)")
+    run.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
+    run.add_argument("--no-rerun", action="store_true", help="skip the .rrd recording")
+    run.add_argument("--no-frames", action="store_true", help="log boxes but not the video in the recording")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Accuracy against ground truth: detection AP and MOT metrics (via trackeval)."""
