@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import pytest
+import pytest  # noqa: F401  (markers below)
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = Path(os.environ.get("TOPVIEW_SHARED", ROOT.parent / "shared"))
@@ -20,9 +20,8 @@ needs_models = pytest.mark.skipif(not (MODELS / "yolox_nano_416x416.onnx").is_fi
                                   reason=f"model files not found in {MODELS} (../shared/models absent)")
 
 
-@pytest.fixture(autouse=True)
-def _models_env(monkeypatch):
-    """Models resolve from the shared folder, never from a download."""
-    if MODELS.is_dir():
-        monkeypatch.setenv("TOPVIEW_MODELS", str(MODELS))
-    monkeypatch.setenv("XDG_CACHE_HOME", "/nonexistent-topview-cache")
+# Models resolve from the shared folder, never from a user cache or a download (set for the whole session,
+# module-scoped fixtures included).
+if MODELS.is_dir():
+    os.environ["TOPVIEW_MODELS"] = str(MODELS)
+os.environ["XDG_CACHE_HOME"] = "/nonexistent-topview-cache"

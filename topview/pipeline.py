@@ -18,7 +18,7 @@ from topview.detect import Detector, make_detector
 from topview.io.manifest import Manifest, parse_manifest
 from topview.io.video import ClipReader, batched
 from topview.outputs.atomic import atomic_path
-from topview.outputs.rerun_log import write_recording
+from topview.outputs.rerun_log import recording_id, write_recording
 from topview.outputs.tables import write_tracks_mot, write_tracks_parquet
 from topview.track import make_tracker
 from topview.types import ClipInfo, Detections
@@ -118,7 +118,7 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     write_tracks_mot(tracks, out_dir / "tracks.mot.txt")
     if write_rerun if write_rerun is not None else manifest.outputs.rerun:
         frames_on = log_frames if log_frames is not None else manifest.outputs.log_frames
-        write_recording(out_dir / "recording.rrd", clip_id=f"{info.camera_id}/{info.path.stem}", tracks=tracks,
+        write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, info.path.stem), tracks=tracks,
                         num_frames=times.frames, video_path=info.path if frames_on else None, fps=info.fps)
     times.write_s = time.perf_counter() - t0
     with atomic_path(out_dir / "run.json") as tmp:

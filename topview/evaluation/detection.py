@@ -18,10 +18,13 @@ def average_precision(gt_frame: np.ndarray, gt_xyxy: np.ndarray, det_frame: np.n
         ``ap``, ``recall`` (at the lowest score kept), ``precision`` there, and the counts.
     """
     gt_frame, det_frame = np.asarray(gt_frame), np.asarray(det_frame)
+    gt_xyxy = np.asarray(gt_xyxy, dtype=float).reshape(-1, 4)
+    det_xyxy = np.asarray(det_xyxy, dtype=float).reshape(-1, 4)
+    det_score = np.asarray(det_score, dtype=float)
     if frames is not None:
         g, d = np.isin(gt_frame, frames), np.isin(det_frame, frames)
-        gt_frame, gt_xyxy = gt_frame[g], np.asarray(gt_xyxy)[g]
-        det_frame, det_xyxy, det_score = det_frame[d], np.asarray(det_xyxy)[d], np.asarray(det_score)[d]
+        gt_frame, gt_xyxy = gt_frame[g], gt_xyxy[g]
+        det_frame, det_xyxy, det_score = det_frame[d], det_xyxy[d], det_score[d]
     n_gt = len(gt_frame)
     is_tp = np.zeros(len(det_frame), dtype=bool)
     for f in np.unique(det_frame):  # per frame: matching is a greedy sequential process
@@ -38,7 +41,7 @@ def average_precision(gt_frame: np.ndarray, gt_xyxy: np.ndarray, det_frame: np.n
             if cand[j] >= iou_threshold:
                 taken[j] = True
                 is_tp[di[k]] = True
-    order = np.argsort(-np.asarray(det_score), kind="stable")
+    order = np.argsort(-det_score, kind="stable")
     tp = np.cumsum(is_tp[order])
     fp = np.cumsum(~is_tp[order])
     if n_gt == 0:

@@ -5,6 +5,7 @@ One ``RecordingStream`` per clip saved to its own file, so pool workers never sh
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,28 @@ CLASS_COLOURS = {"person": (230, 60, 60), "bicycle": (240, 160, 30), "car": (60,
                  "motorcycle": (200, 80, 220), "bus": (40, 190, 90), "truck": (250, 220, 40)}
 VIDEO_ENTITY = "camera/video"
 BOXES_ENTITY = "camera/boxes"
+
+
+def recording_id(camera_id: str | None, clip_stem: str) -> str:
+    """A recording id Rerun accepts as an entry name (letters, digits, ``-`` and ``_``)."""
+    return re.sub(r"[^A-Za-z0-9_-]", "-", f"{camera_id or 'unknown'}_{clip_stem}")
+
+
+def read_recording(path: Path | str, index: str = "frame") -> pd.DataFrame:
+    """Read a ``.rrd`` back with Rerun's own server: one row per ``index`` value, one column per
+    ``entity:Archetype:component``. For tests and checks of written recordings."""
+    import socket
+
+    import rerun as rr
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    with rr.server.Server(port=port, datasets={"d": [str(path)]}) as server:
+        client = server.client()  # keep each handle alive until to_pandas() has run
+        dataset = client.get_dataset("d")
+        reader = dataset.reader(index=index)
+        return reader.to_pandas()
 
 
 def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_frames: int,

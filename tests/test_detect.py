@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+
+from conftest import CLIP_03601, GT_03601, needs_data, needs_models
+from topview.classes import CLASS_ID, VEHICLE_CLASS_IDS
+from topview.detect import make_detector
+from topview.io.models import ModelNotFoundError, resolve_model
+from topview.io.mot import read_mot
+from topview.io.video import ClipReader
+from topview.track.matching import iou_matrix
+
+
+def first_frames(n):
+    with ClipReader(CLIP_03601) as reader:
+        return [f.image_bgr for f in reader.frames(max_frames=n)]
+
+
+def recall_at_iou(dets, gt_boxes, iou=0.5):
+    if not len(dets):
+        return 0.0
+    return float((iou_matrix(gt_boxes, dets.xyxy_px).max(1) >= iou).mean())
+
+
+@needs_data
+@needs_models
+@pytest.mark.parametrize("model, big_recall, all_recall, top_precision", [
+    # floors a little under what each model measured on these frames (0.8-1.0 / 0.73-0.87 / 0.55-1.0)
+    ("yolox_nano", 1.0, 0.7, 0.9), ("yolov8n_int8", 0.8, 0.65, 0.9), ("fastestdet", 0.6, 0.7, 0.5)])
+def test_detector_finds_annotated_vehicles(model, big_recall, all_recall, top_precision):
+    """Boxes land where the annotators put vehicles (IoU >= 0.5), at the low score ByteTrack works with."""
+    frames = first_frames(3)
+    dets = make_detector(model, score_threshold=0.05).detect(frames, [0, 1, 2])
+    gt = read_mot(GT_03601)
+    for f in range(3):
+        vehicles = dets.for_frame(f)
+        vehicles = vehicles[np.isin(vehicles.class_id, VEHICLE_CLASS_IDS)]
+        g = gt[gt["frame"] == f]
+        boxes = g[["x1", "y1", "x2", "y2"]].to_numpy()
+        big = g[(g["y2"] - g["y1"]) > 50][["x1", "y1", "x2", "y2"]].to_numpy()
+        assert recall_at_iou(vehicles, big) >= big_recall, (model, f)
+        assert recall_at_iou(vehicles, boxes) >= all_recall, (model, f)
+        confident = vehicles[vehicles.score >= 0.5]
+        assert len(confident) >= 2
+        assert (iou_matrix(confident.xyxy_px, boxes).max(1) >= 0.5).mean() >= top_precision, (model, f)
+
+
+@needs_data
+@needs_models
+def test_batches_equal_single_frames_and_boxes_are_in_frame():
+    frames = first_frames(4)
+    det = make_detector("yolox_nano", score_threshold=0.2)
+    batch = det.detect(frames, [10, 11, 12, 13])
+    single = det.detect(frames[2:3], [12])
+    np.testing.assert_allclose(batch.for_frame(12).xyxy_px, single.xyxy_px, atol=1e-3)
+    assert set(np.unique(batch.frame)) <= {10, 11, 12, 13}
+    assert (batch.xyxy_px[:, [0, 2]] <= 352).all() and (batch.xyxy_px[:, [1, 3]] <= 288).all()
+    assert (batch.xyxy_px[:, 2] > batch.xyxy_px[:, 0]).all()
+    assert set(np.unique(batch.class_id)) <= set(CLASS_ID.values())
+
+
+def test_missing_model_says_where_it_looked(tmp_path, monkeypatch):
+    monkeypatch.setenv("TOPVIEW_MODELS", str(tmp_path))
+    with pytest.raises(ModelNotFoundError) as err:
+        resolve_model("yolox_nano")
+    message = str(err.value)
+    assert "yolox_nano_416x416.onnx" in message and str(tmp_path) in message and "TOPVIEW_MODELS" in message
+
+
+def test_unknown_model_name_lists_known_ones():
+    with pytest.raises(ModelNotFoundError, match="known: .*yolox_nano"):
+        resolve_model("yolo_mega")
+
+
+@needs_data
+def test_replay_detector_reads_mot_and_corrupts_reproducibly():
+    clean = make_detector(f"replay:{GT_03601}")
+    blank = [np.zeros((288, 352, 3), np.uint8)] * 2
+    dets = clean.detect(blank, [0, 1])
+    gt = read_mot(GT_03601)
+    assert len(dets) == int((gt["frame"] < 2).sum())
+    np.testing.assert_allclose(dets.for_frame(0).xyxy_px, gt[gt["frame"] == 0][["x1", "y1", "x2", "y2"]].to_numpy())
+    # classes come from the sibling _attrs.csv (cars and buses on this clip)
+    assert {CLASS_ID["car"], CLASS_ID["bus"]} & set(dets.class_id.tolist())
+    a = make_detector(f"replay:{GT_03601}", miss_rate=0.3, box_noise=0.05, seed=3).detect(blank, [0, 1])
+    b = make_detector(f"replay:{GT_03601}", miss_rate=0.3, box_noise=0.05, seed=3).detect(blank, [0, 1])
+    np.testing.assert_array_equal(a.xyxy_px, b.xyxy_px)
+    assert len(a) < len(dets)

@@ -1,0 +1,38 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from topview.evaluation.detection import average_precision
+from topview.evaluation.tracking import combine, mot_metrics
+
+
+def boxes(n, frames):
+    rows = [(f, i + 1, 10.0 + 40 * i + f, 10.0, 40.0 + 40 * i + f, 40.0) for f in range(frames) for i in range(n)]
+    return pd.DataFrame(rows, columns=["frame", "track_id", "x1", "y1", "x2", "y2"])
+
+
+def test_ap_perfect_and_ranked():
+    gt = np.array([[0, 0, 10, 10], [20, 20, 30, 30]], float)
+    assert average_precision([0, 0], gt, [0, 0], gt, [0.9, 0.8])["ap"] == pytest.approx(1.0)
+    # one false positive ranked first: precision 1/2 at recall .5, 2/3 at recall 1 -> AP = .5*.667+.5*.667
+    dets = np.vstack([[100, 100, 110, 110], gt])
+    r = average_precision([0, 0], gt, [0, 0, 0], dets, [0.95, 0.9, 0.8])
+    assert r["ap"] == pytest.approx(2 / 3, abs=1e-6) and r["recall"] == 1.0
+    # a duplicate counts once
+    r = average_precision([0], gt[:1], [0, 0], np.vstack([gt[:1], gt[:1]]), [0.9, 0.8])
+    assert r["tp"] == 1 and r["ap"] == pytest.approx(1.0)
+
+
+def test_mot_metrics_perfect_then_swapped():
+    gt = boxes(3, 20)
+    perfect = mot_metrics(gt, gt, 20)
+    assert perfect["MOTA"] == pytest.approx(1) and perfect["IDF1"] == pytest.approx(1)
+    assert perfect["HOTA"] == pytest.approx(1) and perfect["IDSW"] == 0
+    swapped = gt.copy()
+    late = swapped["frame"] >= 10
+    swapped.loc[late, "track_id"] = swapped.loc[late, "track_id"].map({1: 2, 2: 1, 3: 3})
+    m = mot_metrics(gt, swapped, 20)
+    assert m["IDSW"] == 2 and m["IDF1"] < 0.8 and m["MOTA"] == pytest.approx(1 - 2 / 60)
+    half = gt[gt["frame"] < 10]
+    c = combine([mot_metrics(gt, gt, 20)["raw"], mot_metrics(gt, half, 20)["raw"]])
+    assert c["MOTA"] == pytest.approx(1 - 30 / 120)  # pooled counts, not a mean of ratios

@@ -1,0 +1,105 @@
+"""`topview run` end to end on a real clip: files written, read back, and checked."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import CLIP_03601, GT_03601, ROOT, needs_data, needs_models
+from topview.cli import main
+from topview.io.mot import read_mot
+from topview.outputs.rerun_log import read_recording
+
+FRAMES = 30
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    if not CLIP_03601.exists():
+        pytest.skip("real clip not available (../shared absent)")
+    out = tmp_path_factory.mktemp("out")
+    code = main(["run", str(CLIP_03601), "--manifest", str(ROOT / "data_manifest.yaml"), "--out", str(out),
+                 "--max-frames", str(FRAMES), "-q"])
+    assert code == 0
+    return out / "00001.03601" / CLIP_03601.stem
+
+
+@needs_data
+@needs_models
+def test_outputs_exist_and_agree(run_dir):
+    tracks = pd.read_parquet(run_dir / "tracks.parquet")
+    assert list(tracks.columns[:9]) == ["frame", "t_s", "track_id", "class", "score", "x1", "y1", "x2", "y2"]
+    assert tracks["frame"].between(0, FRAMES - 1).all()
+    assert set(tracks["class"]) <= {"person", "bicycle", "car", "motorcycle", "bus", "truck"}
+    mot = read_mot(run_dir / "tracks.mot.txt")
+    assert len(mot) == len(tracks)
+    np.testing.assert_allclose(mot[["x1", "y1", "x2", "y2"]].to_numpy(),
+                               tracks[["x1", "y1", "x2", "y2"]].to_numpy(), atol=0.01)
+    raw = (run_dir / "tracks.mot.txt").read_text().splitlines()[0].split(",")
+    assert len(raw) == 10 and raw[7:] == ["-1", "-1", "-1"] and int(raw[0]) >= 1 and int(raw[1]) >= 1
+    meta = json.loads((run_dir / "run.json").read_text())
+    assert meta["frames"] == FRAMES and meta["camera_id"] == "00001.03601" and not meta["warnings"]
+
+
+@needs_data
+@needs_models
+def test_tracks_follow_annotated_vehicles(run_dir):
+    """The tracked boxes are real vehicles: most annotated near vehicles are covered in every frame."""
+    from topview.evaluation.tracking import mot_metrics
+
+    tracks = pd.read_parquet(run_dir / "tracks.parquet")
+    gt = read_mot(GT_03601)
+    gt = gt[gt["frame"] < FRAMES]
+    m = mot_metrics(gt, tracks[tracks["class"] != "person"], FRAMES)
+    assert m["MOTA"] > 0.25 and m["IDF1"] > 0.4, m
+
+
+@needs_data
+@needs_models
+def test_recording_reads_back_with_rerun(run_dir):
+    df = read_recording(run_dir / "recording.rrd", index="frame")
+    assert sorted(df["frame"].tolist()) == list(range(FRAMES))
+    cols = set(df.columns)
+    for needed in ("/camera/video:AssetVideo:blob", "/camera/video:VideoFrameReference:timestamp",
+                   "/camera/boxes:Boxes2D:centers", "/camera/boxes:Boxes2D:labels", "/camera:AnnotationContext:context"):
+        assert needed in cols, needed
+    tracks = pd.read_parquet(run_dir / "tracks.parquet")
+    row = df.set_index("frame").loc[5]
+    labels = sorted(row["/camera/boxes:Boxes2D:labels"])
+    expected = sorted(f"{c} #{i}" for c, i in tracks[tracks["frame"] == 5][["class", "track_id"]].itertuples(index=False))
+    assert labels == expected
+    # frame references step at the clip's 25 fps
+    ts = [int(np.asarray(v)[0]) for v in df.sort_values("frame")["/camera/video:VideoFrameReference:timestamp"]]
+    assert ts[:3] == [0, 40_000_000, 80_000_000]
+
+
+@needs_data
+@needs_models
+def test_unknown_camera_still_runs_with_warning(tmp_path, caplog):
+    clip = tmp_path / "clip_99999.99999.mp4"
+    clip.write_bytes(CLIP_03601.read_bytes())
+    code = main(["run", str(clip), "--manifest", str(ROOT / "data_manifest.yaml"), "--out", str(tmp_path / "o"),
+                 "--max-frames", "5", "--no-rerun", "-q"])
+    assert code == 0
+    assert "99999.99999 is not in the manifest" in caplog.text
+    meta = json.loads((tmp_path / "o" / "99999.99999" / clip.stem / "run.json").read_text())
+    assert meta["warnings"]
+
+
+@needs_data
+def test_bad_clip_among_good_is_reported_and_others_finish(tmp_path, capsys):
+    bad = tmp_path / "broken_00001.03601.mp4"
+    bad.write_bytes(b"\x00" * 100)
+    code = main(["run", str(bad), str(CLIP_03601), "--manifest", str(ROOT / "data_manifest.yaml"),
+                 "--detector", f"replay:{GT_03601}", "--out", str(tmp_path / "o"), "--max-frames", "5", "-q"])
+    assert code == 1
+    assert "broken_00001.03601.mp4: not a readable video" in capsys.readouterr().err
+    assert (tmp_path / "o" / "00001.03601" / CLIP_03601.stem / "tracks.parquet").exists()
+
+
+def test_bad_manifest_is_an_error_not_a_traceback(tmp_path, capsys):
+    bad = tmp_path / "m.yaml"
+    bad.write_text("cameras: [{id: nope}]\n")
+    assert main(["run", "x.mp4", "--manifest", str(bad)]) == 2
+    assert "cameras[0].id" in capsys.readouterr().err

@@ -1,0 +1,95 @@
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import CLIP_03601, GT_03601, LABELLED, needs_data, needs_models
+from topview.classes import CLASS_ID
+from topview.evaluation.tracking import mot_metrics
+from topview.io.mot import read_mot
+from topview.io.video import ClipReader
+from topview.track import make_tracker
+from topview.track.base import interpolate_gaps
+from topview.types import Detections
+
+GT_07355 = LABELLED / "mot_gt" / "2019-06-28_13-02-51.477310_00001.07355.txt"
+CLIP_07355 = LABELLED / "videos" / "2019-06-28_13-02-51.477310_00001.07355.mp4"
+N_FRAMES = 80
+
+
+def gt_as_detections(gt: pd.DataFrame, rng: np.random.Generator, drop_frames: set[int], miss_rate: float):
+    keep = ~gt["frame"].isin(drop_frames) & (rng.random(len(gt)) >= miss_rate)
+    g = gt[keep]
+    return Detections(g["frame"], g[["x1", "y1", "x2", "y2"]].to_numpy(), np.full(len(g), 0.9),
+                      np.full(len(g), CLASS_ID["car"]))
+
+
+def run(tracker, dets, frames):
+    for f, image in enumerate(frames):
+        tracker.update(dets.for_frame(f), f, image)
+    return tracker.result(25.0)
+
+
+@needs_data
+@needs_models
+@pytest.mark.parametrize("name", ["bytetrack", "deepsort"])
+@pytest.mark.parametrize("clip, gt_path", [(CLIP_03601, GT_03601), (CLIP_07355, GT_07355)], ids=["03601", "07355"])
+def test_ids_survive_dropped_frames(name, clip, gt_path):
+    """Ground-truth boxes replayed with whole frames dropped and 10% of boxes missing: ids must hold."""
+    with ClipReader(clip) as reader:
+        frames = [f.image_bgr for f in reader.frames(max_frames=N_FRAMES)]
+    gt = read_mot(gt_path)
+    gt = gt[gt["frame"] < N_FRAMES]
+    dropped = {7, 14, 21, 30, 31, 32, 33, 34, 50, 60, 61}
+    dets = gt_as_detections(gt, np.random.default_rng(0), dropped, miss_rate=0.1)
+    tracks = run(make_tracker(name), dets, frames)
+    m = mot_metrics(gt, tracks, N_FRAMES)
+    assert m["IDF1"] > 0.9, m
+    assert m["IDSW"] <= 3, m
+
+
+@needs_data
+def test_lifecycle_invariants():
+    gt = read_mot(GT_03601)
+    gt = gt[gt["frame"] < N_FRAMES]
+    rng = np.random.default_rng(1)
+    dets = gt_as_detections(gt, rng, {10, 11, 12}, 0.2)
+    # spurious one-frame boxes must never become tracks
+    junk_frames = np.arange(5, N_FRAMES, 9)  # after frame 0, whose boxes are confirmed at once
+    junk = Detections(junk_frames, np.array([[5, 5, 25, 25]]) + (np.arange(len(junk_frames))[:, None] * 30) % 300,
+                      np.full(len(junk_frames), 0.9), np.full(len(junk_frames), CLASS_ID["truck"]))
+    tracks = run(make_tracker("bytetrack"), Detections.concatenate([dets, junk]), [None] * N_FRAMES)
+    assert not tracks.duplicated(["frame", "track_id"]).any()
+    ids = np.sort(tracks["track_id"].unique())
+    np.testing.assert_array_equal(ids, np.arange(1, len(ids) + 1))
+    assert (tracks.groupby("track_id")["class"].nunique() == 1).all()
+    assert tracks["class"].eq("car").all()  # the truck junk never made a track
+    # the dropped frames 10-12 are filled by interpolation, not left as holes
+    filled = tracks[tracks["frame"].between(10, 12)]
+    assert len(filled) and filled["interpolated"].all()
+    assert tracks["t_s"].equals(tracks["frame"] / 25.0)
+
+
+def test_class_is_decided_over_the_track():
+    tracker = make_tracker("bytetrack")
+    box = np.array([[100, 100, 140, 130]], float)
+    for f in range(10):
+        cls = CLASS_ID["truck"] if f in (3, 7) else CLASS_ID["car"]
+        tracker.update(Detections([f], box + f, [0.9], [cls]), f)
+    tracks = tracker.result(25.0)
+    assert tracks["track_id"].nunique() == 1 and len(tracks) == 10
+    assert (tracks["class"] == "car").all()
+
+
+def test_interpolation_is_linear_and_bounded():
+    table = pd.DataFrame({"frame": [0, 4, 30], "uid": [1, 1, 1], "score": [0.9, 0.5, 0.9], "class_id": [2, 2, 2],
+                          "x1": [0.0, 40.0, 0], "y1": [0.0, 0, 0], "x2": [10.0, 50, 10], "y2": [10.0, 10, 10]})
+    out = interpolate_gaps(table, max_gap=10).sort_values("frame")
+    assert out["frame"].tolist() == [0, 1, 2, 3, 4, 30]  # gap of 26 > 10 stays open
+    np.testing.assert_allclose(out["x1"].iloc[:5], [0, 10, 20, 30, 40])
+    assert out["interpolated"].tolist() == [False, True, True, True, False, False]
+    assert (out[out["interpolated"]]["score"] == 0.5).all()
+
+
+def test_unknown_tracker_lists_choices():
+    with pytest.raises(ValueError, match="bytetrack, deepsort"):
+        make_tracker("sort")
