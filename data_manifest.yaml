@@ -49,9 +49,9 @@ detector:
 # Defaults chosen on the labelled JamCam clips (pipelines/evaluate_tracking.py); see README.
 tracker:
   name: bytetrack
-  high_score: 0.5
+  high_score: 0.3
   low_score: 0.05
-  new_track_score: 0.5
+  new_track_score: 0.4
   match_iou: 0.2
   max_age_frames: 60
   interpolate_gap_frames: 40

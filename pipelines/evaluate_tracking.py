@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared/data/jamcam_labelled")
     ap.add_argument("--manifest", type=Path, default=HERE.parent / "data_manifest.yaml")
     ap.add_argument("--detector", default=None, help="model name or path (default: the manifest's)")
-    ap.add_argument("--det-threshold", type=float, default=0.05,
+    ap.add_argument("--det-threshold", type=float, default=0.01,
                     help="score kept from the detector (AP needs the low end; trackers apply their own)")
     ap.add_argument("--trackers", nargs="+", default=["bytetrack", "deepsort"])
     ap.add_argument("--peer-python", default=None, help="python of a venv with roboflow trackers 2.6.1")
@@ -119,8 +119,9 @@ def main(argv: list[str] | None = None) -> int:
             if variant.startswith("peer"):
                 extra = [] if variant == "peer-default" else ["--activation", "0.4", "--high", "0.4"]
                 t0 = time.perf_counter()
-                pred = run_peer(args.peer_python, tracker_dets[np.isin(tracker_dets.class_id, VEHICLE_CLASS_IDS)],
-                                n, fps, extra)
+                # the peer's published figures were on YOLOX-Nano boxes with score >= 0.1
+                peer_dets = dets[(dets.score >= 0.1) & np.isin(dets.class_id, VEHICLE_CLASS_IDS)]
+                pred = run_peer(args.peer_python, peer_dets, n, fps, extra)
                 trk_s = time.perf_counter() - t0
             else:
                 tracker = make_tracker(variant, manifest.tracker, models=manifest.models)

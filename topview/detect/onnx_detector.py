@@ -13,11 +13,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from topview.classes import coco_to_road_user
 from topview.detect.base import nms_per_class
 from topview.types import Detections
 
-_COCO_TO_OURS = coco_to_road_user(80)
+#: NMS group of each road-user class: person 0, bicycle 1, every motor vehicle 2.
+NMS_GROUP = np.array([0, 1, 2, 2, 2, 2])
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,24 @@ def _yolox_grid(in_w: int, in_h: int, strides=(8, 16, 32)) -> tuple[np.ndarray, 
     return np.concatenate(grids).astype(np.float32), np.concatenate(expanded).astype(np.float32)
 
 
+def _with_input_size(path: Path, size: tuple[int, int]) -> bytes:
+    """The model re-declared for a (width, height) input; only valid for graphs whose reshapes are dynamic
+    (YOLOX's are: its head reshapes to (1, 85, -1))."""
+    import onnx  # lazy: only needed to resize a model's input
+
+    width, height = size
+    if width % 32 or height % 32:
+        raise ValueError(f"input_size {size}: width and height must be multiples of 32")
+    model = onnx.load(str(path))
+    dims = model.graph.input[0].type.tensor_type.shape.dim
+    dims[2].dim_value, dims[3].dim_value = height, width
+    del model.graph.value_info[:]
+    for out in model.graph.output:
+        for d in out.type.tensor_type.shape.dim:
+            d.dim_param = "n"
+    return model.SerializeToString()
+
+
 class OnnxDetector:
     """A COCO detector run by onnxruntime, reporting the six road-user classes only.
 
@@ -62,10 +80,16 @@ class OnnxDetector:
         nms_iou: IoU above which a lower-scored box of the same class is suppressed.
         batch_size: frames per call to :meth:`detect` from the pipeline.
         threads: onnxruntime intra-op threads (default: all cores).
+        input_size: (width, height) to run a fully convolutional model at instead of its exported size, e.g.
+            a larger input for JamCam's small far vehicles; multiples of 32.
+        merge_vehicle_classes: suppress overlapping car / bus / truck / motorcycle boxes against each other (one
+            van is often scored both "car" and "truck"); people and bicycles stay separate, so a cyclist keeps
+            both boxes.
     """
 
     def __init__(self, model_path: Path | str, kind: str = "yolox", score_threshold: float = 0.1,
-                 nms_iou: float = 0.45, batch_size: int = 8, threads: int | None = None):
+                 nms_iou: float = 0.45, batch_size: int = 8, threads: int | None = None,
+                 input_size: tuple[int, int] | None = None, merge_vehicle_classes: bool = True):
         import onnxruntime as ort  # lazy: heavy import
 
         if kind not in ("yolox", "ultralytics", "fastestdet"):
@@ -76,11 +100,13 @@ class OnnxDetector:
         self.score_threshold = float(score_threshold)
         self.nms_iou = float(nms_iou)
         self.batch_size = int(batch_size)
+        self.merge_vehicle_classes = merge_vehicle_classes
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads or os.cpu_count() or 1
         options.inter_op_num_threads = 1
+        model = str(self.model_path) if input_size is None else _with_input_size(self.model_path, input_size)
         try:
-            self.session = ort.InferenceSession(str(self.model_path), options, providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
         except Exception as err:  # onnxruntime raises its own exception types
             raise ValueError(f"{self.model_path}: onnxruntime cannot load this model: {err}") from None
         inp = self.session.get_inputs()[0]
@@ -158,6 +184,7 @@ class OnnxDetector:
                                                                                box.scale_x, box.scale_y]
             h, w = image.shape[:2]
             xyxy = np.clip(xyxy, 0, [w, h, w, h])
-            keep = nms_per_class(xyxy, score, class_id, self.score_threshold, self.nms_iou)
+            group = NMS_GROUP[class_id] if self.merge_vehicle_classes else class_id
+            keep = nms_per_class(xyxy, score, group, self.score_threshold, self.nms_iou)
             parts.append(Detections(np.full(len(keep), frame_index), xyxy[keep], score[keep], class_id[keep]))
         return Detections.concatenate(parts)

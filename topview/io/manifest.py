@@ -5,14 +5,13 @@ Validated by pydantic; every error names the file, the key (``cameras[2].lat``) 
 
 from __future__ import annotations
 
-import functools
 import glob as globlib
 import logging
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 from topview.io.video import CAMERA_ID_RE, camera_id_from_name
 
@@ -100,9 +99,9 @@ class DetectorSettings(_Strict):
 
 class TrackerSettings(_Strict):
     name: Literal["bytetrack", "deepsort"] = "bytetrack"
-    high_score: float = Field(0.5, ge=0, le=1)
+    high_score: float = Field(0.3, ge=0, le=1)
     low_score: float = Field(0.05, ge=0, le=1)
-    new_track_score: float = Field(0.5, ge=0, le=1)
+    new_track_score: float = Field(0.4, ge=0, le=1)
     match_iou: float = Field(0.2, gt=0, le=1)
     max_age_frames: int = Field(60, ge=1)
     interpolate_gap_frames: int = Field(40, ge=0)
@@ -142,6 +141,7 @@ class Manifest(_Strict):
 
     #: where the file was read from (relative paths inside it resolve against its folder)
     source: Path | None = Field(None, exclude=True)
+    _camera_table: dict[str, Camera] | None = PrivateAttr(None)
 
     @field_validator("cameras")
     @classmethod
@@ -161,7 +161,12 @@ class Manifest(_Strict):
         return (self.source.parent / path).resolve()
 
     def camera_table(self) -> dict[str, Camera]:
-        """All known cameras: TfL metadata first, then the manifest's own entries on top."""
+        """All known cameras: TfL metadata first, then the manifest's own entries on top (read once)."""
+        if self._camera_table is None:
+            self._camera_table = self._load_camera_table()
+        return self._camera_table
+
+    def _load_camera_table(self) -> dict[str, Camera]:
         from topview.io.tfl_cameras import load_tfl_cameras
 
         table: dict[str, Camera] = {}

@@ -21,7 +21,6 @@ def make_tracker(name: str, settings=None, models=None, **overrides) -> Tracker:
         from topview.track.embedder import MobileNetEmbedder
 
         weights, _ = resolve_model("mobilenet_v2_imagenet", models=models)
-        kwargs.setdefault("min_score", kwargs.get("high_score", 0.4))
         return DeepSortTracker(MobileNetEmbedder(weights), **kwargs)
     raise ValueError(f"unknown tracker {name!r}; choose one of: {', '.join(TRACKERS)}")
 

@@ -28,8 +28,8 @@ class ByteTracker:
 
     name = "bytetrack"
 
-    def __init__(self, high_score: float = 0.5, low_score: float = 0.1, new_track_score: float = 0.6,
-                 match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 30,
+    def __init__(self, high_score: float = 0.3, low_score: float = 0.05, new_track_score: float = 0.4,
+                 match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 60,
                  min_hits: int = 2, interpolate_gap_frames: int = 40, **_unused):
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")

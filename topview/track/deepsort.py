@@ -32,7 +32,7 @@ class DeepSortTracker:
     name = "deepsort"
 
     def __init__(self, embedder: Callable[[np.ndarray, np.ndarray], np.ndarray], min_score: float = 0.4,
-                 max_cosine: float = 0.3, match_iou: float = 0.3, max_age_frames: int = 30, min_hits: int = 3,
+                 max_cosine: float = 0.2, match_iou: float = 0.3, max_age_frames: int = 60, min_hits: int = 2,
                  motion_weight: float = 0.02, interpolate_gap_frames: int = 40, **_unused):
         self.embed = embedder
         self.min_score, self.max_cosine, self.match_iou = min_score, max_cosine, match_iou

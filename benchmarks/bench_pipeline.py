@@ -1,0 +1,70 @@
+"""Time per frame of the clip pipeline, split into decode / detect / track / write, beside the detector alone.
+
+    python benchmarks/bench_pipeline.py [--clips ...] [--detector yolox_nano] [--tracker bytetrack] [--repeat 2]
+
+Prints one row per clip and the ratio pipeline fps / detector-alone fps (target >= 0.8 on 2 cores). Both are
+measured in the same run, alternating, so machine noise hits them alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from topview.detect import make_detector
+from topview.io.manifest import load_manifest
+from topview.io.video import ClipReader, batched
+from topview.pipeline import run_clip
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CLIPS = sorted((ROOT.parent / "shared/data/jamcam_labelled/videos").glob("*.mp4"))[:2]
+
+
+def detector_alone(clip: Path, detector) -> tuple[float, int]:
+    """Seconds of detector inference only, on frames decoded beforehand."""
+    with ClipReader(clip) as reader:
+        frames = [f for f in reader.frames()]
+    t0 = time.perf_counter()
+    for batch in batched(iter(frames), detector.batch_size):
+        detector.detect([f.image_bgr for f in batch], [f.index for f in batch])
+    return time.perf_counter() - t0, len(frames)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--clips", nargs="+", type=Path, default=DEFAULT_CLIPS)
+    ap.add_argument("--detector", default=None)
+    ap.add_argument("--tracker", default=None)
+    ap.add_argument("--repeat", type=int, default=2)
+    args = ap.parse_args()
+    manifest = load_manifest(ROOT / "data_manifest.yaml")
+    detector = make_detector(args.detector or manifest.detector.model, manifest)
+    rows = []
+    with tempfile.TemporaryDirectory() as out:
+        for clip in args.clips:
+            detector_alone(clip, detector)  # warm-up
+            for _ in range(args.repeat):
+                det_s, n = detector_alone(clip, detector)
+                t0 = time.perf_counter()
+                result = run_clip(clip, manifest, out_root=out, detector=detector, tracker=args.tracker)
+                total = time.perf_counter() - t0
+                t = result.times
+                rows.append({"clip": clip.stem[-11:], "frames": n, "detector_alone_fps": n / det_s,
+                             "pipeline_fps": n / total, "ratio": det_s / total,
+                             "decode_ms": 1e3 * t.decode_s / n, "detect_ms": 1e3 * t.detect_s / n,
+                             "track_ms": 1e3 * t.track_s / n, "write_ms": 1e3 * t.write_s / n,
+                             "other_ms": 1e3 * (total - t.decode_s - t.detect_s - t.track_s - t.write_s) / n})
+    table = pd.DataFrame(rows)
+    summary = table.drop(columns="clip").median().to_frame("median").T
+    summary.insert(0, "clip", "MEDIAN")
+    with pd.option_context("display.width", 200, "display.float_format", "{:.2f}".format):
+        print(f"detector {detector.name}, tracker {args.tracker or manifest.tracker.name}, per-frame ms by stage")
+        print(pd.concat([table, summary]).to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()
