@@ -13,6 +13,8 @@ $(STAMP): pyproject.toml requirements.lock
 	# torch first and pinned: a CPU build lies on disk; unpinned it would pull a multi-GB CUDA build.
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -r requirements.lock
+	# trackeval 1.3.0 declares the GUI opencv-python, which it never imports for MOT metrics: skip its deps.
+	$(BIN)/pip install --quiet --no-deps trackeval==1.3.0
 	$(BIN)/pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
