@@ -15,6 +15,7 @@ EPILOG = """examples:
   topview run clip.mp4 --out out/                       # YOLOX-Nano + ByteTrack, writes out/<camera>/<clip>/
   topview run clip.mp4 --tracker deepsort --max-frames 100
   topview run clip.mp4 --detector replay:gt.txt         # replay boxes from a MOT file instead of detecting
+  topview synth --out synth/ --seed 3 --weather night   # a synthetic clip with exact ground truth
   rerun out/<camera>/<clip>/recording.rrd               # inspect the result in the Rerun viewer
 
 Model files are found by name: --detector path, then $TOPVIEW_MODELS, then ~/.cache/topview/models.
@@ -61,6 +62,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return status
 
 
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from topview.synth import synth
+
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        print(f"error: --size must look like 352x288, got {args.size!r}", file=sys.stderr)
+        return 2
+    clip = synth(args.out, seed=args.seed, frames=args.frames, size=(width, height), weather=args.weather)
+    print(f"{clip.video}\n  ground truth: {clip.truth_json.name}, {clip.objects.name}, {clip.gt_mot.name}")
+    print(f"  run it: topview run {clip.video} --detector 'replay:auto?noise=0.03&miss=0.1'")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
                                      "from uncalibrated traffic CCTV clips (TfL JamCam).",
@@ -84,6 +99,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-frames", action="store_true", help="log boxes but not the video in the recording")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
+
+    syn = sub.add_parser("synth", help="render a synthetic street-camera clip with exact ground truth")
+    syn.add_argument("--out", type=Path, required=True, help="folder for the clip and its truth files")
+    syn.add_argument("--seed", type=int, default=0, help="scene seed: camera, layout and road users")
+    syn.add_argument("--frames", type=int, default=250, help="frames at 25 fps (default 250: 10 s)")
+    syn.add_argument("--size", default="352x288", help="WIDTHxHEIGHT (default 352x288, like JamCam)")
+    syn.add_argument("--weather", choices=["day", "night", "rain"], default="day")
+    syn.set_defaults(func=_cmd_synth)
     return parser
 
 

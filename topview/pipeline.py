@@ -15,6 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from topview.detect import Detector, make_detector
+from topview.detect.replay import for_clip as replay_for_clip
 from topview.io.manifest import Manifest, parse_manifest
 from topview.io.video import ClipReader, batched
 from topview.outputs.atomic import atomic_path
@@ -96,6 +97,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     """
     manifest = manifest or parse_manifest({})
     detector = detector or manifest.detector.model
+    if isinstance(detector, str):
+        detector = replay_for_clip(detector, clip)
     det = make_detector(detector, manifest) if isinstance(detector, str) else detector
     tracker_name = tracker or manifest.tracker.name
     trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models)

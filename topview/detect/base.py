@@ -34,13 +34,15 @@ def nms_per_class(xyxy: np.ndarray, score: np.ndarray, class_id: np.ndarray, sco
 def make_detector(spec: str, manifest=None, **overrides) -> Detector:
     """Build a detector from a spec string.
 
-    ``replay:FILE`` replays boxes from a MOT file; anything else names an ONNX model (manifest name, file name or
+    ``replay:FILE`` replays boxes from a MOT file (``replay:FILE?noise=0.03&miss=0.1&fp=0.5&seed=1`` corrupts
+    them: box jitter as a share of box size, miss rate, false positives per frame); anything else names an ONNX model (manifest name, file name or
     path). Score/NMS thresholds and batch size come from the manifest's ``detector`` section unless overridden.
     """
     if spec.startswith("replay:"):
-        from topview.detect.replay import ReplayDetector
+        from topview.detect.replay import ReplayDetector, parse_replay_spec
 
-        return ReplayDetector(Path(spec.split(":", 1)[1]), **overrides)
+        path, options = parse_replay_spec(spec)
+        return ReplayDetector(path, **{**options, **overrides})
     from topview.detect.onnx_detector import OnnxDetector
     from topview.io.models import resolve_model
 

@@ -15,6 +15,34 @@ from topview.io.mot import read_mot
 from topview.types import Detections
 
 
+_OPTIONS = {"noise": ("box_noise", float), "miss": ("miss_rate", float), "fp": ("false_positive_rate", float),
+            "seed": ("seed", int), "class": ("default_class", str)}
+
+
+def for_clip(spec: str, clip: Path | str) -> str:
+    """``replay:auto...`` means the clip's own ground truth, ``<clip stem>.gt.txt`` beside it."""
+    if spec.startswith("replay:auto"):
+        return "replay:" + str(Path(clip).with_suffix(".gt.txt")) + spec[len("replay:auto"):]
+    return spec
+
+
+def parse_replay_spec(spec: str) -> tuple[Path, dict]:
+    """``replay:FILE?noise=0.03&miss=0.1&fp=0.5&seed=1`` -> (FILE, ReplayDetector keywords)."""
+    body = spec.split(":", 1)[1]
+    path, _, query = body.partition("?")
+    options = {}
+    for item in filter(None, query.split("&")):
+        key, _, value = item.partition("=")
+        if key not in _OPTIONS:
+            raise ValueError(f"{spec}: unknown replay option {key!r}; known: {', '.join(_OPTIONS)}")
+        name, cast = _OPTIONS[key]
+        try:
+            options[name] = cast(value)
+        except ValueError:
+            raise ValueError(f"{spec}: replay option {key}={value!r} is not a {cast.__name__}") from None
+    return Path(path), options
+
+
 class ReplayDetector:
     """Detections read from a MOT file (``frame,id,x,y,w,h,score,...``).
 

@@ -1,0 +1,71 @@
+"""``make demo``: three synthetic cameras at real London places, rendered, then run through the pipeline.
+
+Needs no download and no ../shared: detections are the renderer's own boxes replayed with noise, misses and
+false positives, since a COCO model cannot be expected to recognise rendered shapes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import yaml
+
+from topview.io.manifest import load_manifest
+from topview.pipeline import run_clip
+from topview.synth import GeoPose, make_scene, render_clip
+
+#: (seed, weather, pose): places in central London, headings chosen along their streets.
+DEMO_CAMERAS = (
+    (11, "day", GeoPose("90000.00011", "Synthetic: Charing Cross Rd", 51.51223, -0.12940, 350.0)),
+    (12, "night", GeoPose("90000.00012", "Synthetic: Strand", 51.51070, -0.12130, 65.0)),
+    (13, "rain", GeoPose("90000.00013", "Synthetic: Borough High St", 51.50290, -0.09080, 15.0)),
+)
+DEMO_DETECTOR = "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"
+
+
+def build_demo(out: Path, frames: int = 250) -> Path:
+    """Render the demo cameras into ``out/archive/<date>/<camera>/`` and write ``out/data_manifest.yaml``."""
+    start = datetime(2026, 6, 1, 8, 30, tzinfo=timezone.utc)
+    for seed, weather, pose in DEMO_CAMERAS:
+        folder = out / "archive" / f"{start:%Y-%m-%d}" / pose.camera_id
+        render_clip(make_scene(seed, frames=frames, weather=weather), folder, pose, start)
+    manifest = {
+        "cameras": [{"id": p.camera_id, "name": p.name, "lat": p.lat, "lon": p.lon, "heading_deg": p.heading_deg}
+                    for _, _, p in DEMO_CAMERAS],
+        "clips": {"archive_root": "archive", "glob": "**/*.mp4", "naming": "{date}/{camera_id}/*.mp4"},
+        "detector": {"model": DEMO_DETECTOR},
+        "outputs": {"root": "out"},
+    }
+    path = out / "data_manifest.yaml"
+    path.write_text("# written by `make demo` (topview.demo): synthetic cameras at real London coordinates\n"
+                    + yaml.safe_dump(manifest, sort_keys=False))
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--out", type=Path, default=Path("demo_out"))
+    ap.add_argument("--frames", type=int, default=250)
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    manifest_path = build_demo(args.out, args.frames)
+    print(f"rendered {len(DEMO_CAMERAS)} synthetic cameras in {time.perf_counter() - t0:.0f} s -> {args.out}/archive")
+    manifest = load_manifest(manifest_path)
+    out_root = manifest.resolve(manifest.outputs.root)
+    for clip in manifest.clip_paths():
+        result = run_clip(clip, manifest, out_root=out_root)
+        print(f"  {result.info.camera_id}: {result.times.frames} frames, {result.tracks['track_id'].nunique()} tracks"
+              f" -> {result.out_dir}")
+    print(f"\ndone in {time.perf_counter() - t0:.0f} s. Open a recording in the Rerun viewer:")
+    first = sorted(out_root.glob("*/*/recording.rrd"))[0]
+    print(f"  .venv/bin/rerun {first}")
+    print(f"Tracks: {out_root}/<camera>/<clip>/tracks.parquet (and tracks.mot.txt); ground truth beside each clip "
+          f"in {args.out}/archive (*.truth.json, *.objects.parquet)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
