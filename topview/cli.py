@@ -76,6 +76,58 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_manifest_or_default(path: Path):
+    from topview.io.manifest import load_manifest, parse_manifest
+
+    if path.exists():
+        return load_manifest(path)
+    if path == Path("data_manifest.yaml"):
+        return parse_manifest({})
+    return load_manifest(path)
+
+
+def _cmd_vp(args: argparse.Namespace) -> int:
+    import json
+
+    from topview.io.images import ImageError, read_image
+    from topview.io.manifest import ManifestError
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import STILL_SUFFIXES, ClipError, ClipReader
+    from topview.vp import estimate
+
+    tracks = None
+    try:
+        if Path(args.input).suffix.lower() in STILL_SUFFIXES:
+            image = read_image(args.input, allow_greyscale=True)
+            if args.method == "tracks":
+                print("error: --method tracks needs a clip (vehicle trajectories), not a still", file=sys.stderr)
+                return 2
+        else:
+            with ClipReader(args.input) as reader:
+                image = next(reader.frames(max_frames=1, strict=False)).image_bgr
+            if args.method in ("tracks", "auto"):
+                from topview.detect import make_detector
+                from topview.pipeline import detect_and_track
+                from topview.track import make_tracker
+
+                manifest = _load_manifest_or_default(args.manifest)
+                with ClipReader(args.input) as reader:
+                    tracks, _, _ = detect_and_track(reader, make_detector(manifest.detector.model, manifest),
+                                                    make_tracker("bytetrack", manifest.tracker),
+                                                    max_frames=args.max_frames)
+        geometry = estimate(image, args.method, tracks=tracks)
+    except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(geometry.as_json()))
+    else:
+        vp, hz = geometry.vp, geometry.horizon
+        print(f"vp: ({vp[0]:.1f}, {vp[1]:.1f}) px  horizon: {hz[0]:.4f}*x + {hz[1]:.4f}*y + {hz[2]:.1f} = 0  "
+              f"method: {geometry.method}  confidence: {geometry.confidence:.2f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
                                      "from uncalibrated traffic CCTV clips (TfL JamCam).",
@@ -107,6 +159,16 @@ def build_parser() -> argparse.ArgumentParser:
     syn.add_argument("--size", default="352x288", help="WIDTHxHEIGHT (default 352x288, like JamCam)")
     syn.add_argument("--weather", choices=["day", "night", "rain"], default="day")
     syn.set_defaults(func=_cmd_synth)
+
+    vp = sub.add_parser("vp", help="estimate the road vanishing point and the horizon of a still or a clip")
+    vp.add_argument("input", metavar="IMAGE_OR_CLIP")
+    vp.add_argument("--method", choices=["cnn", "lines", "tracks", "auto"], default="auto",
+                    help="cnn: the paper's regressor; lines: LSD + RANSAC; tracks: vehicle trajectories (clips); "
+                         "auto: all evidence combined (default)")
+    vp.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
+    vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/auto")
+    vp.add_argument("--json", action="store_true", help='print {"vp": [x, y], "horizon": [a, b, c], ...}')
+    vp.set_defaults(func=_cmd_vp)
     return parser
 
 

@@ -1,0 +1,189 @@
+"""Vanishing point / horizon accuracy, one table per benchmark, every method (the losers too).
+
+    python pipelines/evaluate_vp.py [--methods lines cnn auto tracks] [--only york brno jamcam synth]
+
+- York Urban (102 images): horizon error (largest vertical gap between estimated and true horizon inside the
+  image, over image height) summarised as AUC of its cumulative curve up to 0.25; and the angle (deg, with the
+  true K) between our road VP's direction and the nearest of the three true orthogonal VP directions.
+- BrnoCompSpeed sessions 0-3 (12 views, screen.png only): road VP error against the lane-line VP, as the angle at
+  the image's bottom centre, as the 3D angle with the published (Dubska BMVC14) focal length, and in pixels.
+- Labelled JamCam clips: against the VP fitted from the annotated tracks (our track estimator on the human boxes).
+- Synthetic test scenes (seeds never used in training): bottom-centre angle, and the paper's normalised MSE.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from topview.vp import estimate
+from topview.vp.auto import ray_angle_deg
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT.parent / "shared" / "data"
+
+
+def horizon_error(est, gt, width: int, height: int) -> float:
+    """Max vertical distance between two horizons over x in [0, width], divided by height."""
+    xs = np.array([0.0, float(width)])
+    def y(line):
+        a, b, c = line
+        return -(a * xs + c) / b
+    return float(np.max(np.abs(y(est) - y(gt))) / height)
+
+
+def auc(errors, limit: float = 0.25) -> float:
+    e = np.sort(np.asarray(errors))
+    grid = np.linspace(0, limit, 1001)
+    cdf = np.searchsorted(e, grid, side="right") / len(e)
+    return float(np.trapezoid(cdf, grid) / limit)
+
+
+def angle3d(vp, vps_true, K) -> float:
+    Ki = np.linalg.inv(K)
+    d = Ki @ np.append(vp, 1.0)
+    d /= np.linalg.norm(d)
+    best = 90.0
+    for t in vps_true:
+        e = Ki @ np.append(t, 1.0)
+        e /= np.linalg.norm(e)
+        best = min(best, float(np.degrees(np.arccos(np.clip(abs(d @ e), -1, 1)))))
+    return best
+
+
+def york(methods, cnn) -> pd.DataFrame:
+    root = DATA / "vp_york_urban"
+    fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
+    horizons = fs.getNode("horizon_lines").mat()
+    meta = json.loads((root / "yud_full_gt_joined.json").read_text())
+    rows = []
+    for i, m in enumerate(meta):
+        img = cv2.imread(str(root / Path(m["image"]).name))
+        h, w = img.shape[:2]
+        K = np.array(m["K"])
+        vps = np.array(m["vps_image_px_first3_orthogonal_then_yudplus_extra"][:3])
+        for method in methods:
+            if method == "tracks":
+                continue
+            g = estimate(img, method, cnn=cnn)
+            rows.append({"method": method, "image": i, "horizon_err": horizon_error(g.horizon, horizons[i], w, h),
+                         "vp_angle_deg": angle3d(g.vp, vps, K), "confidence": g.confidence})
+    df = pd.DataFrame(rows)
+    out = df.groupby("method").agg(horizon_auc=("horizon_err", auc), median_horizon_err=("horizon_err", "median"),
+                                   median_vp_angle_deg=("vp_angle_deg", "median"), images=("image", "count"))
+    base = auc([horizon_error([0, 1, -240], horizons[i], 640, 480) for i in range(len(meta))])
+    out.loc["(middle row)"] = [base, np.nan, np.nan, len(meta)]
+    return out
+
+
+def brno(methods, cnn) -> pd.DataFrame:
+    root = DATA / "brnocompspeed"
+    summary = json.loads((root / "derived_gt_summary.json").read_text())
+    published = json.loads((root / "results_camera_calibrations.json").read_text())
+    rows = []
+    for session in sorted(summary):
+        img = cv2.imread(str(root / "dataset" / session / "screen.png"))
+        h, w = img.shape[:2]
+        true = np.array(summary[session]["vp1_px_from_gt_laneDivLines"])
+        cal = published[session]["dubska_bmvc14"]
+        pp, v1, v2 = (np.array(cal[k]) for k in ("pp", "vp1", "vp2"))
+        f = float(np.sqrt(max(-(v1 - pp) @ (v2 - pp), 1.0)))
+        K = np.array([[f, 0, pp[0]], [0, f, pp[1]], [0, 0, 1]])
+        candidates = {m: estimate(img, m, cnn=cnn).vp for m in methods if m != "tracks"}
+        candidates["dubska_bmvc14 (published)"] = v1
+        for method, vp in candidates.items():
+            rows.append({"method": method, "session": session, "angle_deg": ray_angle_deg(vp, true, w, h),
+                         "angle3d_deg": angle3d(vp, [true], K), "px": float(np.linalg.norm(vp - true))})
+    df = pd.DataFrame(rows)
+    return df.groupby("method").agg(median_deg=("angle_deg", "median"), mean_deg=("angle_deg", "mean"),
+                                    median_3d_deg=("angle3d_deg", "median"), median_px=("px", "median"),
+                                    views=("session", "count"))
+
+
+def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
+    from topview.detect import make_detector
+    from topview.io.mot import read_mot
+    from topview.io.video import ClipReader
+    from topview.pipeline import detect_and_track
+    from topview.track import make_tracker
+    from topview.vp.tracks import estimate_tracks
+
+    root = DATA / "jamcam_labelled"
+    rows = []
+    for video in sorted((root / "videos").glob("*.mp4")):
+        gt = read_mot(root / "mot_gt" / f"{video.stem}.txt")
+        if gt.empty:
+            continue
+        with ClipReader(video) as reader:
+            w, h = reader.info.width, reader.info.height
+            frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+        ref = estimate_tracks(gt.assign(**{"class": "car"}), w, h).vp
+        with ClipReader(video) as reader:
+            tracks, _, _ = detect_and_track(reader, make_detector(detector), make_tracker("bytetrack"))
+        for method in methods:
+            g = estimate(frame, method, tracks=tracks, cnn=cnn)
+            rows.append({"method": method, "clip": video.stem[-11:], "angle_deg": ray_angle_deg(g.vp, ref, w, h),
+                         "vp": np.round(g.vp, 1).tolist(), "reference": np.round(ref, 1).tolist(),
+                         "confidence": round(g.confidence, 2)})
+    return pd.DataFrame(rows)
+
+
+def synthetic(methods, cnn, n: int = 40) -> pd.DataFrame:
+    from topview.synth.clip import _post
+    from topview.synth.render import Renderer
+    from topview.synth.scene import make_scene
+
+    rows = []
+    for k in range(n):
+        weather = ("day", "night", "rain")[k % 3]
+        scene = make_scene(900_000 + k, frames=60, weather=weather)
+        cam = scene.camera
+        states = np.stack([a.path.states()[59] for a in scene.agents])
+        img = cv2.resize(Renderer(scene).render(states).image_bgr, (cam.width, cam.height),
+                         interpolation=cv2.INTER_AREA)
+        img = _post(img, weather, np.random.default_rng(k), ("", ""))
+        true = cam.vanishing_point([0, 1, 0])
+        for method in methods:
+            if method == "tracks":
+                continue
+            g = estimate(img, method, cnn=cnn)
+            err = (g.vp - true) / [cam.width, cam.height]
+            rows.append({"method": method, "weather": weather, "angle_deg": ray_angle_deg(g.vp, true, *img.shape[1::-1]),
+                         "norm_sq_err": float(np.mean(err ** 2))})
+    df = pd.DataFrame(rows)
+    return df.groupby(["method", "weather"]).agg(median_deg=("angle_deg", "median"),
+                                                 normalised_mse=("norm_sq_err", "mean"), frames=("angle_deg", "count"))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--methods", nargs="+", default=["lines", "cnn", "tracks", "auto"])
+    ap.add_argument("--only", nargs="+", default=["york", "brno", "jamcam", "synth"])
+    args = ap.parse_args()
+    from topview.vp.cnn import WEIGHTS, CnnVP
+
+    cnn = CnnVP() if WEIGHTS.exists() else None
+    methods = [m for m in args.methods if m != "cnn" or cnn is not None]
+    pd.set_option("display.width", 200)
+    pd.set_option("display.float_format", "{:.3f}".format)
+    if "york" in args.only:
+        print("\n== York Urban: horizon AUC (error <= 0.25 of height) and road-VP angle to nearest true VP ==")
+        print(york(methods, cnn).to_string())
+    if "brno" in args.only:
+        print("\n== BrnoCompSpeed sessions 0-3, screen.png only: road VP vs lane-line VP ==")
+        print(brno(methods, cnn).to_string())
+    if "jamcam" in args.only:
+        print("\n== Labelled JamCam clips: road VP vs the VP of the annotated tracks ==")
+        print(jamcam(methods, cnn).to_string(index=False))
+    if "synth" in args.only:
+        print("\n== Synthetic test scenes (unseen seeds): bottom-centre angle and normalised MSE ==")
+        print(synthetic(methods, cnn).to_string())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,107 @@
+"""VP estimators against synthetic scenes with an exact VP, and their behaviour on bad input."""
+
+import json
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import DATA, needs_data
+from topview.cli import main
+from topview.synth import make_scene
+from topview.synth.clip import _post
+from topview.synth.render import Renderer
+from topview.vp import estimate
+from topview.vp.auto import ray_angle_deg
+from topview.vp.cnn import WEIGHTS
+
+SEEDS = [21, 22, 23, 24, 25, 26]
+
+
+def rendered(seed, frame=30):
+    scene = make_scene(seed, frames=frame + 1)
+    states = np.stack([a.path.states()[frame] for a in scene.agents])
+    cam = scene.camera
+    img = cv2.resize(Renderer(scene).render(states).image_bgr, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
+    return _post(img, scene.weather, np.random.default_rng(seed), ("Mon 01 Jun 12:00", "Synthetic")), scene
+
+
+def synthetic_tracks(scene) -> pd.DataFrame:
+    """Ground-truth boxes of the moving vehicles, as a Tracks table (the input the track estimator sees)."""
+    from topview.synth.render import visible_boxes
+
+    renderer = Renderer(scene)
+    states = np.stack([a.path.states() for a in scene.agents], axis=1)
+    rows = []
+    for f in range(0, scene.frames, 2):
+        boxes, px = visible_boxes(renderer.render(states[f]).ids, len(scene.agents))
+        for k in np.flatnonzero(px > 30):
+            rows.append((f, k + 1, scene.agents[k].cls, *boxes[k]))
+    return pd.DataFrame(rows, columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_lines_recover_the_synthetic_road_vp(seed):
+    img, scene = rendered(seed)
+    g = estimate(img, "lines")
+    truth = scene.camera.vanishing_point([0, 1, 0])
+    # tolerance: 1.5 deg at the bottom centre (measured: well under 0.5 deg on most seeds)
+    assert ray_angle_deg(g.vp, truth, 352, 288) < 1.5, (g.vp, truth, g.extra)
+    assert 0 < g.confidence <= 1
+
+
+def test_tracks_and_auto_recover_the_synthetic_road_vp():
+    img, scene = rendered(22, frame=0)
+    scene = make_scene(22, frames=60)
+    tracks = synthetic_tracks(scene)
+    truth = scene.camera.vanishing_point([0, 1, 0])
+    g = estimate(img, "tracks", tracks=tracks)
+    assert ray_angle_deg(g.vp, truth, 352, 288) < 3.0, (g.vp, truth, g.extra)
+    a = estimate(img, "auto", tracks=tracks)
+    assert ray_angle_deg(a.vp, truth, 352, 288) < 1.5, (a.vp, truth)
+    assert a.confidence >= g.confidence * 0.8
+
+
+@pytest.mark.skipif(not WEIGHTS.exists(), reason="VP CNN weights not trained yet")
+def test_cnn_lands_near_the_synthetic_vp():
+    errs = []
+    for seed in SEEDS:
+        img, scene = rendered(seed)
+        errs.append(ray_angle_deg(estimate(img, "cnn").vp, scene.camera.vanishing_point([0, 1, 0]), 352, 288))
+    assert np.median(errs) < 8.0, errs  # the regressor is coarse; see topview/vp/weights/model_card.json
+
+
+@pytest.mark.parametrize("method", ["lines", "cnn", "auto", "tracks"])
+@pytest.mark.parametrize("kind", ["blank", "noise-free flat", "tiny"])
+def test_edge_free_frames_give_low_confidence_not_a_crash(method, kind):
+    if method == "cnn" and not WEIGHTS.exists():
+        pytest.skip("VP CNN weights not trained yet")
+    img = {"blank": np.zeros((288, 352, 3), np.uint8), "noise-free flat": np.full((288, 352, 3), 128, np.uint8),
+           "tiny": np.full((8, 8, 3), 50, np.uint8)}[kind]
+    g = estimate(img, method)
+    assert g.confidence < 0.1
+    assert np.all(np.isfinite(g.vp)) and np.all(np.isfinite(g.horizon))
+
+
+@needs_data
+def test_cli_json_is_in_input_pixels_for_any_size(tmp_path, capsys):
+    src = cv2.imread(str(DATA / "vp_york_urban" / "010.jpg"))
+    out = {}
+    for scale in (0.5, 1.0, 1.75):
+        path = tmp_path / f"s{scale}.png"
+        cv2.imwrite(str(path), cv2.resize(src, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA))
+        assert main(["vp", str(path), "--method", "lines", "--json"]) == 0
+        out[scale] = json.loads(capsys.readouterr().out)
+        assert set(out[scale]) == {"vp", "horizon", "method", "confidence"}
+    h1 = np.array(out[1.0]["horizon"])
+    for scale in (0.5, 1.75):
+        # the horizon row at the image centre scales with the image
+        def row(h, s):
+            return -(h[0] * 320 * s + h[2]) / h[1]
+        assert row(np.array(out[scale]["horizon"]), scale) == pytest.approx(row(h1, 1.0) * scale, rel=0.05, abs=3)
+
+
+def test_unknown_method_lists_choices():
+    with pytest.raises(ValueError, match="cnn, lines, tracks, auto"):
+        estimate(np.zeros((10, 10, 3), np.uint8), "magic")

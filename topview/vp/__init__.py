@@ -1,0 +1,41 @@
+"""Vanishing point and horizon estimators: ``cnn`` (the paper's regressor), ``lines``, ``tracks`` and ``auto``.
+
+Each returns a :class:`~topview.vp.types.SceneGeometry` in pixels of its input.
+"""
+
+from __future__ import annotations
+
+from topview.vp.types import SceneGeometry
+
+METHODS = ("cnn", "lines", "tracks", "auto")
+
+
+def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None) -> SceneGeometry:
+    """One entry point for every method; ``tracks`` is a Tracks table of the same camera (for tracks / auto)."""
+    h, w = image_bgr.shape[:2]
+    if method == "lines":
+        from topview.vp.lines import estimate_lines
+
+        return estimate_lines(image_bgr, mask=mask)
+    if method == "tracks":
+        from topview.vp.tracks import estimate_tracks
+        from topview.vp.types import no_evidence
+
+        if tracks is None or not len(tracks):
+            return no_evidence(w, h, "tracks", "no tracks given")
+        return estimate_tracks(tracks, w, h)
+    if method == "cnn":
+        from topview.vp.cnn import CnnVP
+
+        return (cnn or CnnVP()).estimate(image_bgr)
+    if method == "auto":
+        from topview.vp.auto import estimate_auto
+        from topview.vp.cnn import WEIGHTS, CnnVP
+
+        if cnn is None and WEIGHTS.exists():
+            cnn = CnnVP()
+        return estimate_auto(image_bgr, tracks=tracks, cnn=cnn, mask=mask)
+    raise ValueError(f"unknown VP method {method!r}; choose one of: {', '.join(METHODS)}")
+
+
+__all__ = ["METHODS", "SceneGeometry", "estimate"]

@@ -1,0 +1,64 @@
+"""``auto``: combine the CNN, line and track evidence, preferring agreement.
+
+Tracks say which way the traffic goes; lines pin it down to a fraction of a degree when a line VP agrees with
+them; the CNN is the fallback for frames with neither.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topview.vp.lines import estimate_lines
+from topview.vp.tracks import estimate_tracks
+from topview.vp.types import SceneGeometry, normalise_line
+
+AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
+
+
+def ray_angle_deg(a, b, width: int, height: int) -> float:
+    """Angle at the image's bottom centre between the rays to two image points (the field's VP error)."""
+    base = np.array([width / 2, height])
+    u, v = np.asarray(a, float) - base, np.asarray(b, float) - base
+    cos = u @ v / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-12)
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+
+
+def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """The horizon's direction, moved to pass through ``point`` (the road VP lies on the horizon)."""
+    a, b, _ = horizon
+    return normalise_line([a, b, -(a * point[0] + b * point[1])])
+
+
+def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
+                  mask: np.ndarray | None = None) -> SceneGeometry:
+    h, w = image_bgr.shape[:2]
+    from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
+    from_cnn = cnn.estimate(image_bgr) if cnn is not None else None
+    hint = None
+    if from_tracks is not None and from_tracks.confidence > 0.15:
+        hint = from_tracks.vp
+    elif from_cnn is not None and from_cnn.confidence > 0:
+        hint = from_cnn.vp
+    from_lines = estimate_lines(image_bgr, mask=mask, road_vp_hint=hint)
+    evidence = {"lines": from_lines.as_json()}
+    if from_tracks is not None:
+        evidence["tracks"] = from_tracks.as_json()
+    if from_cnn is not None:
+        evidence["cnn"] = from_cnn.as_json()
+    if hint is not None and from_lines.confidence > 0:
+        gap = ray_angle_deg(from_lines.vp, hint, w, h)
+        evidence["lines_vs_hint_deg"] = gap
+        if gap <= AGREE_DEG:
+            src = from_tracks if hint is (from_tracks.vp if from_tracks is not None else None) else from_cnn
+            conf = float(np.clip(1 - (1 - from_lines.confidence) * (1 - src.confidence) + 0.2, 0, 1))
+            return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", conf, evidence)
+        if from_tracks is not None and hint is from_tracks.vp:
+            # lines disagree with the traffic: trust the traffic, keep the lines' horizon tilt
+            return SceneGeometry(from_tracks.vp, _through(from_lines.horizon, from_tracks.vp), "auto",
+                                 from_tracks.confidence * 0.8, evidence)
+    if from_lines.confidence > 0:
+        return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", from_lines.confidence * 0.7, evidence)
+    if from_cnn is not None:
+        return SceneGeometry(from_cnn.vp, from_cnn.horizon, "auto", from_cnn.confidence, evidence)
+    return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", 0.0, evidence)

@@ -1,0 +1,105 @@
+"""The paper's VP regressor: grey -> 300x300 -> Canny edges -> MobileNetV2 trunk -> global average pool ->
+two branches (FC 100, ReLU, dropout 0.5, FC 100, ReLU, dropout 0.5, linear) for the VP's x and y, normalised to
+the image size. Trained by ``pipelines/train_vp.py``; the weights ship in ``topview/vp/weights/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from topview.vp.types import SceneGeometry, horizontal_line_through, no_evidence
+
+INPUT_SIZE = 300
+WEIGHTS = Path(__file__).with_name("weights") / "vp_mobilenet_v2.pt"
+
+
+def edges_300(image_bgr: np.ndarray) -> np.ndarray:
+    """The model's input: uint8 Canny edge map of the 300x300 grey frame."""
+    gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    gray = cv2.resize(gray, (INPUT_SIZE, INPUT_SIZE), interpolation=cv2.INTER_AREA)
+    return cv2.Canny(gray, 60, 160)
+
+
+def build_model(num_blocks: int = 14):
+    """The network (torch imported lazily: only VP training and CNN inference need it)."""
+    import torch
+    from torch import nn
+
+    from topview.nn.mobilenet_v2 import IMAGENET_MEAN, IMAGENET_STD, mobilenet_v2_features, output_channels
+
+    class VPRegressor(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.num_blocks = num_blocks
+            self.trunk = mobilenet_v2_features(num_blocks)
+            c = output_channels(self.trunk)
+            self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
+            self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
+
+            def branch():
+                return nn.Sequential(nn.Linear(c, 100), nn.ReLU(), nn.Dropout(0.5), nn.Linear(100, 100), nn.ReLU(),
+                                     nn.Dropout(0.5), nn.Linear(100, 1))
+
+            self.head_x, self.head_y = branch(), branch()
+
+        def normalise(self, edges_u8: torch.Tensor) -> torch.Tensor:
+            """(B, 300, 300) uint8 edges -> ImageNet-normalised 3-channel input."""
+            x = edges_u8.float().div(255).unsqueeze(1).expand(-1, 3, -1, -1)
+            return (x - self.mean) / self.std
+
+        def pooled(self, x: torch.Tensor, start: int = 0) -> torch.Tensor:
+            for block in self.trunk[start:]:
+                x = block(x)
+            return x.mean(dim=(2, 3))
+
+        def forward(self, x: torch.Tensor, start: int = 0) -> torch.Tensor:
+            z = self.pooled(x, start)
+            return torch.cat([self.head_x(z), self.head_y(z)], dim=1)
+
+    return VPRegressor()
+
+
+def log_cosh(pred, target):
+    """Per-coordinate log-cosh loss (the paper's), numerically stable."""
+    import torch
+
+    d = pred - target
+    return (d + torch.nn.functional.softplus(-2 * d) - np.log(2.0)).mean()
+
+
+class CnnVP:
+    """Inference wrapper: image -> SceneGeometry (the horizon is taken level through the VP)."""
+
+    def __init__(self, weights: Path | str = WEIGHTS, threads: int | None = None):
+        import torch
+
+        if not Path(weights).exists():
+            raise FileNotFoundError(f"{weights}: VP model weights not found; train them with "
+                                    f"`python pipelines/train_vp.py` or reinstall topview")
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+        self.model = build_model(int(state.pop("_num_blocks").item()))
+        self.model.load_state_dict({k: v.float() for k, v in state.items()})
+        self.model.eval()
+        if threads:
+            torch.set_num_threads(threads)
+        self._torch = torch
+
+    def predict_normalised(self, edges: np.ndarray) -> np.ndarray:
+        """(B, 300, 300) uint8 edges -> (B, 2) VP / image size."""
+        with self._torch.inference_mode():
+            x = self.model.normalise(self._torch.from_numpy(np.ascontiguousarray(edges)))
+            return self.model(x).numpy()
+
+    def estimate(self, image_bgr: np.ndarray) -> SceneGeometry:
+        h, w = image_bgr.shape[:2]
+        edges = edges_300(image_bgr)
+        density = float((edges > 0).mean())
+        if density < 0.002:
+            return no_evidence(w, h, "cnn", f"edge-free frame ({density:.2%} edge pixels)")
+        xy = self.predict_normalised(edges[None])[0] * [w, h]
+        # The regressor has no notion of its own error: a fixed, modest confidence, lower for sparse edges.
+        confidence = float(np.clip(density / 0.03, 0, 1) * 0.4)
+        return SceneGeometry(xy, horizontal_line_through(xy), "cnn", confidence, {"edge_density": density})

@@ -1,0 +1,201 @@
+"""Line-based VPs: LSD segments -> RANSAC vanishing points -> road VP, zenith and horizon.
+
+The horizon is taken perpendicular to the zenith direction (through the principal point) and placed through the
+horizontal VPs, as the usual Manhattan-world methods do; with no horizontal VP it falls back to the zenith's
+polar line under an assumed focal length.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from topview.vp.types import SceneGeometry, no_evidence, normalise_line
+
+MIN_SEGMENT_FRACTION = 0.025  # segments shorter than this share of the image diagonal are noise
+
+
+def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """LSD segments (N, 4) as x1, y1, x2, y2, longest first; ``mask`` (non-zero = keep) filters midpoints."""
+    gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
+    found = lsd.detect(gray)[0]
+    if found is None:
+        return np.zeros((0, 4))
+    seg = found.reshape(-1, 4).astype(float)
+    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    seg = seg[length >= MIN_SEGMENT_FRACTION * np.hypot(*gray.shape[:2])]
+    if mask is not None and len(seg):
+        mid = ((seg[:, :2] + seg[:, 2:]) / 2).astype(int)
+        mid = np.clip(mid, 0, [mask.shape[1] - 1, mask.shape[0] - 1])
+        seg = seg[mask[mid[:, 1], mid[:, 0]] > 0]
+    order = np.argsort(-np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]))
+    return seg[order]
+
+
+def segment_lines(seg: np.ndarray) -> np.ndarray:
+    """Homogeneous lines (N, 3) with unit normals."""
+    p = np.column_stack([seg[:, :2], np.ones(len(seg))])
+    q = np.column_stack([seg[:, 2:], np.ones(len(seg))])
+    lines = np.cross(p, q)
+    return lines / np.maximum(np.hypot(lines[:, 0], lines[:, 1]), 1e-12)[:, None]
+
+
+def angular_residual(seg: np.ndarray, vps: np.ndarray) -> np.ndarray:
+    """Angle (rad, in [0, pi/2]) between each segment and the line from its midpoint to each VP: (M, N).
+
+    ``vps`` are homogeneous (M, 3), so VPs at infinity work.
+    """
+    mid = (seg[:, :2] + seg[:, 2:]) / 2
+    d = seg[:, 2:] - seg[:, :2]
+    d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    to_vp = vps[:, None, :2] - mid[None] * vps[:, None, 2:3]  # (M, N, 2)
+    to_vp = to_vp / np.maximum(np.linalg.norm(to_vp, axis=2, keepdims=True), 1e-12)
+    cos = np.abs(np.einsum("mnk,nk->mn", to_vp, d))
+    return np.arccos(np.clip(cos, 0, 1))
+
+
+def refine_vp(lines: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Point minimising the weighted squared distances to the lines (homogeneous, via SVD)."""
+    a = lines * np.sqrt(weights)[:, None]
+    _, _, vt = np.linalg.svd(a)
+    v = vt[-1]
+    return v / np.linalg.norm(v)
+
+
+def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, threshold_deg: float = 1.5,
+              candidate: np.ndarray | None = None, max_y: float | None = None
+              ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Best-supported VP of the segments: (homogeneous VP, inlier mask, supporting length).
+
+    ``max_y``: only VPs above this image row (or at infinity) are considered, e.g. a road VP must lie above
+    every point of the road seen by a camera looking down.
+    """
+    n = len(seg)
+    if n < 2:
+        return np.array([0.0, 0.0, 0.0]), np.zeros(n, bool), 0.0
+    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    lines = segment_lines(seg)
+    p = length / length.sum()
+    i = rng.choice(n, iterations, p=p)
+    j = rng.choice(n, iterations, p=p)
+    ok = i != j
+    hyp = np.cross(lines[i[ok]], lines[j[ok]])
+    hyp = hyp[np.linalg.norm(hyp, axis=1) > 1e-12]
+    hyp = hyp / np.linalg.norm(hyp, axis=1, keepdims=True)
+    if candidate is not None:
+        hyp = np.vstack([hyp, candidate[None]])
+    if max_y is not None:
+        w = hyp[:, 2]
+        above = (np.abs(w) < 1e-12) | (hyp[:, 1] / np.where(np.abs(w) < 1e-12, 1, w) < max_y)
+        hyp = hyp[above]
+        if not len(hyp):
+            return np.array([0.0, 0.0, 0.0]), np.zeros(n, bool), 0.0
+    thr = np.radians(threshold_deg)
+    res = angular_residual(seg, hyp)
+    score = (length[None] * np.clip(1 - res / thr, 0, None)).sum(1)
+    best = hyp[int(score.argmax())]
+    inliers = angular_residual(seg, best[None])[0] < thr
+    for _ in range(3):  # refine on inliers, re-select
+        if inliers.sum() < 2:
+            break
+        best = refine_vp(lines[inliers], length[inliers])
+        inliers = angular_residual(seg, best[None])[0] < thr
+    return best, inliers, float(length[inliers].sum())
+
+
+def _euclid(v: np.ndarray) -> np.ndarray:
+    w = v[2] if abs(v[2]) > 1e-12 else 1e-12
+    return v[:2] / w
+
+
+def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: int = 0,
+                   focal_guess: float | None = None, road_vp_hint: np.ndarray | None = None,
+                   threshold_deg: float = 1.5, max_vps: int = 4, iterations: int = 1500,
+                   vertical_deg: float = 75.0, distance_scale: float = 1.0,
+                   distance_power: float = 2.0) -> SceneGeometry:
+    """Road VP and horizon from line segments.
+
+    Args:
+        mask: optional region of interest (non-zero pixels), e.g. BrnoCompSpeed's ``video_mask.png``.
+        focal_guess: focal length (px) for the zenith-only horizon fallback (default: the image width).
+        road_vp_hint: a rough road VP (e.g. from tracks); the line VP nearest to it in angle is chosen.
+    """
+    h, w = image_bgr.shape[:2]
+    seg = detect_segments(image_bgr, mask)
+    if len(seg) < 4:
+        return no_evidence(w, h, "lines", f"only {len(seg)} line segments")
+    rng = np.random.default_rng(seed)
+    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    angle = np.degrees(np.arctan2(np.abs(seg[:, 3] - seg[:, 1]), np.abs(seg[:, 2] - seg[:, 0])))
+    centre = np.array([w / 2, h / 2])
+    # zenith from near-vertical segments
+    vertical = angle > vertical_deg
+    zen, zen_in, zen_len = (ransac_vp(seg[vertical], rng, iterations, threshold_deg) if vertical.sum() >= 2
+                            else (None, None, 0.0))
+    # horizontal VPs, one after another on what is left
+    free = ~vertical
+    vps = []
+    for _ in range(max_vps):
+        if free.sum() < 3:
+            break
+        v, inl, support = ransac_vp(seg[free], rng, iterations, threshold_deg)
+        if inl.sum() < 3:
+            break
+        idx = np.flatnonzero(free)
+        vps.append((v, support, int(inl.sum())))
+        free[idx[inl]] = False
+    if not vps:
+        return no_evidence(w, h, "lines", "no vanishing point with support")
+    # zenith direction (from the principal point); vertical when no zenith was found
+    if zen is not None and zen_in.sum() >= 3:
+        zdir = zen[:2] - centre * zen[2]
+        zdir = zdir / np.linalg.norm(zdir)
+        if zdir[1] < 0:  # point "down" (image +y)
+            zdir = -zdir
+    else:
+        zdir = np.array([0.0, 1.0])
+    # horizon: normal along the zenith direction, through the support-weighted finite horizontal VPs
+    finite = [(v, s) for v, s, _ in vps if abs(v[2]) > 1e-9 and np.linalg.norm(_euclid(v) - centre) < 20 * max(w, h)]
+    if zen is not None and zen_in.sum() >= 3 and abs(zen[2]) > 1e-12:
+        # a horizontal VP v and the zenith z are orthogonal directions: f^2 = -(v - c).(z - c) must be plausible
+        zc = _euclid(zen) - centre
+        plausible = [(v, s) for v, s in finite
+                     if (0.3 * w) ** 2 < -((_euclid(v) - centre) @ zc) < (4.0 * w) ** 2]
+        finite = plausible or finite
+    if finite:
+        pts = np.array([_euclid(v) - centre for v, _ in finite])
+        dist = np.linalg.norm(pts, axis=1)
+        # a far VP's position is uncertain in proportion to its distance: weight support by 1 / (1 + (d/w)^2)
+        weights = np.array([s for _, s in finite]) / (1 + (dist / (distance_scale * w)) ** distance_power)
+        offsets = pts @ zdir
+        order = np.argsort(offsets)
+        cum = np.cumsum(weights[order])
+        offset = float(offsets[order][np.searchsorted(cum, cum[-1] / 2)])
+    elif zen is not None and abs(zen[2]) > 1e-12:
+        f = focal_guess or float(w)
+        zc = _euclid(zen) - centre
+        offset = -f * f / max(np.linalg.norm(zc), 1e-9) * np.sign(zc @ zdir)
+    else:
+        offset = 0.0
+    point = centre + offset * zdir
+    horizon = normalise_line([zdir[0], zdir[1], -(zdir @ point)])
+    # the road VP: closest to the hint, else the best-supported VP in the lower half (where the road is)
+    cands = [v for v, _, _ in vps]
+    if road_vp_hint is not None:
+        hint = np.append(road_vp_hint, 1.0)
+        base = np.array([w / 2, h])
+        def ang(v):
+            a, b = _euclid(v) - base, hint[:2] - base
+            return np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12), -1, 1))
+        road = min(cands, key=ang)
+    else:
+        low = seg[:, 1] + seg[:, 3] > h  # midpoint in the lower half
+        road = max(cands, key=lambda v: float(length[low][angular_residual(seg[low], v[None])[0]
+                                                             < np.radians(1.5)].sum()))
+    total = float(length.sum())
+    road_support = next(s for v, s, _ in vps if v is road)
+    confidence = float(np.clip(road_support / max(total, 1e-9) * 3, 0, 1))
+    return SceneGeometry(_euclid(road), horizon, "lines", confidence,
+                         {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
+                          "zenith": None if zen is None else _euclid(zen).tolist(), "segments": int(len(seg))})

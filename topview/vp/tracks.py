@@ -1,0 +1,74 @@
+"""Track-based road VP: the robust intersection of vehicle trajectory lines (as traffic-camera calibration
+methods take it from vehicle motion)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topview.vp.lines import ransac_vp
+from topview.vp.types import SceneGeometry, horizontal_line_through, no_evidence
+
+VEHICLES = ("car", "bus", "truck", "motorcycle")
+
+
+def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_curvature: float = 0.08
+                        ) -> np.ndarray:
+    """One segment (x1, y1, x2, y2) per moving, roughly straight vehicle track: the total-least-squares line
+    through its box bottom-centres, spanning the distance it travelled. Vectorised with groupby sums."""
+    t = tracks
+    if "class" in t:
+        t = t[t["class"].isin(VEHICLES)]
+    if t.empty:
+        return np.zeros((0, 4))
+    # the box bottom-centre is what moves along the lane
+    df = pd.DataFrame({"id": t["track_id"].to_numpy(), "x": ((t["x1"] + t["x2"]) / 2).to_numpy(),
+                       "y": t["y2"].to_numpy()})
+    g = df.groupby("id")
+    n = g["x"].count()
+    mx, my = g["x"].mean(), g["y"].mean()
+    dx = df["x"] - df["id"].map(mx)
+    dy = df["y"] - df["id"].map(my)
+    sxx = (dx ** 2).groupby(df["id"]).sum()
+    syy = (dy ** 2).groupby(df["id"]).sum()
+    sxy = (dx * dy).groupby(df["id"]).sum()
+    tr, det = sxx + syy, sxx * syy - sxy ** 2
+    lam1 = tr / 2 + np.sqrt(np.maximum(tr ** 2 / 4 - det, 0))
+    lam2 = tr - lam1
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
+    travel = 2 * np.sqrt(3 * lam1 / n)  # span of evenly spread points
+    straight = np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-9))
+    keep = (n >= 5) & (travel >= min_travel_px) & (straight <= max_curvature)
+    half = (travel / 2)[keep]
+    ux, uy = np.cos(theta[keep]) * half, np.sin(theta[keep]) * half
+    return np.column_stack([mx[keep] - ux, my[keep] - uy, mx[keep] + ux, my[keep] + uy]).astype(float)
+
+
+def estimate_tracks(tracks: pd.DataFrame, width: int, height: int, seed: int = 0,
+                    threshold_deg: float = 3.0) -> SceneGeometry:
+    """Road VP from the trajectories of one clip, or of several clips of one camera (see :func:`pool_tracks`)."""
+    seg = trajectory_segments(tracks)
+    if len(seg) < 2:
+        return no_evidence(width, height, "tracks", f"{len(seg)} usable straight vehicle trajectories")
+    # a camera looking down sees the whole road below the horizon, so the road VP is above every trajectory
+    top = float(np.minimum(seg[:, 1], seg[:, 3]).min())
+    vp, inl, support = ransac_vp(seg, np.random.default_rng(seed), threshold_deg=threshold_deg, max_y=top)
+    if abs(vp[2]) < 1e-12:
+        return no_evidence(width, height, "tracks", "trajectories are parallel in the image")
+    travel = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    share = float(support / travel.sum())
+    confidence = float(np.clip(share * min(1.0, inl.sum() / 6), 0, 1))
+    xy = vp[:2] / vp[2]
+    return SceneGeometry(xy, horizontal_line_through(xy), "tracks", confidence,
+                         {"trajectories": int(len(seg)), "inliers": int(inl.sum())})
+
+
+def pool_tracks(tables: list[pd.DataFrame]) -> pd.DataFrame:
+    """Concatenate several clips' tracks of one camera with track ids kept apart."""
+    out, offset = [], 0
+    for t in tables:
+        if t.empty:
+            continue
+        out.append(t.assign(track_id=t["track_id"] + offset))
+        offset += int(t["track_id"].max()) + 1
+    return pd.concat(out, ignore_index=True) if out else tables[0].iloc[:0] if tables else pd.DataFrame()
