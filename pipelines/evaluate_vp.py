@@ -122,7 +122,8 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
         with ClipReader(video) as reader:
             w, h = reader.info.width, reader.info.height
             frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
-        ref = estimate_tracks(gt.assign(**{"class": "car"}), w, h).vp
+        # human boxes are tight, so no margin below the trajectories' top is needed for the reference
+        ref = estimate_tracks(gt.assign(**{"class": "car"}), w, h, margin_frac=0.0).vp
         with ClipReader(video) as reader:
             tracks, _, _ = detect_and_track(reader, make_detector(detector), make_tracker("bytetrack"))
         for method in methods:

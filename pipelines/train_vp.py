@@ -84,7 +84,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--blocks", type=int, default=14, help="trunk blocks used (19 = full MobileNetV2)")
-    ap.add_argument("--freeze-blocks", type=int, default=7)
+    ap.add_argument("--freeze-blocks", type=int, default=11)
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "vp_synth.npz")
     ap.add_argument("--out", type=Path, default=ROOT / "topview" / "vp" / "weights")
     args = ap.parse_args()
@@ -121,6 +121,12 @@ def main() -> None:
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=args.lr)
     history, best, best_state, bad = [], np.inf, None, 0
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    def save(state_dict):
+        state = {k: v.half() if v.is_floating_point() else v for k, v in state_dict.items()}
+        state["_num_blocks"] = torch.tensor(args.blocks)
+        torch.save(state, args.out / "vp_mobilenet_v2.pt")
 
     def evaluate(which):
         model.eval()
@@ -142,7 +148,7 @@ def main() -> None:
             opt.zero_grad()
             loss.backward()
             opt.step()
-            total += float(loss) * len(b)
+            total += float(loss.detach()) * len(b)
         val, _ = evaluate("val")
         history.append({"epoch": epoch + 1, "train_logcosh": total / len(perm), "val_logcosh": val,
                         "seconds": time.time() - t_ep})
@@ -150,6 +156,7 @@ def main() -> None:
         if val < best - 1e-6:
             best, bad = val, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            save(best_state)  # an interrupted run still leaves its best model
         else:
             bad += 1
             if bad >= args.patience:
@@ -160,10 +167,7 @@ def main() -> None:
     mse = float(np.mean((pred - truth) ** 2))
     by_weather = {w: float(np.mean((pred[data["weather"][idx["test"]] == w] - truth[data["weather"][idx["test"]] == w])
                                    ** 2)) for w in WEATHERS}
-    args.out.mkdir(parents=True, exist_ok=True)
-    state = {k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()}
-    state["_num_blocks"] = torch.tensor(args.blocks)
-    torch.save(state, args.out / "vp_mobilenet_v2.pt")
+    save(best_state)
     card = {"data": f"{len(data['vp'])} synthetic frames from {len(scenes)} scenes (topview.synth), "
                     f"day/night/rain; split 80/10/10 by scene",
             "input": "grey 300x300 Canny edges", "trunk_blocks": args.blocks, "frozen_blocks": args.freeze_blocks,

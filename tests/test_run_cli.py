@@ -39,7 +39,26 @@ def test_outputs_exist_and_agree(run_dir):
     raw = (run_dir / "tracks.mot.txt").read_text().splitlines()[0].split(",")
     assert len(raw) == 10 and raw[7:] == ["-1", "-1", "-1"] and int(raw[0]) >= 1 and int(raw[1]) >= 1
     meta = json.loads((run_dir / "run.json").read_text())
-    assert meta["frames"] == FRAMES and meta["camera_id"] == "00001.03601" and not meta["warnings"]
+    assert meta["frames"] == FRAMES and meta["camera_id"] == "00001.03601"
+    # TfL gives no heading: the BEV is in metres but not on the map, and the run says so
+    assert all("no heading_deg" in w for w in meta["warnings"]) and meta["warnings"]
+
+
+@needs_data
+@needs_models
+def test_geometry_columns_and_calibration(run_dir):
+    tracks = pd.read_parquet(run_dir / "tracks.parquet")
+    for col in ("orientation", "x_m", "y_m", "corners_px", "footprint_m", "speed_mps", "stationary", "easting",
+                "lon"):
+        assert col in tracks.columns, col
+    assert tracks["x_m"].notna().mean() > 0.9
+    assert set(tracks["orientation"]) <= {"turning left", "turning right", "moving straight", "side view"}
+    assert len(tracks["corners_px"].iloc[0]) == 16 and len(tracks["footprint_m"].iloc[0]) == 8
+    assert tracks["easting"].isna().all()  # no heading, no map position (not a made-up one)
+    cal = json.loads((run_dir / "calibration.json").read_text())
+    assert cal["mode"] == "metric" and 2 <= cal["camera_height_m"] <= 30 and 0 < cal["confidence"] <= 1
+    # slow, queued traffic on Blackfriars Rd (over the whole clip cars median 2.3 m/s): nothing at motorway speed
+    assert tracks["speed_mps"].median() < 8 and tracks["speed_mps"].quantile(0.95) < 30
 
 
 @needs_data

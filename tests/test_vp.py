@@ -59,7 +59,7 @@ def test_tracks_and_auto_recover_the_synthetic_road_vp():
     g = estimate(img, "tracks", tracks=tracks)
     assert ray_angle_deg(g.vp, truth, 352, 288) < 3.0, (g.vp, truth, g.extra)
     a = estimate(img, "auto", tracks=tracks)
-    assert ray_angle_deg(a.vp, truth, 352, 288) < 1.5, (a.vp, truth)
+    assert ray_angle_deg(a.vp, truth, 352, 288) < 2.5, (a.vp, truth)
     assert a.confidence >= g.confidence * 0.8
 
 

@@ -107,13 +107,14 @@ def _cmd_vp(args: argparse.Namespace) -> int:
                 image = next(reader.frames(max_frames=1, strict=False)).image_bgr
             if args.method in ("tracks", "auto"):
                 from topview.detect import make_detector
+                from topview.detect.replay import for_clip as replay_for_clip
                 from topview.pipeline import detect_and_track
                 from topview.track import make_tracker
 
                 manifest = _load_manifest_or_default(args.manifest)
                 with ClipReader(args.input) as reader:
-                    tracks, _, _ = detect_and_track(reader, make_detector(manifest.detector.model, manifest),
-                                                    make_tracker("bytetrack", manifest.tracker),
+                    detector = make_detector(replay_for_clip(manifest.detector.model, args.input), manifest)
+                    tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
                                                     max_frames=args.max_frames)
         geometry = estimate(image, args.method, tracks=tracks)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError) as err:
@@ -125,6 +126,53 @@ def _cmd_vp(args: argparse.Namespace) -> int:
         vp, hz = geometry.vp, geometry.horizon
         print(f"vp: ({vp[0]:.1f}, {vp[1]:.1f}) px  horizon: {hz[0]:.4f}*x + {hz[1]:.4f}*y + {hz[2]:.1f} = 0  "
               f"method: {geometry.method}  confidence: {geometry.confidence:.2f}")
+    return 0
+
+
+def _cmd_camera(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+    import pandas as pd
+
+    from topview.camera.select import calibrate_clip
+    from topview.io.images import ImageError, read_image
+    from topview.io.manifest import ManifestError
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import STILL_SUFFIXES, ClipError, ClipReader, camera_id_from_name
+
+    try:
+        manifest = _load_manifest_or_default(args.manifest)
+        camera = manifest.camera_table().get(args.camera or camera_id_from_name(args.input) or "")
+        tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+        if Path(args.input).suffix.lower() in STILL_SUFFIXES:
+            frame = read_image(args.input, allow_greyscale=True)
+        else:
+            from topview.detect import make_detector
+            from topview.detect.replay import for_clip as replay_for_clip
+            from topview.pipeline import detect_and_track
+            from topview.track import make_tracker
+
+            with ClipReader(args.input) as reader:
+                detector = make_detector(replay_for_clip(manifest.detector.model, args.input), manifest)
+                tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
+                                                max_frames=args.max_frames)
+            with ClipReader(args.input) as reader:
+                frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+        calibration, geometry = calibrate_clip(frame, tracks, camera.calibration if camera else None, args.mode)
+    except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    out = {**calibration.as_json(), "vp": geometry.vp.tolist(), "horizon": geometry.horizon.tolist(),
+           "vp_method": geometry.method, "vp_confidence": geometry.confidence}
+    if args.to_ground:
+        try:
+            pts = np.array([[float(v) for v in p.split(",")] for p in args.to_ground])
+        except ValueError:
+            print(f"error: --to-ground takes X,Y pixel pairs, got {args.to_ground}", file=sys.stderr)
+            return 2
+        out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in calibration.to_ground(pts)]
+    print(json.dumps(out, default=float) if args.json else json.dumps(out, indent=2, default=float))
     return 0
 
 
@@ -169,6 +217,19 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/auto")
     vp.add_argument("--json", action="store_true", help='print {"vp": [x, y], "horizon": [a, b, c], ...}')
     vp.set_defaults(func=_cmd_vp)
+
+    cam = sub.add_parser("camera", help="estimate the camera (focal length, height, tilt, roll, scale) of a still or "
+                                        "a clip; map image points to ground metres")
+    cam.add_argument("input", metavar="IMAGE_OR_CLIP")
+    cam.add_argument("--mode", choices=["metric", "paper", "explicit"], default=None,
+                     help="metric: automatic, in metres (default); paper: the paper's VP trapezoid with manual z/x; "
+                          "explicit: the manifest's surveyed homography or point pairs")
+    cam.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
+    cam.add_argument("--camera", default=None, help="camera id (default: parsed from the file name)")
+    cam.add_argument("--max-frames", type=int, default=None)
+    cam.add_argument("--to-ground", nargs="+", metavar="X,Y", help="image points to map to ground metres")
+    cam.add_argument("--json", action="store_true", help="one line of JSON")
+    cam.set_defaults(func=_cmd_camera)
     return parser
 
 

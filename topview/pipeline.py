@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from topview.detect import Detector, make_detector
@@ -34,12 +35,13 @@ class StageTimes:
     decode_s: float = 0.0
     detect_s: float = 0.0
     track_s: float = 0.0
+    geometry_s: float = 0.0
     write_s: float = 0.0
     frames: int = 0
 
     def as_dict(self) -> dict[str, float]:
         return {"decode_s": self.decode_s, "detect_s": self.detect_s, "track_s": self.track_s,
-                "write_s": self.write_s, "frames": self.frames}
+                "geometry_s": self.geometry_s, "write_s": self.write_s, "frames": self.frames}
 
 
 @dataclass
@@ -82,6 +84,40 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
     return tracks, Detections.concatenate(found), times
 
 
+def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mode: str | None = None
+                   ) -> tuple[pd.DataFrame, dict, list[str]]:
+    """VP -> camera model -> Observations (3D boxes, BEV metres, speed, map coordinates) for one clip.
+
+    Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
+    """
+    from topview.camera.select import calibrate_clip
+    from topview.geometry.observations import (add_map_coordinates, build_observations, traffic_moves_away,
+                                               view_heading_from_road)
+
+    warnings: list[str] = []
+    with ClipReader(clip) as reader:
+        frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+    override = camera.calibration if camera is not None else None
+    calibration, geometry = calibrate_clip(frame, tracks, override, mode)
+    obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]))
+    heading = camera.heading_deg if camera is not None else None
+    heading_source = "manifest" if heading is not None else None
+    road_yaw = getattr(calibration, "evidence", {}).get("road_yaw_deg")
+    if heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None:
+        heading = view_heading_from_road(override.road_bearing_deg, road_yaw, traffic_moves_away(obs))
+        heading_source = "road bearing in the manifest + dominant track direction"
+    if camera is None:
+        warnings.append("camera not in the manifest: no map coordinates")
+    elif heading is None:
+        warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
+                        "BEV metres only, no map coordinates")
+    obs = add_map_coordinates(obs, camera.lon if camera else None, camera.lat if camera else None, heading)
+    record = {**calibration.as_json(), "scene": geometry.as_json(), "heading_deg": heading,
+              "heading_source": heading_source,
+              "camera_lat": camera.lat if camera else None, "camera_lon": camera.lon if camera else None}
+    return obs, record, warnings
+
+
 def clip_output_dir(out_root: Path, info: ClipInfo) -> Path:
     return Path(out_root) / (info.camera_id or "unknown_camera") / info.path.stem
 
@@ -89,7 +125,7 @@ def clip_output_dir(out_root: Path, info: ClipInfo) -> Path:
 def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path | str = "out",
              detector: str | Detector | None = None, tracker: str | None = None, max_frames: int | None = None,
              write_rerun: bool | None = None, log_frames: bool | None = None,
-             on_frames: Callable[[int], None] | None = None) -> ClipResult:
+             on_frames: Callable[[int], None] | None = None, geometry: bool = True) -> ClipResult:
     """Run one clip end to end and write ``<out>/<camera id>/<clip stem>/``.
 
     A clip whose camera is not in the manifest still runs; the result carries a warning and its geographic
@@ -105,13 +141,25 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     warnings: list[str] = []
     with ClipReader(clip) as reader:
         info = reader.info
-        if info.camera_id is None or info.camera_id not in manifest.camera_table():
+        camera = manifest.camera_table().get(info.camera_id) if info.camera_id else None
+        if camera is None:
             msg = (f"{info.path.name}: camera {info.camera_id or '(no id in file name)'} is not in the manifest; "
                    f"tracking runs, geographic outputs will be empty")
             log.warning(msg)
             warnings.append(msg)
         tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
                                                batch_size=getattr(det, "batch_size", 8), on_frames=on_frames)
+    calibration = None
+    if geometry and len(tracks):
+        t0 = time.perf_counter()
+        try:
+            tracks, calibration, geo_warnings = geometry_stage(info.path, tracks, info.fps, camera)
+            warnings += geo_warnings
+        except (ValueError, np.linalg.LinAlgError) as err:
+            msg = f"{info.path.name}: geometry stage failed, tracks kept without BEV columns: {err}"
+            log.warning(msg)
+            warnings.append(msg)
+        times.geometry_s = time.perf_counter() - t0
     out_dir = clip_output_dir(Path(out_root), info)
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -119,6 +167,9 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
             "detector": getattr(det, "name", str(detector)), "tracker": tracker_name, "frames": times.frames}
     write_tracks_parquet(tracks, out_dir / "tracks.parquet", metadata={"topview": json.dumps(meta)})
     write_tracks_mot(tracks, out_dir / "tracks.mot.txt")
+    if calibration is not None:
+        with atomic_path(out_dir / "calibration.json") as tmp:
+            tmp.write_text(json.dumps(calibration, indent=2, default=float))
     if write_rerun if write_rerun is not None else manifest.outputs.rerun:
         frames_on = log_frames if log_frames is not None else manifest.outputs.log_frames
         write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, info.path.stem), tracks=tracks,

@@ -30,6 +30,21 @@ def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
     return normalise_line([a, b, -(a * point[0] + b * point[1])])
 
 
+def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) -> tuple[int | None, float]:
+    """The line VP the vehicle trajectories agree with most: (index, share of travel supporting it)."""
+    from topview.vp.lines import angular_residual
+    from topview.vp.tracks import trajectory_segments
+
+    seg = trajectory_segments(tracks)
+    if len(seg) < 2 or not candidates:
+        return None, 0.0
+    travel = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    vps = np.array([[v[0], v[1], 1.0] for v in candidates])
+    support = (travel[None] * (angular_residual(seg, vps) < np.radians(threshold_deg))).sum(1) / travel.sum()
+    best = int(support.argmax())
+    return best, float(support[best])
+
+
 def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
                   mask: np.ndarray | None = None) -> SceneGeometry:
     h, w = image_bgr.shape[:2]
@@ -46,6 +61,15 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         evidence["tracks"] = from_tracks.as_json()
     if from_cnn is not None:
         evidence["cnn"] = from_cnn.as_json()
+    if from_tracks is not None and from_lines.confidence > 0:
+        # the traffic votes among the line VPs: lines are precise, trajectories say which one is the road
+        candidates = from_lines.extra.get("vps", [])
+        best, share = _track_vote(candidates, tracks)
+        evidence["track_vote_share"] = share
+        if best is not None and share >= 0.4:
+            vp = np.asarray(candidates[best], float)
+            conf = float(np.clip(0.5 * from_lines.confidence + 0.5 * share, 0, 1))
+            return SceneGeometry(vp, _through(from_lines.horizon, vp), "auto", conf, evidence)
     if hint is not None and from_lines.confidence > 0:
         gap = ray_angle_deg(from_lines.vp, hint, w, h)
         evidence["lines_vs_hint_deg"] = gap

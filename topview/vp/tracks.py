@@ -45,13 +45,15 @@ def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_c
 
 
 def estimate_tracks(tracks: pd.DataFrame, width: int, height: int, seed: int = 0,
-                    threshold_deg: float = 3.0) -> SceneGeometry:
+                    threshold_deg: float = 3.0, margin_frac: float = 0.1) -> SceneGeometry:
     """Road VP from the trajectories of one clip, or of several clips of one camera (see :func:`pool_tracks`)."""
     seg = trajectory_segments(tracks)
     if len(seg) < 2:
         return no_evidence(width, height, "tracks", f"{len(seg)} usable straight vehicle trajectories")
     # a camera looking down sees the whole road below the horizon, so the road VP is above every trajectory
-    top = float(np.minimum(seg[:, 1], seg[:, 3]).min())
+    # (with a margin: box bottom-centres drift across a vehicle as the view changes, so fitted lines meet a little
+    # below the true VP)
+    top = float(np.minimum(seg[:, 1], seg[:, 3]).min()) + margin_frac * height
     vp, inl, support = ransac_vp(seg, np.random.default_rng(seed), threshold_deg=threshold_deg, max_y=top)
     if abs(vp[2]) < 1e-12:
         return no_evidence(width, height, "tracks", "trajectories are parallel in the image")

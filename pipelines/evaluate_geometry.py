@@ -1,0 +1,189 @@
+"""Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
+
+    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 8]
+
+(ii) BrnoCompSpeed sessions 0-3: our automatic calibration from the session's own screen.png alone (its line
+segments and lane markings; never the ground-truth lines) against every ``distanceMeasurement`` pair, beside the
+published Dubska BMVC14 calibration on the same pairs (their projector: the road plane normal to VP3 at distance
+10, times their scale) and the paper's manual mode with its scale fitted to the truth (its best case).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from topview.camera.calibrate import LANE_WIDTH_M, calibrate_metric, focal_from_vps, unit_camera
+from topview.camera.lanes import lane_marking_offsets
+from topview.vp.lines import estimate_lines
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT.parent / "shared" / "data"
+
+
+def dubska_projector(vp1, vp2, pp):
+    """Ground points as in the BrnoCompSpeed evaluation code (re-implemented)."""
+    vp1, vp2, pp = (np.asarray(v, float) for v in (vp1, vp2, pp))
+    f = np.sqrt(-np.dot(vp1 - pp, vp2 - pp))
+    v1w, v2w, ppw = np.append(vp1, f), np.append(vp2, f), np.append(pp, 0)
+    v3w = np.cross(v1w - ppw, v2w - ppw)
+    vp3 = v3w[:2] / v3w[2] * f + pp
+    n = np.append(vp3, f) - ppw
+    plane = np.append(n / np.linalg.norm(n), 10.0)
+
+    def project(p):
+        d = np.append(p, f) - ppw
+        t = -np.dot(plane, np.append(ppw, 1)) / np.dot(plane[:3], d)
+        return ppw + t * d
+    return project
+
+
+def pick_vp2(vp1, candidates, width, height):
+    """The candidate VP that makes a plausible focal length with the road VP (orthogonal directions)."""
+    best = None
+    for v in candidates:
+        f = focal_from_vps(vp1, v, width, height)
+        if f is not None and (best is None or abs(np.log(f / width)) < abs(np.log(best[1] / width))):
+            best = (np.asarray(v), f)
+    return None if best is None else best[0]
+
+
+def brno() -> pd.DataFrame:
+    root = DATA / "brnocompspeed"
+    published = json.loads((root / "results_camera_calibrations.json").read_text())
+    rows = []
+    for session_dir in sorted((root / "dataset").glob("session[0-3]_*")):
+        session = session_dir.name
+        gt = json.loads((session_dir / "gt_data.json").read_text())
+        img = cv2.imread(str(session_dir / "screen.png"))
+        h, w = img.shape[:2]
+        mask = cv2.imread(str(session_dir / "video_mask.png"), cv2.IMREAD_GRAYSCALE)
+        g = estimate_lines(img)
+        vp2 = pick_vp2(g.vp, [v for v in g.extra["vps"] if not np.allclose(v, g.vp)], w, h)
+        zen = g.extra.get("zenith")
+        cam1, ev = unit_camera(g.vp, g.horizon, w, h, vp2=vp2, zenith=zen)
+        offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask)
+        cal = calibrate_metric(g.vp, g.horizon, w, h, vp2=vp2, lane_offsets_unit=offsets, zenith=zen)
+        dub = published[session]["dubska_bmvc14"]
+        dproj = dubska_projector(dub["vp1"], dub["vp2"], dub["pp"])
+        pairs = gt["distanceMeasurement"]
+        p1 = np.array([np.asarray(p["p1"], float)[:2] / p["p1"][2] for p in pairs])
+        p2 = np.array([np.asarray(p["p2"], float)[:2] / p["p2"][2] for p in pairs])
+        true = np.array([p["distance"] for p in pairs])
+        ours = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+        theirs = np.array([dub["scale"] * np.linalg.norm(dproj(a) - dproj(b)) for a, b in zip(p1, p2)])
+        along = np.array([bool(p["toVP1"]) for p in pairs])
+        for name, est in (("topview metric (auto)", ours), ("dubska_bmvc14 (published)", theirs)):
+            err = np.abs(est - true) / true
+            for a, e in zip(along, err):
+                rows.append({"method": name, "session": session, "along_road": a, "rel_err": e})
+        print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
+              f"({cal.evidence['scale_source']}), mean err ours {np.mean(np.abs(ours - true) / true):.1%}, "
+              f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}")
+    df = pd.DataFrame(rows)
+    out = df.groupby("method").agg(mean_rel_err=("rel_err", "mean"), median_rel_err=("rel_err", "median"),
+                                   pairs=("rel_err", "count"))
+    out["mean_along_road"] = df[df["along_road"]].groupby("method")["rel_err"].mean()
+    out["mean_across_road"] = df[~df["along_road"]].groupby("method")["rel_err"].mean()
+    return out
+
+
+def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
+    """BEV position and pairwise-distance errors on synthetic scenes, per camera mode.
+
+    The ground-truth boxes (2% corner jitter) are the tracks, so the figures isolate the geometry from detection.
+    """
+    import tempfile
+
+    from topview.camera.calibrate import Calibration
+    from topview.camera.pinhole import PinholeCamera
+    from topview.camera.select import calibrate_clip
+    from topview.geometry.observations import build_observations
+    from topview.io.video import ClipReader
+    from topview.synth import synth
+
+    rows, pair_rows = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(seeds):
+            weather = ("day", "night", "rain")[k % 3]
+            clip = synth(Path(tmp) / str(k), seed=500 + k, frames=frames, weather=weather)
+            truth = json.loads(clip.truth_json.read_text())
+            objects = pd.read_parquet(clip.objects)
+            rng = np.random.default_rng(k)
+            boxes = objects[["x1", "y1", "x2", "y2"]].to_numpy()
+            wh = np.tile(boxes[:, 2:] - boxes[:, :2], 2)
+            tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
+            tracks[["x1", "y1", "x2", "y2"]] = boxes + rng.normal(0, 0.02, boxes.shape) * wh
+            with ClipReader(clip.video) as reader:
+                frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+            metric, geometry = calibrate_clip(frame, tracks, mode="metric")
+            c = truth["camera"]
+            oracle = Calibration(PinholeCamera(c["width"], c["height"], c["focal_px"], c["height_m"], c["tilt_deg"],
+                                               0.0, c["roll_deg"]), "oracle", 1.0, {"road_yaw_deg": -c["yaw_deg"]})
+            paper, _ = calibrate_clip(frame, tracks, mode="paper")
+            t_xy = objects[["bev_x_m", "bev_y_m"]].to_numpy()
+            dist = np.hypot(t_xy[:, 0], t_xy[:, 1])
+            for name, cal in (("metric (automatic)", metric), ("metric, true camera (upper bound)", oracle),
+                              ("paper z=1 x=0, scale fitted to truth", paper)):
+                obs = build_observations(tracks, cal, truth["fps"], float(geometry.vp[0]))
+                obs = obs.set_index(["frame", "track_id"]).loc[list(zip(objects["frame"], objects["object_id"]))]
+                est = obs[["x_m", "y_m"]].to_numpy()
+                if name.startswith("paper"):
+                    # the paper's BEV has no metric scale: give it the best similarity fit to the truth
+                    ok = np.isfinite(est).all(1) & (dist < 40)
+                    A, B = est[ok] - est[ok].mean(0), t_xy[ok] - t_xy[ok].mean(0)
+                    u, sv, vt = np.linalg.svd(A.T @ B)
+                    rot = u @ vt
+                    scale = sv.sum() / (A ** 2).sum()
+                    est = (est - est[ok].mean(0)) @ rot * scale + t_xy[ok].mean(0)
+                err = np.hypot(*(est - t_xy).T)
+                for e, d, f, oid in zip(err, dist, objects["frame"], objects["object_id"]):
+                    rows.append({"mode": name, "seed": 500 + k, "distance_m": d, "error_m": e})
+                # pairwise distances between objects in the same frame, both within 40 m
+                near = objects.assign(ex=est[:, 0], ey=est[:, 1])[dist < 40]
+                for f, grp in near.groupby("frame"):
+                    if len(grp) < 2 or f % 10:
+                        continue
+                    i, j = np.triu_indices(len(grp), 1)
+                    td = np.hypot(grp["bev_x_m"].to_numpy()[i] - grp["bev_x_m"].to_numpy()[j],
+                                  grp["bev_y_m"].to_numpy()[i] - grp["bev_y_m"].to_numpy()[j])
+                    ed = np.hypot(grp["ex"].to_numpy()[i] - grp["ex"].to_numpy()[j],
+                                  grp["ey"].to_numpy()[i] - grp["ey"].to_numpy()[j])
+                    pair_rows += [{"mode": name, "abs_err_m": a, "rel_err": a / max(t, 0.5)}
+                                  for a, t in zip(np.abs(ed - td), td)]
+            print(f"  seed {500 + k} ({weather}): f {metric.camera.focal_px:.0f} px (true {c['focal_px']:.0f}), "
+                  f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), {metric.evidence['focal_source']}")
+    df = pd.DataFrame(rows)
+    df["range"] = pd.cut(df["distance_m"], [0, 20, 40, 80, 1000], labels=["0-20 m", "20-40 m", "40-80 m", ">80 m"])
+    table = df.groupby(["mode", "range"], observed=True)["error_m"].agg(
+        median="median", p95=lambda e: np.nanpercentile(e, 95), n="count").unstack("range")
+    pairs = pd.DataFrame(pair_rows).groupby("mode").agg(pair_median_abs_err_m=("abs_err_m", "median"),
+                                                        pair_median_rel_err=("rel_err", "median"))
+    within40 = df[df["distance_m"] < 40].groupby("mode")["error_m"].median().rename("median_error_within_40m")
+    return table, pd.concat([within40, pairs], axis=1)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="+", default=["synth", "brno"])
+    ap.add_argument("--seeds", type=int, default=6)
+    args = ap.parse_args()
+    pd.set_option("display.width", 200)
+    pd.set_option("display.float_format", "{:.3f}".format)
+    if "synth" in args.only:
+        print("\n== Synthetic scenes: BEV position error (m) by distance from the camera, per mode ==")
+        table, summary = synthetic(args.seeds)
+        print(table.to_string())
+        print(summary.to_string())
+    if "brno" in args.only:
+        print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
+        print(brno().to_string())
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,148 @@
+"""Metric camera from the road VP, the horizon, a second VP when there is one, and known object sizes.
+
+No hand tuning: focal length from two orthogonal VPs (else a 60-degree field-of-view prior), roll and tilt from
+the horizon, the scale (camera height) from pedestrians' height (1.7 m) and vehicles' width (car 1.8 m) seen in
+the tracks, or from the lane width (3.5 m) of the lane markings through the road VP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from topview.camera.pinhole import PinholeCamera
+
+LANE_WIDTH_M = 3.5
+DEFAULT_HFOV_DEG = 60.0
+MIN_HEIGHT_M, MAX_HEIGHT_M, DEFAULT_HEIGHT_M = 2.0, 30.0, 8.0
+
+
+@dataclass
+class Calibration:
+    camera: PinholeCamera
+    mode: str
+    confidence: float
+    evidence: dict = field(default_factory=dict)
+
+    def to_ground(self, px) -> np.ndarray:
+        """BEV metres (origin under the camera, +y along its view, +x right) of image points (N, 2)."""
+        return self.camera.ground_from_image(px) - [self.camera.x_m, 0.0]
+
+    def to_image(self, ground_m) -> np.ndarray:
+        g = np.asarray(ground_m, float).reshape(-1, 2)
+        px, _ = self.camera.project(np.column_stack([g[:, 0] + self.camera.x_m, g[:, 1], np.zeros(len(g))]))
+        return px
+
+    def as_json(self) -> dict:
+        c = self.camera
+        return {"mode": self.mode, "focal_px": c.focal_px, "principal_point": c.K[:2, 2].tolist(),
+                "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg, "roll_deg": c.roll_deg,
+                "road_yaw_deg": self.evidence.get("road_yaw_deg"), "scale_source": self.evidence.get("scale_source"),
+                "confidence": self.confidence,
+                **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source")}}
+
+
+def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:
+    """Roll, tilt (deg) from the horizon and the road yaw (deg, road direction relative to the view)."""
+    a, b, c = horizon
+    cx, cy = width / 2, height / 2
+    roll = -np.degrees(np.arctan2(-a, b))
+    dist = (a * cx + b * cy + c) / np.hypot(a, b)  # signed: > 0 when the horizon is above the centre
+    tilt = np.degrees(np.arctan2(dist, f))
+    cam = PinholeCamera(width, height, f, 1.0, tilt, 0.0, roll)
+    ray = cam.R.T @ np.linalg.inv(cam.K) @ np.array([vp[0], vp[1], 1.0])
+    yaw = np.degrees(np.arctan2(ray[0], ray[1]))
+    return float(roll), float(tilt), float(yaw)
+
+
+def focal_from_vps(vp1, vp2, width, height) -> float | None:
+    c = np.array([width / 2, height / 2])
+    f2 = -float((np.asarray(vp1) - c) @ (np.asarray(vp2) - c))
+    if f2 <= 0:
+        return None
+    f = float(np.sqrt(f2))
+    return f if 0.3 * width < f < 5 * width else None
+
+
+def unit_camera(vp, horizon, width, height, focal_px: float | None = None, vp2=None,
+                zenith=None) -> tuple[PinholeCamera, dict]:
+    """The camera at height 1 m (scale still unknown). Focal length: given, else from the road VP and the
+    vertical VP (poles, building edges; below the image for a camera looking down), else from a second
+    horizontal VP, else a field-of-view prior."""
+    source = "given"
+    f = focal_px
+    if f is None and zenith is not None and zenith[1] > height / 2:
+        f = focal_from_vps(vp, zenith, width, height)
+        source = "road VP and vertical VP" if f else source
+    if f is None and vp2 is not None:
+        f = focal_from_vps(vp, vp2, width, height)
+        source = "two vanishing points" if f else source
+    if f is None:
+        f = width / 2 / np.tan(np.radians(DEFAULT_HFOV_DEG) / 2)
+        source = f"{DEFAULT_HFOV_DEG:.0f} deg field-of-view prior"
+    roll, tilt, yaw = _angles(vp, horizon, f, width, height)
+    return PinholeCamera(width, height, float(f), 1.0, tilt, 0.0, roll), {"focal_source": source, "road_yaw_deg": yaw}
+
+
+def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float,
+                          border_px: float = 2.0, classes=("car", "bus", "truck")) -> np.ndarray:
+    """Camera height implied by each whole box of ``classes``: a class-sized 3D box (a person is 0.3 x 0.5 x 1.7 m)
+    heading along the road is fitted inside it with a free scale (see :mod:`topview.geometry.box3d`). Fitting a
+    solid, rather than taking the box's bottom and top as foot and head, removes the ~6% bias of a body's depth."""
+    from topview.geometry.box3d import CLASS_SIZE_M, fit_boxes
+
+    v = tracks[tracks["class"].isin(classes)]
+    # boxes cut by the frame edge do not show the whole vehicle
+    v = v[(v["x1"] > border_px) & (v["y1"] > border_px) & (v["x2"] < cam.width - border_px)
+          & (v["y2"] < cam.height - border_px)]
+    if v.empty:
+        return np.zeros(0)
+    xy0 = cam.ground_from_image(np.column_stack([((v["x1"] + v["x2"]) / 2).to_numpy(), v["y2"].to_numpy()]))
+    ok = np.isfinite(xy0).all(1)
+    v, xy0 = v[ok], xy0[ok]
+    if v.empty:
+        return np.zeros(0)
+    size = np.array([CLASS_SIZE_M[c] for c in v["class"]])
+    heading = np.full(len(v), np.radians(road_yaw_deg))
+    _, k, rms = fit_boxes(cam.P, v[["x1", "y1", "x2", "y2"]].to_numpy(), heading, size, xy0, fit_scale=True)
+    box_h = (v["y2"] - v["y1"]).to_numpy()
+    good = rms < 0.15 * np.maximum(box_h, 1)
+    return 1.0 / k[good]
+
+
+def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
+                     focal_px: float | None = None, lane_offsets_unit: np.ndarray | None = None,
+                     zenith=None) -> Calibration:
+    """A metric camera with no manual input; ``confidence`` reflects how much size evidence agreed."""
+    cam1, ev = unit_camera(vp, horizon, width, height, focal_px, vp2, zenith)
+    estimates, sources = [], []
+    if tracks is not None and len(tracks):
+        people = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=("person",))
+        cars = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"])
+        if len(people) >= 5:
+            estimates.append(np.median(people))
+            sources.append(f"pedestrian height ({len(people)} boxes)")
+        if len(cars) >= 5:
+            estimates.append(np.median(cars))
+            sources.append(f"vehicle sizes ({len(cars)} boxes)")
+    if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
+        gaps = np.diff(np.sort(lane_offsets_unit))
+        gaps = gaps[gaps > 0.05 * gaps.max()]
+        if len(gaps):
+            estimates.append(LANE_WIDTH_M / np.median(gaps))
+            sources.append(f"lane width ({len(gaps)} gaps)")
+    estimates = [e for e in estimates if MIN_HEIGHT_M <= e <= MAX_HEIGHT_M]  # street cameras: 2-30 m up
+    if estimates:
+        h = float(np.median(estimates))
+        spread = float(np.std(estimates) / h) if len(estimates) > 1 else 0.15
+        confidence = float(np.clip(1 - spread, 0.1, 1) * (0.6 if "prior" in ev["focal_source"] else 0.9))
+    else:
+        h, confidence = DEFAULT_HEIGHT_M, 0.05
+        sources.append(f"no plausible size evidence: {DEFAULT_HEIGHT_M:.0f} m default height")
+    cam = PinholeCamera(width, height, cam1.focal_px, h, cam1.tilt_deg, 0.0, cam1.roll_deg)
+    ev.update({"scale_source": "; ".join(sources), "height_estimates_m": [float(e) for e in estimates],
+               "vp": [float(v) for v in vp], "horizon": [float(v) for v in horizon],
+               "vp2": None if vp2 is None else [float(v) for v in vp2]})
+    return Calibration(cam, "metric", confidence, ev)

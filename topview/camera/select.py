@@ -1,0 +1,66 @@
+"""Choose and build the camera model of a clip: explicit (surveyed), paper (manual z / x) or metric (automatic)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topview.camera.calibrate import calibrate_metric
+from topview.camera.homography import explicit_homography, paper_homography
+from topview.camera.lanes import lane_marking_offsets
+from topview.vp import estimate
+from topview.vp.types import SceneGeometry
+
+
+def _vp2_from(geometry: SceneGeometry, width: int, height: int):
+    from topview.camera.calibrate import focal_from_vps
+
+    lines = geometry.extra.get("lines") or {}
+    candidates = geometry.extra.get("vps") or []
+    best = None
+    for v in candidates:
+        if np.allclose(v, geometry.vp):
+            continue
+        f = focal_from_vps(geometry.vp, v, width, height)
+        if f is not None and (best is None or abs(np.log(f / width)) < abs(np.log(best[1] / width))):
+            best = (v, f)
+    return None if best is None else best[0]
+
+
+def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
+                   vp_method: str = "auto"):
+    """The clip's camera and the scene geometry it came from.
+
+    ``override`` is the manifest camera's ``calibration`` section (or None); ``mode`` forces a mode.
+    """
+    h, w = frame_bgr.shape[:2]
+    mode = mode or (override.mode if override is not None and override.mode else None)
+    if mode is None and override is not None and (override.homography or override.image_points):
+        mode = "explicit"
+    mode = mode or "metric"
+    geometry = estimate(frame_bgr, vp_method, tracks=tracks)
+    if mode == "explicit":
+        if override is None or not (override.homography or override.image_points):
+            raise ValueError("explicit mode needs calibration.homography or image_points/ground_points in the "
+                             "manifest")
+        return explicit_homography(w, h, override.homography, override.image_points, override.ground_points), \
+            geometry
+    if mode == "paper":
+        z = override.z if override is not None and override.z else 1.0
+        x = override.x if override is not None and override.x is not None else 0.0
+        return paper_homography(geometry.vp, w, h, z=z, x=x), geometry
+    if mode != "metric":
+        raise ValueError(f"unknown camera mode {mode!r}; choose metric, paper or explicit")
+    lines = estimate(frame_bgr, "lines") if geometry.method != "lines" else geometry
+    vp2 = _vp2_from(lines, w, h)
+    zenith = lines.extra.get("zenith")
+    from topview.camera.calibrate import unit_camera
+
+    cam1, ev = unit_camera(geometry.vp, geometry.horizon, w, h, vp2=vp2, zenith=zenith)
+    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"])
+    cal = calibrate_metric(geometry.vp, geometry.horizon, w, h, tracks=tracks, vp2=vp2, zenith=zenith,
+                           lane_offsets_unit=offsets if len(tracks) == 0 else None)
+    cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
+    cal.evidence["vp_method"] = geometry.method
+    cal.evidence["vp_confidence"] = geometry.confidence
+    return cal, geometry

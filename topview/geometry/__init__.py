@@ -1,0 +1,1 @@
+"""2D boxes -> orientation (the paper's Algorithm 1) and 3D boxes on the ground plane."""

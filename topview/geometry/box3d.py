@@ -1,0 +1,70 @@
+"""Fit class-sized 3D boxes inside 2D boxes, for all observations at once (batched Gauss-Newton).
+
+A road user of known size (length, width, height), heading along its track (or the road when it stands still),
+stands on the ground at (X, Y). Its projected 3D box must fill its 2D box: we solve for (X, Y) and, when the
+camera's scale is unknown, for the scale too (a unit-height camera sees an object of size S at distance D exactly
+as a camera at height h sees one of size h*S at h*D), which calibrates the camera height from vehicle sizes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: typical (length, width, height) in metres per class
+CLASS_SIZE_M = {"car": (4.5, 1.8, 1.5), "truck": (8.0, 2.5, 3.3), "bus": (11.0, 2.55, 4.2),
+                "motorcycle": (2.1, 0.8, 1.5), "bicycle": (1.8, 0.6, 1.7), "person": (0.3, 0.5, 1.7)}
+#: corner order: bottom front-left, front-right, rear-right, rear-left, then the top face alike
+_SIGNS = np.array([[1, -1], [1, 1], [-1, 1], [-1, -1]], float)  # (forward, right) half-size multipliers
+
+
+def box_corners_world(xy: np.ndarray, heading: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """(N, 8, 3) corners; heading in rad, 0 = +Y (the view direction), positive toward +X."""
+    fwd = np.stack([np.sin(heading), np.cos(heading)], -1)  # (N, 2)
+    right = np.stack([np.cos(heading), -np.sin(heading)], -1)
+    half_l, half_w = size[:, 0:1] / 2, size[:, 1:2] / 2
+    ground = (xy[:, None, :] + _SIGNS[None, :, 0:1] * half_l[:, None] * fwd[:, None]
+              + _SIGNS[None, :, 1:2] * half_w[:, None] * right[:, None])  # (N, 4, 2)
+    bottom = np.concatenate([ground, np.zeros(ground.shape[:2] + (1,))], -1)
+    top = np.concatenate([ground, np.broadcast_to(size[:, None, 2:3], ground.shape[:2] + (1,))], -1)
+    return np.concatenate([bottom, top], 1)
+
+
+def project_corners(P: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    h = np.concatenate([corners, np.ones(corners.shape[:-1] + (1,))], -1) @ P.T
+    return h[..., :2] / np.where(np.abs(h[..., 2:3]) < 1e-9, 1e-9, h[..., 2:3])
+
+
+def _bbox(px: np.ndarray) -> np.ndarray:
+    return np.concatenate([px.min(1), px.max(1)], -1)  # (N, 4)
+
+
+#: residual weights for the box sides x1, y1, x2, y2: real vehicles are not cuboids at the top (rounded, tapered
+#: cabins), so the top edge counts less than the ground-contact bottom and the sides
+SIDE_WEIGHTS = np.array([1.0, 0.3, 1.0, 1.0])
+
+
+def fit_boxes(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.ndarray, xy0: np.ndarray,
+              fit_scale: bool, iterations: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched Gauss-Newton: ground (X, Y) and optionally a scale ``k`` on the size, so that the projected 3D box's
+    bounds match ``xyxy``. Returns xy (N, 2), k (N,), residual rms (px)."""
+    n = len(xyxy)
+    params = np.column_stack([xy0, np.ones(n)])
+    m = 3 if fit_scale else 2
+
+    def residual(p):
+        corners = box_corners_world(p[:, :2], heading, size * p[:, 2:3])
+        return (_bbox(project_corners(P, corners)) - xyxy) * SIDE_WEIGHTS
+
+    for _ in range(iterations):
+        r = residual(params)
+        J = np.empty((n, 4, m))
+        for j in range(m):
+            step = np.zeros_like(params)
+            step[:, j] = 1e-4 * np.maximum(np.abs(params[:, j]), 1e-2)
+            J[:, :, j] = (residual(params + step) - r) / step[:, j:j + 1]
+        JtJ = np.einsum("nij,nik->njk", J, J) + 1e-6 * np.eye(m)
+        delta = np.linalg.solve(JtJ, -np.einsum("nij,ni->nj", J, r)[..., None])[..., 0]
+        params[:, :m] += np.clip(delta, -5, 5)
+        params[:, 2] = np.clip(params[:, 2], 0.05, 20)
+    rms = np.sqrt((residual(params) ** 2).mean(1))
+    return params[:, :2], params[:, 2], rms

@@ -1,0 +1,116 @@
+"""Tracks + a calibrated camera -> Observations: orientation, 3D boxes, BEV metres, speed, map coordinates.
+
+All per-observation work is columnar (groupby shifts, batched box fits); the only loop is over tracks, for the
+paper's Algorithm 1 (each track's own trajectory against each of its boxes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from topview.geometry.box3d import CLASS_SIZE_M, box_corners_world, fit_boxes, project_corners
+from topview.geometry.orientation import orientation
+
+STATIONARY_MPS = 0.5
+SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
+MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter by a metre at 40 m
+
+
+def _orientations(tracks: pd.DataFrame, vp_x: float, width: float) -> np.ndarray:
+    out = np.empty(len(tracks), dtype=object)
+    cx = ((tracks["x1"] + tracks["x2"]) / 2).to_numpy()
+    cy = ((tracks["y1"] + tracks["y2"]) / 2).to_numpy()
+    box = tracks[["x1", "y1", "x2", "y2"]].to_numpy()
+    for _, idx in tracks.groupby("track_id").indices.items():
+        line = np.column_stack([cx[idx], cy[idx]])
+        for i in idx:
+            out[i] = orientation(line, vp_x, width, *box[i])
+    return out
+
+
+def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float) -> pd.DataFrame:
+    """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified).
+
+    ``calibration`` is a metric :class:`Calibration` (3D boxes are fitted) or a homography camera (paper /
+    explicit mode: no 3D camera, so the ground point is the box's bottom centre and there are no 3D corners).
+    """
+    obs = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
+    cam = getattr(calibration, "camera", None)
+    width = cam.width if cam is not None else calibration.width
+    foot = np.column_stack([((obs["x1"] + obs["x2"]) / 2).to_numpy(), obs["y2"].to_numpy()])
+    ground0 = calibration.to_ground(foot)
+    valid = np.isfinite(ground0).all(1)
+    # velocity from the ground-contact guess, smoothed over a few frames per track
+    g = pd.DataFrame({"id": obs["track_id"], "x": ground0[:, 0], "y": ground0[:, 1], "t": obs["t_s"]})
+    for col in ("x", "y"):
+        g[col] = g.groupby("id")[col].transform(
+            lambda v: v.rolling(MEDIAN_FRAMES, center=True, min_periods=1).median())
+    grp = g.groupby("id")
+    k = SMOOTH_FRAMES
+    dx = grp["x"].shift(-k).fillna(g["x"]) - grp["x"].shift(k).fillna(g["x"])
+    dy = grp["y"].shift(-k).fillna(g["y"]) - grp["y"].shift(k).fillna(g["y"])
+    dt = grp["t"].shift(-k).fillna(g["t"]) - grp["t"].shift(k).fillna(g["t"])
+    vx, vy = (dx / dt.where(dt > 0)).to_numpy(), (dy / dt.where(dt > 0)).to_numpy()
+    speed = np.hypot(vx, vy)
+    stationary = ~(speed >= STATIONARY_MPS)
+    road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
+    heading = np.where(stationary, road_yaw, np.arctan2(vx, vy))
+    # 3D boxes of class size, fitted inside the 2D boxes, with the camera's scale fixed
+    size = np.array([CLASS_SIZE_M.get(c, CLASS_SIZE_M["car"]) for c in obs["class"]])
+    xy = np.full((len(obs), 2), np.nan)
+    corners_px = np.full((len(obs), 8, 2), np.nan)
+    footprint = np.full((len(obs), 4, 2), np.nan)
+    if cam is None:
+        xy = ground0.copy()
+    elif valid.any():
+        P = cam.P
+        fit_xy, _, _ = fit_boxes(P, obs[["x1", "y1", "x2", "y2"]].to_numpy()[valid], heading[valid], size[valid],
+                                 ground0[valid], fit_scale=False)
+        corners = box_corners_world(fit_xy, heading[valid], size[valid])
+        xy[valid] = fit_xy
+        corners_px[valid] = project_corners(P, corners)
+        footprint[valid] = corners[:, :4, :2]
+    obs["orientation"] = _orientations(obs, vp_x, width)
+    obs["heading_deg"] = np.degrees(heading)
+    obs["heading_source"] = np.where(stationary, "road direction (stationary)", "track")
+    obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
+    obs["corners_px"] = list(corners_px.reshape(-1, 16))
+    obs["footprint_m"] = list(footprint.reshape(-1, 8))
+    obs["speed_mps"] = speed
+    obs["stationary"] = stationary
+    return obs.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
+
+
+def add_map_coordinates(obs: pd.DataFrame, camera_lon: float | None, camera_lat: float | None,
+                        heading_deg: float | None) -> pd.DataFrame:
+    """Easting/northing (EPSG:27700) and lon/lat (WGS84) of the BEV positions; NaN without a camera pose."""
+    out = obs.copy()
+    if camera_lon is not None and camera_lat is not None and heading_deg is not None and len(out):
+        from topview.geo.transform import bev_to_bng, bng_to_lonlat
+
+        e, n = bev_to_bng(out["x_m"].to_numpy(), out["y_m"].to_numpy(), camera_lon, camera_lat, heading_deg)
+        lon, lat = bng_to_lonlat(e, n)
+    else:
+        e = n = lon = lat = np.full(len(out), np.nan)
+    out["easting"], out["northing"], out["lon"], out["lat"] = e, n, lon, lat
+    return out
+
+
+def traffic_moves_away(obs: pd.DataFrame) -> bool:
+    """Whether the dominant moving traffic goes away from the camera (+y in the BEV)."""
+    moving = obs[~obs["stationary"]]
+    if moving.empty:
+        return True
+    dy = moving.groupby("track_id")["y_m"].agg(lambda y: y.iloc[-1] - y.iloc[0])
+    return bool((dy > 0).sum() >= (dy < 0).sum())
+
+
+def view_heading_from_road(road_bearing_deg: float, road_yaw_deg: float, tracks_away: bool) -> float:
+    """The camera's view heading from a manifest road bearing (the direction of the dominant traffic).
+
+    The road VP direction has bearing ``view + road_yaw``; dominant traffic moving away from the camera travels
+    toward the VP, traffic coming toward it the opposite way.
+    """
+    toward_vp = road_bearing_deg if tracks_away else road_bearing_deg + 180.0
+    return float((toward_vp - road_yaw_deg) % 360)
