@@ -1,0 +1,126 @@
+"""Camera models and the BEV: round trips, a known camera's ground points, georeferencing near the camera."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from topview.camera.calibrate import Calibration, calibrate_metric, unit_camera
+from topview.camera.homography import explicit_homography, paper_homography
+from topview.camera.pinhole import PinholeCamera
+from topview.geo import bev_to_bng, lonlat_to_bng
+from topview.geometry.box3d import CLASS_SIZE_M, box_corners_world, fit_boxes, project_corners
+from topview.geometry.observations import add_map_coordinates, build_observations, view_heading_from_road
+
+CAM = PinholeCamera(352, 288, 320.0, 8.0, 15.0, 0.0, 1.0)
+
+
+def test_pinhole_ground_round_trip():
+    ground = np.column_stack([np.linspace(-10, 10, 7), np.linspace(8, 60, 7)])
+    px, depth = CAM.project(np.column_stack([ground, np.zeros(7)]))
+    assert (depth > 0).all()
+    np.testing.assert_allclose(CAM.ground_from_image(px), ground, atol=1e-9)
+    # above the horizon there is no ground
+    assert np.isnan(CAM.ground_from_image([[176, 0]])).all()
+
+
+@pytest.mark.parametrize("z, x", [(1.0, 0.0), (2.5, -30.0)])
+def test_paper_homography_round_trip_and_its_manual_values(z, x):
+    cam = paper_homography([170, -15], 352, 288, z=z, x=x)
+    px = np.array([[60.0, 270.0], [300.0, 250.0], [180.0, 150.0]])
+    np.testing.assert_allclose(cam.to_image(cam.to_ground(px)), px, atol=1e-6)
+    base = paper_homography([170, -15], 352, 288)
+    g, g0 = cam.to_ground(px), base.to_ground(px)
+    np.testing.assert_allclose(g[:, 0], g0[:, 0] + x, atol=1e-6)  # x shifts laterally
+    np.testing.assert_allclose(g[:, 1], g0[:, 1] * z, atol=1e-6)  # z stretches depth
+    # radial lines through the VP map to straight lines of constant lateral position
+    line = np.array([[170 + t * (40 - 170), -15 + t * (270 + 15)] for t in (0.5, 0.7, 0.9)])
+    assert np.ptp(base.to_ground(line)[:, 0]) < 1e-6
+
+
+def test_explicit_homography_from_surveyed_points_recovers_a_known_camera():
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(5)]))
+    cam = explicit_homography(352, 288, image_points=px, ground_points=ground)
+    probe = np.array([[2.0, 15.0], [-3.0, 33.0]])
+    probe_px, _ = CAM.project(np.column_stack([probe, np.zeros(2)]))
+    np.testing.assert_allclose(cam.to_ground(probe_px), probe, atol=1e-6)
+    with pytest.raises(ValueError, match="at least 4"):
+        explicit_homography(352, 288, image_points=px[:3], ground_points=ground[:3])
+
+
+def test_metric_calibration_recovers_a_known_camera_from_vps_and_boxes():
+    """A synthetic street seen by CAM: cars of class size along the road, people on the pavement."""
+    rng = np.random.default_rng(0)
+    n = 60
+    road = np.radians(12.0)  # the road runs 12 deg right of the view, so its cross direction has a finite VP
+    cls = np.where(np.arange(n) % 3 == 0, "person", "car")
+    xy = np.column_stack([rng.uniform(-6, 6, n), rng.uniform(10, 45, n)])
+    size = np.array([CLASS_SIZE_M[c] for c in cls])
+    heading = np.full(n, road)
+    px = project_corners(CAM.P, box_corners_world(xy, heading, size))
+    boxes = np.column_stack([px.min(1), px.max(1)])
+    tracks = pd.DataFrame({"frame": 0, "track_id": np.arange(n), "class": cls, "x1": boxes[:, 0],
+                           "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]})
+    cal = calibrate_metric(CAM.vanishing_point([np.sin(road), np.cos(road), 0]), CAM.horizon(), 352, 288, tracks,
+                           vp2=CAM.vanishing_point([np.cos(road), -np.sin(road), 0]))
+    assert cal.evidence["focal_source"] == "two vanishing points"
+    assert cal.evidence["road_yaw_deg"] == pytest.approx(12.0, abs=1e-6)
+    assert cal.camera.focal_px == pytest.approx(320.0, rel=1e-6)
+    assert cal.camera.tilt_deg == pytest.approx(15.0, abs=1e-6)
+    assert cal.camera.roll_deg == pytest.approx(1.0, abs=1e-6)
+    assert cal.camera.height_m == pytest.approx(8.0, rel=0.01)
+    probe = np.array([[176.0, 250.0], [100.0, 200.0]])
+    np.testing.assert_allclose(cal.to_ground(probe), CAM.ground_from_image(probe), rtol=0.01, atol=0.02)
+
+
+def test_box_fit_finds_the_ground_position():
+    xy = np.array([[2.0, 20.0], [-4.0, 35.0]])
+    size = np.array([CLASS_SIZE_M["car"], CLASS_SIZE_M["bus"]])
+    heading = np.array([0.1, -0.05])
+    px = project_corners(CAM.P, box_corners_world(xy, heading, size))
+    boxes = np.column_stack([px.min(1), px.max(1)])
+    start = CAM.ground_from_image(np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]]))
+    fit, k, rms = fit_boxes(CAM.P, boxes, heading, size, start, fit_scale=False)
+    np.testing.assert_allclose(fit, xy, atol=0.01)
+    assert (rms < 0.05).all()
+    # the naive bottom-centre is the near edge, metres off
+    assert np.linalg.norm(start - xy, axis=1).min() > 1.0
+
+
+def test_georeferenced_points_lie_within_200_m_of_the_camera():
+    lon, lat = -0.10443, 51.5072
+    obs = pd.DataFrame({"x_m": [0.0, 10.0, -20.0, 5.0], "y_m": [5.0, 60.0, 120.0, 180.0]})
+    out = add_map_coordinates(obs, lon, lat, heading_deg=355.0)
+    e0, n0 = lonlat_to_bng(lon, lat)
+    d = np.hypot(out["easting"] - e0, out["northing"] - n0)
+    np.testing.assert_allclose(d, np.hypot(obs["x_m"], obs["y_m"]), atol=1e-6)
+    assert (d < 200).all()
+    # a heading of 90 deg puts the view direction due east
+    e, n = bev_to_bng(0.0, 50.0, lon, lat, 90.0)
+    assert e - e0 == pytest.approx(50.0) and n - n0 == pytest.approx(0.0, abs=1e-9)
+    assert add_map_coordinates(obs, lon, lat, None)["easting"].isna().all()
+
+
+def test_view_heading_from_a_road_bearing():
+    # road runs toward bearing 30 deg, seen 10 deg to the right of the view, traffic moving away
+    assert view_heading_from_road(30.0, 10.0, tracks_away=True) == pytest.approx(20.0)
+    assert view_heading_from_road(30.0, 10.0, tracks_away=False) == pytest.approx(200.0)
+
+
+def test_observations_on_a_known_camera_track():
+    """A car driving away along the road at 10 m/s: speed, heading and position come back."""
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    t = np.arange(50) / 25.0
+    xy = np.column_stack([np.full(50, -1.5), 15 + 10 * t])
+    px = project_corners(CAM.P, box_corners_world(xy, np.zeros(50), np.tile(CLASS_SIZE_M["car"], (50, 1))))
+    boxes = np.column_stack([px.min(1), px.max(1)])
+    tracks = pd.DataFrame({"frame": np.arange(50), "t_s": t, "track_id": 1, "class": "car", "x1": boxes[:, 0],
+                           "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]})
+    obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), xy, atol=0.05)
+    assert obs["speed_mps"].iloc[15:35].median() == pytest.approx(10.0, rel=0.05)
+    assert not obs["stationary"].iloc[15:35].any()
+    assert obs["heading_deg"].iloc[15:35].abs().max() < 2
+    assert set(obs["orientation"]) <= {"turning left", "turning right", "moving straight", "side view"}
