@@ -28,6 +28,8 @@ test: $(STAMP)
 
 eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_tracking.py
+	$(BIN)/python pipelines/evaluate_vp.py
+	$(BIN)/python pipelines/evaluate_geometry.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py
