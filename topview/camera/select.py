@@ -15,7 +15,6 @@ from topview.vp.types import SceneGeometry
 def _vp2_from(geometry: SceneGeometry, width: int, height: int):
     from topview.camera.calibrate import focal_from_vps
 
-    lines = geometry.extra.get("lines") or {}
     candidates = geometry.extra.get("vps") or []
     best = None
     for v in candidates:
@@ -51,7 +50,8 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
         return paper_homography(geometry.vp, w, h, z=z, x=x), geometry
     if mode != "metric":
         raise ValueError(f"unknown camera mode {mode!r}; choose metric, paper or explicit")
-    lines = estimate(frame_bgr, "lines") if geometry.method != "lines" else geometry
+    lines = geometry.extra.get("lines_result") or (geometry if geometry.method == "lines"
+                                                   else estimate(frame_bgr, "lines"))
     vp2 = _vp2_from(lines, w, h)
     zenith = lines.extra.get("zenith")
     from topview.camera.calibrate import unit_camera

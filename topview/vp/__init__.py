@@ -33,7 +33,7 @@ def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None) 
         from topview.vp.cnn import WEIGHTS, CnnVP
 
         if cnn is None and WEIGHTS.exists():
-            cnn = CnnVP()
+            cnn = CnnVP  # constructed only if auto needs it
         return estimate_auto(image_bgr, tracks=tracks, cnn=cnn, mask=mask)
     raise ValueError(f"unknown VP method {method!r}; choose one of: {', '.join(METHODS)}")
 

@@ -47,16 +47,20 @@ def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) ->
 
 def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
                   mask: np.ndarray | None = None) -> SceneGeometry:
+    """``cnn`` is a CnnVP or a callable returning one; it is only run when tracks give no VP (it is the weakest
+    evidence and the slowest to load)."""
     h, w = image_bgr.shape[:2]
     from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
-    from_cnn = cnn.estimate(image_bgr) if cnn is not None else None
+    from_cnn = None
     hint = None
     if from_tracks is not None and from_tracks.confidence > 0.15:
         hint = from_tracks.vp
-    elif from_cnn is not None and from_cnn.confidence > 0:
-        hint = from_cnn.vp
+    elif cnn is not None:
+        model = cnn() if callable(cnn) and not hasattr(cnn, "estimate") else cnn
+        from_cnn = model.estimate(image_bgr)
+        hint = from_cnn.vp if from_cnn.confidence > 0 else None
     from_lines = estimate_lines(image_bgr, mask=mask, road_vp_hint=hint)
-    evidence = {"lines": from_lines.as_json()}
+    evidence = {"lines": from_lines.as_json(), "lines_result": from_lines}
     if from_tracks is not None:
         evidence["tracks"] = from_tracks.as_json()
     if from_cnn is not None:
