@@ -56,7 +56,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     if from_tracks is not None and from_tracks.confidence > 0.15:
         hint = from_tracks.vp
     elif cnn is not None:
-        model = cnn() if callable(cnn) and not hasattr(cnn, "estimate") else cnn
+        model = cnn() if isinstance(cnn, type) or not hasattr(cnn, "estimate") else cnn
         from_cnn = model.estimate(image_bgr)
         hint = from_cnn.vp if from_cnn.confidence > 0 else None
     from_lines = estimate_lines(image_bgr, mask=mask, road_vp_hint=hint)
