@@ -2,8 +2,9 @@
 
     python benchmarks/bench_pipeline.py [--clips ...] [--detector yolox_nano] [--tracker bytetrack] [--repeat 2]
 
-Prints one row per clip and the ratio pipeline fps / detector-alone fps (target >= 0.8 on 2 cores). Both are
-measured in the same run, alternating, so machine noise hits them alike.
+Prints one row per clip and the ratio pipeline fps / detector-alone fps (target >= 0.8 on 2 cores), for the
+decode + detect + track + write stages alone and with the geometry stage (VP, camera, 3D boxes, BEV) added.
+Detector-alone and pipeline runs alternate in one run, so machine noise hits them alike.
 """
 
 from __future__ import annotations
@@ -48,18 +49,22 @@ def main() -> None:
         for clip in args.clips:
             detector_alone(clip, detector)  # warm-up
             for _ in range(args.repeat):
-                det_s, n = detector_alone(clip, detector)
-                t0 = time.perf_counter()
-                result = run_clip(clip, manifest, out_root=out, detector=detector, tracker=args.tracker)
-                total = time.perf_counter() - t0
-                t = result.times
-                rows.append({"clip": clip.stem[-11:], "frames": n, "detector_alone_fps": n / det_s,
-                             "pipeline_fps": n / total, "ratio": det_s / total,
-                             "decode_ms": 1e3 * t.decode_s / n, "detect_ms": 1e3 * t.detect_s / n,
-                             "track_ms": 1e3 * t.track_s / n, "write_ms": 1e3 * t.write_s / n,
-                             "other_ms": 1e3 * (total - t.decode_s - t.detect_s - t.track_s - t.write_s) / n})
+                for geometry in (False, True):
+                    det_s, n = detector_alone(clip, detector)
+                    t0 = time.perf_counter()
+                    result = run_clip(clip, manifest, out_root=out, detector=detector, tracker=args.tracker,
+                                      geometry=geometry)
+                    total = time.perf_counter() - t0
+                    t = result.times
+                    rows.append({"clip": clip.stem[-11:], "stages": "+geometry" if geometry else "issue-2 stages",
+                                 "frames": n, "detector_alone_fps": n / det_s, "pipeline_fps": n / total,
+                                 "ratio": det_s / total, "decode_ms": 1e3 * t.decode_s / n,
+                                 "detect_ms": 1e3 * t.detect_s / n, "track_ms": 1e3 * t.track_s / n,
+                                 "geometry_ms": 1e3 * t.geometry_s / n, "write_ms": 1e3 * t.write_s / n,
+                                 "other_ms": 1e3 * (total - t.decode_s - t.detect_s - t.track_s - t.geometry_s
+                                                    - t.write_s) / n})
     table = pd.DataFrame(rows)
-    summary = table.drop(columns="clip").median().to_frame("median").T
+    summary = table.drop(columns="clip").groupby("stages").median().reset_index()
     summary.insert(0, "clip", "MEDIAN")
     with pd.option_context("display.width", 200, "display.float_format", "{:.2f}".format):
         print(f"detector {detector.name}, tracker {args.tracker or manifest.tracker.name}, per-frame ms by stage")

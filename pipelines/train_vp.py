@@ -87,6 +87,10 @@ def main() -> None:
     ap.add_argument("--freeze-blocks", type=int, default=11)
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "vp_synth.npz")
     ap.add_argument("--out", type=Path, default=ROOT / "topview" / "vp" / "weights")
+    ap.add_argument("--evaluate-only", action="store_true",
+                    help="no training: score the saved weights on the test split and (re)write the model card")
+    ap.add_argument("--history-log", type=Path, default=None,
+                    help="with --evaluate-only: a training log whose JSON lines give the loss history")
     args = ap.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(2)
@@ -103,6 +107,8 @@ def main() -> None:
     split = {"train": scenes[:n_tr], "val": scenes[n_tr:n_tr + n_va], "test": scenes[n_tr + n_va:]}
     idx = {k: np.flatnonzero(np.isin(data["scene"], v)) for k, v in split.items()}
 
+    if args.evaluate_only:
+        return evaluate_saved(args, data, idx, len(scenes))
     model = build_model(args.blocks)
     weights, _ = resolve_model("mobilenet_v2_imagenet", models=manifest.models)
     model.trunk.load_state_dict(load_imagenet_features(weights, args.blocks).state_dict())
@@ -163,17 +169,44 @@ def main() -> None:
                 break
     model.load_state_dict(best_state)
     _, pred = evaluate("test")
-    truth = data["vp"][idx["test"]]
-    mse = float(np.mean((pred - truth) ** 2))
-    by_weather = {w: float(np.mean((pred[data["weather"][idx["test"]] == w] - truth[data["weather"][idx["test"]] == w])
-                                   ** 2)) for w in WEATHERS}
+    metrics = test_metrics(pred, data["vp"][idx["test"]], data["weather"][idx["test"]])
     save(best_state)
     card = {"data": f"{len(data['vp'])} synthetic frames from {len(scenes)} scenes (topview.synth), "
                     f"day/night/rain; split 80/10/10 by scene",
             "input": "grey 300x300 Canny edges", "trunk_blocks": args.blocks, "frozen_blocks": args.freeze_blocks,
-            "epochs_run": len(history), "best_val_logcosh": best, "test_normalised_mse": mse,
-            "test_normalised_mse_by_weather": by_weather, "history": history,
+            "epochs_run": len(history), "best_val_logcosh": best, **metrics, "history": history,
             "paper_mse": {"day": 0.038, "night": 0.045, "adverse_weather": 0.060}}
+    (args.out / "model_card.json").write_text(json.dumps(card, indent=1))
+    print(json.dumps({k: v for k, v in card.items() if k != "history"}, indent=1))
+
+
+def test_metrics(pred: np.ndarray, truth: np.ndarray, weather: np.ndarray) -> dict:
+    from topview.vp.auto import ray_angle_deg
+
+    angles = [ray_angle_deg(p * [352, 288], t * [352, 288], 352, 288) for p, t in zip(pred, truth)]
+    return {"test_normalised_mse": float(np.mean((pred - truth) ** 2)),
+            "test_normalised_mse_by_weather": {w: float(np.mean((pred[weather == w] - truth[weather == w]) ** 2))
+                                               for w in WEATHERS},
+            "test_median_angle_deg_at_bottom_centre": float(np.median(angles)), "test_frames": int(len(pred))}
+
+
+def evaluate_saved(args, data: dict, idx: dict, n_scenes: int) -> None:
+    from topview.vp.cnn import CnnVP
+
+    model = CnnVP(args.out / "vp_mobilenet_v2.pt", threads=2)
+    test = idx["test"]
+    pred = np.concatenate([model.predict_normalised(data["edges"][test[s:s + 64]]) for s in range(0, len(test), 64)])
+    history = []
+    if args.history_log and args.history_log.exists():
+        history = [json.loads(line) for line in args.history_log.read_text().splitlines() if line.startswith("{")]
+    card = {"data": f"{len(data['vp'])} synthetic frames from {n_scenes} scenes (topview.synth), day/night/rain; "
+                    f"split 80/10/10 by scene", "input": "grey 300x300 Canny edges",
+            "trunk_blocks": int(model.model.num_blocks), "frozen_blocks": args.freeze_blocks,
+            "epochs_run": len(history), "stopped": "by hand at the session's time limit, not by early stopping"
+            if history else None,
+            "best_val_logcosh": min((h["val_logcosh"] for h in history), default=None),
+            **test_metrics(pred, data["vp"][test], data["weather"][test]),
+            "paper_mse": {"day": 0.038, "night": 0.045, "adverse_weather": 0.060}, "history": history}
     (args.out / "model_card.json").write_text(json.dumps(card, indent=1))
     print(json.dumps({k: v for k, v in card.items() if k != "history"}, indent=1))
 
