@@ -51,8 +51,11 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     dx = grp["x"].shift(-k).fillna(g["x"]) - grp["x"].shift(k).fillna(g["x"])
     dy = grp["y"].shift(-k).fillna(g["y"]) - grp["y"].shift(k).fillna(g["y"])
     dt = grp["t"].shift(-k).fillna(g["t"]) - grp["t"].shift(k).fillna(g["t"])
-    vx, vy = (dx / dt.where(dt > 0)).to_numpy(), (dy / dt.where(dt > 0)).to_numpy()
-    speed = np.hypot(vx, vy)
+    # near a track's ends the window is cut short and jitter dominates: use the nearest full-window velocity
+    full = dt >= 2 * k / fps * 0.99
+    vx = (dx / dt).where(full).groupby(g["id"]).transform(lambda v: v.ffill().bfill()).to_numpy()
+    vy = (dy / dt).where(full).groupby(g["id"]).transform(lambda v: v.ffill().bfill()).to_numpy()
+    speed = np.hypot(vx, vy)  # NaN for tracks shorter than the window
     stationary = ~(speed >= STATIONARY_MPS)
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
     heading = np.where(stationary, road_yaw, np.arctan2(vx, vy))

@@ -53,13 +53,16 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
     from_cnn = None
     hint = None
+    from_lines = estimate_lines(image_bgr, mask=mask)
     if from_tracks is not None and from_tracks.confidence > 0.15:
         hint = from_tracks.vp
-    elif cnn is not None:
+    elif cnn is not None and from_lines.confidence < 0.3:
+        # the CNN is coarse on real footage (see pipelines/evaluate_vp.py): it only steers weak line evidence
         model = cnn() if isinstance(cnn, type) or not hasattr(cnn, "estimate") else cnn
         from_cnn = model.estimate(image_bgr)
         hint = from_cnn.vp if from_cnn.confidence > 0 else None
-    from_lines = estimate_lines(image_bgr, mask=mask, road_vp_hint=hint)
+    if hint is not None:
+        from_lines = estimate_lines(image_bgr, mask=mask, road_vp_hint=hint)
     evidence = {"lines": from_lines.as_json(), "lines_result": from_lines}
     if from_tracks is not None:
         evidence["tracks"] = from_tracks.as_json()
