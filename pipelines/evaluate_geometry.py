@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import LANE_WIDTH_M, calibrate_metric, focal_from_vps, unit_camera
+from topview.camera.calibrate import calibrate_metric, focal_from_vps, unit_camera
 from topview.camera.lanes import lane_marking_offsets
 from topview.vp.lines import estimate_lines
 

@@ -12,7 +12,6 @@ The peer (roboflow ``trackers`` ByteTrack) runs in its own venv via ``--peer-pyt
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tempfile

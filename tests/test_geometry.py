@@ -1,12 +1,11 @@
 """Camera models and the BEV: round trips, a known camera's ground points, georeferencing near the camera."""
 
-import json
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from topview.camera.calibrate import Calibration, calibrate_metric, unit_camera
+from topview.camera.calibrate import Calibration, calibrate_metric
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.pinhole import PinholeCamera
 from topview.geo import bev_to_bng, lonlat_to_bng

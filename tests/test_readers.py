@@ -1,6 +1,4 @@
-import shutil
 
-import numpy as np
 import pytest
 
 from conftest import CLIP_03601, DATA, needs_data

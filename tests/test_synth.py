@@ -11,8 +11,9 @@ from topview.cli import main
 from topview.io.video import ClipReader
 from topview.synth import make_scene
 from topview.synth.geometry3d import box_corners
-from topview.synth.render import SS, Renderer
+from topview.synth.render import Renderer
 from topview.track.matching import iou_matrix
+from topview.vp.auto import ray_angle_deg
 
 FRAMES = 40
 
@@ -115,26 +116,31 @@ def test_vp_agrees_with_the_rendered_lane_lines(seed):
     points = np.array([p[:2] / p[2] for p in points if abs(p[2]) > 1e-9])
     vp = np.median(points, axis=0)
     truth_vp = scene.camera.vanishing_point([0, 1, 0])
-    base = np.array([176.0, 288.0])
-    angle = np.degrees(np.arccos(np.clip(np.dot(u := (vp - base) / np.linalg.norm(vp - base),
-                                                (t := (truth_vp - base) / np.linalg.norm(truth_vp - base))), -1, 1)))
-    assert angle < 1.0, (vp, truth_vp)
+    assert ray_angle_deg(vp, truth_vp, 352, 288) < 1.0, (vp, truth_vp)
 
 
 def test_same_seed_same_clip_and_truth(tmp_path):
+    """Same seed: identical truth and rendered frames. (The H.264 bytes are not always bit-identical between
+    runs of the encoder, so the decoded clips are compared, with a tolerance far below any scene difference.)"""
     runs = []
     for k in range(2):
         out = tmp_path / str(k)
         main(["synth", "--out", str(out), "--seed", "9", "--frames", "12", "--weather", "rain"])
         video = next(out.glob("*.mp4"))
-        runs.append((video.read_bytes(), video.with_suffix(".truth.json").read_text(),
+        with ClipReader(video) as reader:
+            frames = np.stack([f.image_bgr for f in reader.frames()]).astype(float)
+        runs.append((frames, video.with_suffix(".truth.json").read_text(),
                      pd.read_parquet(video.with_suffix(".objects.parquet"))))
-    assert runs[0][0] == runs[1][0]
     assert runs[0][1] == runs[1][1]
     pd.testing.assert_frame_equal(runs[0][2], runs[1][2])
+    def psnr(a, b):
+        return 10 * np.log10(255 ** 2 / max(np.mean((a - b) ** 2), 1e-12))
+    assert psnr(runs[0][0], runs[1][0]) > 35
     other = tmp_path / "other"
-    main(["synth", "--out", str(other), "--seed", "10", "--frames", "12"])
-    assert next(other.glob("*.mp4")).read_bytes() != runs[0][0]
+    main(["synth", "--out", str(other), "--seed", "10", "--frames", "12", "--weather", "rain"])
+    with ClipReader(next(other.glob("*.mp4"))) as reader:
+        different = np.stack([f.image_bgr for f in reader.frames()]).astype(float)
+    assert psnr(runs[0][0], different) < 20  # another seed is another scene
 
 
 def test_planted_close_pairs_are_closer_than_two_metres(clip):

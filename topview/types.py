@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
@@ -74,19 +74,3 @@ class Detections:
 
 #: Columns of the Tracks DataFrame, one row per observation (frame 0-based inside).
 TRACK_COLUMNS = ["frame", "t_s", "track_id", "class", "score", "x1", "y1", "x2", "y2"]
-
-
-@dataclass
-class TrackerOutput:
-    """Per-frame tracker output before the track-level class vote (columnar)."""
-
-    frame: np.ndarray
-    track_id: np.ndarray
-    xyxy_px: np.ndarray
-    score: np.ndarray
-    class_id: np.ndarray
-    detected: np.ndarray = field(default=None)  # bool: matched to a detection this frame
-
-    def __post_init__(self) -> None:
-        if self.detected is None:
-            self.detected = np.ones(len(self.frame), dtype=bool)

@@ -1,8 +1,9 @@
 """Metric camera from the road VP, the horizon, a second VP when there is one, and known object sizes.
 
-No hand tuning: focal length from two orthogonal VPs (else a 60-degree field-of-view prior), roll and tilt from
-the horizon, the scale (camera height) from pedestrians' height (1.7 m) and vehicles' width (car 1.8 m) seen in
-the tracks, or from the lane width (3.5 m) of the lane markings through the road VP.
+No hand tuning: focal length from the road VP and the vertical VP, else a second horizontal VP, else a 60-degree
+field-of-view prior; roll and tilt from the horizon; the scale (camera height) from class-sized 3D boxes (people
+0.3 x 0.5 x 1.7 m, cars 4.5 x 1.8 x 1.5 m, ...) fitted to the tracked boxes, or from the 3.5 m lane width of the
+markings through the road VP.
 """
 
 from __future__ import annotations

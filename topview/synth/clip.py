@@ -88,14 +88,18 @@ def render_clip(scene: Scene, out_dir: Path | str, pose: GeoPose, start_utc: dat
         stream = container.add_stream("libx264", rate=int(round(scene.fps)))
         stream.width, stream.height, stream.pix_fmt = cam.width, cam.height, "yuv420p"
         stream.options = {"crf": str(crf), "preset": "veryfast"}
-        stream.thread_count = 1  # deterministic output: the same seed gives the same bytes
+        stream.thread_count = 1  # fewer sources of run-to-run difference in the encoded bytes
         for f in range(scene.frames):
             frame = renderer.render(states[f])
             vis_box[f], vis_px[f] = visible_boxes(frame.ids, n_agents)
             small = cv2.resize(frame.image_bgr, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
             when = start_utc + timedelta(seconds=f / scene.fps)
             small = _post(small, scene.weather, rng, (f"{when:%a %d %b %H:%M}", pose.name))
-            for packet in stream.encode(av.VideoFrame.from_ndarray(small, format="bgr24")):
+            # reformat copies into a frame that owns its pixels: x264 keeps frames for look-ahead, and a frame
+            # that only borrows ``small`` would read memory the next iteration has already reused
+            frame_yuv = av.VideoFrame.from_ndarray(small, format="bgr24").reformat(format="yuv420p")
+            frame_yuv.pts = f
+            for packet in stream.encode(frame_yuv):
                 container.mux(packet)
         for packet in stream.encode():
             container.mux(packet)
