@@ -67,6 +67,15 @@ def focal_from_vps(vp1, vp2, width, height) -> float | None:
     return f if 0.3 * width < f < 5 * width else None
 
 
+def _zenith_fits_horizon(zenith, horizon, width, height, max_deg: float = 3.0) -> bool:
+    """With square pixels and a centred principal point, the vertical VP lies on the line through the principal
+    point perpendicular to the horizon; a "zenith" off that line is some other line family."""
+    a, b, _ = horizon
+    d = np.asarray(zenith, float) - [width / 2, height / 2]
+    cos = abs(d @ [a, b]) / max(np.linalg.norm(d) * np.hypot(a, b), 1e-12)
+    return bool(np.degrees(np.arccos(np.clip(cos, 0, 1))) <= max_deg)
+
+
 def unit_camera(vp, horizon, width, height, focal_px: float | None = None, vp2=None,
                 zenith=None) -> tuple[PinholeCamera, dict]:
     """The camera at height 1 m (scale still unknown). Focal length: given, else from the road VP and the
@@ -74,7 +83,8 @@ def unit_camera(vp, horizon, width, height, focal_px: float | None = None, vp2=N
     horizontal VP, else a field-of-view prior."""
     source = "given"
     f = focal_px
-    if f is None and zenith is not None and zenith[1] > height / 2:
+    if f is None and zenith is not None and zenith[1] > height / 2 and _zenith_fits_horizon(zenith, horizon, width,
+                                                                                           height):
         f = focal_from_vps(vp, zenith, width, height)
         source = "road VP and vertical VP" if f else source
     if f is None and vp2 is not None:
