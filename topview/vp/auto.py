@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.vp.lines import estimate_lines
+from topview.vp.lines import estimate_lines, with_road_vp
 from topview.vp.tracks import estimate_tracks
 from topview.vp.types import SceneGeometry, normalise_line
 
@@ -62,7 +62,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         from_cnn = model.estimate(image_bgr)
         hint = from_cnn.vp if from_cnn.confidence > 0 else None
     if hint is not None:
-        from_lines = estimate_lines(image_bgr, mask=mask, road_vp_hint=hint)
+        from_lines = with_road_vp(from_lines, hint, w, h)
     evidence = {"lines": from_lines.as_json(), "lines_result": from_lines}
     if from_tracks is not None:
         evidence["tracks"] = from_tracks.as_json()

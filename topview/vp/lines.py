@@ -180,22 +180,35 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         offset = 0.0
     point = centre + offset * zdir
     horizon = normalise_line([zdir[0], zdir[1], -(zdir @ point)])
-    # the road VP: closest to the hint, else the best-supported VP in the lower half (where the road is)
+    # the road VP: the best-supported VP in the lower half (where the road is), or the one nearest a hint
     cands = [v for v, _, _ in vps]
-    if road_vp_hint is not None:
-        hint = np.append(road_vp_hint, 1.0)
-        base = np.array([w / 2, h])
-        def ang(v):
-            a, b = _euclid(v) - base, hint[:2] - base
-            return np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12), -1, 1))
-        road = min(cands, key=ang)
-    else:
-        low = seg[:, 1] + seg[:, 3] > h  # midpoint in the lower half
-        road = max(cands, key=lambda v: float(length[low][angular_residual(seg[low], v[None])[0]
-                                                             < np.radians(1.5)].sum()))
+    low = seg[:, 1] + seg[:, 3] > h  # midpoint in the lower half
+    road = max(range(len(cands)), key=lambda i: float(length[low][angular_residual(seg[low], cands[i][None])[0]
+                                                                     < np.radians(1.5)].sum()))
     total = float(length.sum())
-    road_support = next(s for v, s, _ in vps if v is road)
-    confidence = float(np.clip(road_support / max(total, 1e-9) * 3, 0, 1))
-    return SceneGeometry(_euclid(road), horizon, "lines", confidence,
-                         {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
-                          "zenith": None if zen is None else _euclid(zen).tolist(), "segments": int(len(seg))})
+    geometry = SceneGeometry(_euclid(cands[road]), horizon, "lines", 0.0,
+                             {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
+                              "total_length": total, "zenith": None if zen is None else _euclid(zen).tolist(),
+                              "segments": int(len(seg))})
+    geometry.confidence = _confidence(geometry, road)
+    return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
+
+
+def _confidence(geometry: SceneGeometry, index: int) -> float:
+    return float(np.clip(geometry.extra["support"][index] / max(geometry.extra["total_length"], 1e-9) * 3, 0, 1))
+
+
+def with_road_vp(geometry: SceneGeometry, hint, width: int, height: int) -> SceneGeometry:
+    """The same line evidence with the road VP re-chosen: the candidate nearest ``hint`` in angle, seen from the
+    image's bottom centre (no second RANSAC run)."""
+    cands = np.asarray(geometry.extra.get("vps") or [], float)
+    if not len(cands):
+        return geometry
+    base = np.array([width / 2, height])
+    u = cands - base
+    v = np.asarray(hint, float) - base
+    cos = (u @ v) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v), 1e-12)
+    i = int(np.argmax(cos))
+    out = SceneGeometry(cands[i], geometry.horizon, geometry.method, 0.0, dict(geometry.extra))
+    out.confidence = _confidence(out, i)
+    return out
