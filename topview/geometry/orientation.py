@@ -31,20 +31,14 @@ def orientation(trajectory: np.ndarray, vp_x: float, width: float, x1: float, y1
     F = None
     M = (x1 + x2) / 2
     offset = abs(vp_x - width / 2)
+    # the paper's two branches differ only in the reference: M when the VP is at the image centre, else
+    # M - |vp_x - w/2| (for a VP on either side)
+    ref = M if offset <= centre_tol_px else M - offset
     for q_x in _crossings_with_top_edge(np.asarray(trajectory, float), x1, x2, y1):
-        if offset <= centre_tol_px:
-            if q_x < M - straight_tol_px:
-                F = TURNING_LEFT
-            elif q_x > M + straight_tol_px:
-                F = TURNING_RIGHT
-            else:
-                F = MOVING_STRAIGHT
+        if q_x < ref - straight_tol_px:
+            F = TURNING_LEFT
+        elif q_x > ref + straight_tol_px:
+            F = TURNING_RIGHT
         else:
-            ref = M - offset
-            if q_x < ref - straight_tol_px:
-                F = TURNING_LEFT
-            elif q_x > ref + straight_tol_px:
-                F = TURNING_RIGHT
-            else:
-                F = MOVING_STRAIGHT
+            F = MOVING_STRAIGHT
     return SIDE_VIEW if F is None else F
