@@ -18,8 +18,9 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, focal_from_vps, unit_camera
+from topview.camera.calibrate import calibrate_metric, unit_camera
 from topview.camera.lanes import lane_marking_offsets
+from topview.camera.select import pick_vp2
 from topview.vp.lines import estimate_lines
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,16 +44,6 @@ def dubska_projector(vp1, vp2, pp):
     return project
 
 
-def pick_vp2(vp1, candidates, width, height):
-    """The candidate VP that makes a plausible focal length with the road VP (orthogonal directions)."""
-    best = None
-    for v in candidates:
-        f = focal_from_vps(vp1, v, width, height)
-        if f is not None and (best is None or abs(np.log(f / width)) < abs(np.log(best[1] / width))):
-            best = (np.asarray(v), f)
-    return None if best is None else best[0]
-
-
 def brno() -> pd.DataFrame:
     root = DATA / "brnocompspeed"
     published = json.loads((root / "results_camera_calibrations.json").read_text())
@@ -64,7 +55,7 @@ def brno() -> pd.DataFrame:
         h, w = img.shape[:2]
         mask = cv2.imread(str(session_dir / "video_mask.png"), cv2.IMREAD_GRAYSCALE)
         g = estimate_lines(img)
-        vp2 = pick_vp2(g.vp, [v for v in g.extra["vps"] if not np.allclose(v, g.vp)], w, h)
+        vp2 = pick_vp2(g, w, h)
         zen = g.extra.get("zenith")
         cam1, ev = unit_camera(g.vp, g.horizon, w, h, vp2=vp2, zenith=zen)
         offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask)

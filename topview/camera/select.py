@@ -12,12 +12,13 @@ from topview.vp import estimate
 from topview.vp.types import SceneGeometry
 
 
-def _vp2_from(geometry: SceneGeometry, width: int, height: int):
+def pick_vp2(geometry: SceneGeometry, width: int, height: int):
+    """Among the line VPs other than the road VP, the one giving the most ordinary focal length with it (the two
+    must be orthogonal directions for f^2 = -(v1 - c).(v2 - c) to hold), or None."""
     from topview.camera.calibrate import focal_from_vps
 
-    candidates = geometry.extra.get("vps") or []
     best = None
-    for v in candidates:
+    for v in geometry.extra.get("vps") or []:
         if np.allclose(v, geometry.vp):
             continue
         f = focal_from_vps(geometry.vp, v, width, height)
@@ -52,7 +53,7 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
         raise ValueError(f"unknown camera mode {mode!r}; choose metric, paper or explicit")
     lines = geometry.extra.get("lines_result") or (geometry if geometry.method == "lines"
                                                    else estimate(frame_bgr, "lines"))
-    vp2 = _vp2_from(lines, w, h)
+    vp2 = pick_vp2(lines, w, h)
     zenith = lines.extra.get("zenith")
     from topview.camera.calibrate import unit_camera
 
