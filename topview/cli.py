@@ -25,19 +25,13 @@ Model files are found by name: --detector path, then $TOPVIEW_MODELS, then ~/.ca
 def _cmd_run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from topview.io.manifest import ManifestError, load_manifest, parse_manifest
+    from topview.io.manifest import ManifestError
     from topview.io.models import ModelNotFoundError
     from topview.io.video import ClipError, ClipReader
     from topview.pipeline import run_clip
 
     try:
-        if args.manifest.exists():
-            manifest = load_manifest(args.manifest)
-        elif args.manifest == Path("data_manifest.yaml"):
-            log.warning("no ./data_manifest.yaml; using built-in defaults (no cameras known)")
-            manifest = parse_manifest({})
-        else:
-            manifest = load_manifest(args.manifest)
+        manifest = _load_manifest_or_default(args.manifest)
     except ManifestError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -77,45 +71,55 @@ def _cmd_synth(args: argparse.Namespace) -> int:
 
 
 def _load_manifest_or_default(path: Path):
+    """The manifest; the built-in defaults when the default ./data_manifest.yaml is absent."""
     from topview.io.manifest import load_manifest, parse_manifest
 
-    if path.exists():
-        return load_manifest(path)
-    if path == Path("data_manifest.yaml"):
+    if not path.exists() and path == Path("data_manifest.yaml"):
+        log.warning("no ./data_manifest.yaml; using built-in defaults (no cameras known)")
         return parse_manifest({})
     return load_manifest(path)
+
+
+def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool):
+    """A still or a clip's first frame, and (for clips, when asked) its ByteTrack tracks; tracks is None for stills
+    or when not asked."""
+    from topview.io.images import read_image
+    from topview.io.video import STILL_SUFFIXES, ClipReader
+
+    if Path(path).suffix.lower() in STILL_SUFFIXES:
+        return read_image(path, allow_greyscale=True), None
+    with ClipReader(path) as reader:
+        frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+    if not with_tracks:
+        return frame, None
+    from topview.detect import make_detector
+    from topview.detect.replay import for_clip as replay_for_clip
+    from topview.pipeline import detect_and_track
+    from topview.track import make_tracker
+
+    with ClipReader(path) as reader:
+        detector = make_detector(replay_for_clip(manifest.detector.model, path), manifest)
+        tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
+                                        max_frames=max_frames)
+    return frame, tracks
 
 
 def _cmd_vp(args: argparse.Namespace) -> int:
     import json
 
-    from topview.io.images import ImageError, read_image
+    from topview.io.images import ImageError
     from topview.io.manifest import ManifestError
     from topview.io.models import ModelNotFoundError
-    from topview.io.video import STILL_SUFFIXES, ClipError, ClipReader
+    from topview.io.video import STILL_SUFFIXES, ClipError
     from topview.vp import estimate
 
-    tracks = None
+    if args.method == "tracks" and Path(args.input).suffix.lower() in STILL_SUFFIXES:
+        print("error: --method tracks needs a clip (vehicle trajectories), not a still", file=sys.stderr)
+        return 2
     try:
-        if Path(args.input).suffix.lower() in STILL_SUFFIXES:
-            image = read_image(args.input, allow_greyscale=True)
-            if args.method == "tracks":
-                print("error: --method tracks needs a clip (vehicle trajectories), not a still", file=sys.stderr)
-                return 2
-        else:
-            with ClipReader(args.input) as reader:
-                image = next(reader.frames(max_frames=1, strict=False)).image_bgr
-            if args.method in ("tracks", "auto"):
-                from topview.detect import make_detector
-                from topview.detect.replay import for_clip as replay_for_clip
-                from topview.pipeline import detect_and_track
-                from topview.track import make_tracker
-
-                manifest = _load_manifest_or_default(args.manifest)
-                with ClipReader(args.input) as reader:
-                    detector = make_detector(replay_for_clip(manifest.detector.model, args.input), manifest)
-                    tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
-                                                    max_frames=args.max_frames)
+        manifest = _load_manifest_or_default(args.manifest) if args.method in ("tracks", "auto") else None
+        image, tracks = _frame_and_tracks(args.input, manifest, args.max_frames,
+                                          with_tracks=args.method in ("tracks", "auto"))
         geometry = estimate(image, args.method, tracks=tracks)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -136,29 +140,17 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from topview.camera.select import calibrate_clip
-    from topview.io.images import ImageError, read_image
+    from topview.io.images import ImageError
     from topview.io.manifest import ManifestError
     from topview.io.models import ModelNotFoundError
-    from topview.io.video import STILL_SUFFIXES, ClipError, ClipReader, camera_id_from_name
+    from topview.io.video import ClipError, camera_id_from_name
 
     try:
         manifest = _load_manifest_or_default(args.manifest)
         camera = manifest.camera_table().get(args.camera or camera_id_from_name(args.input) or "")
-        tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
-        if Path(args.input).suffix.lower() in STILL_SUFFIXES:
-            frame = read_image(args.input, allow_greyscale=True)
-        else:
-            from topview.detect import make_detector
-            from topview.detect.replay import for_clip as replay_for_clip
-            from topview.pipeline import detect_and_track
-            from topview.track import make_tracker
-
-            with ClipReader(args.input) as reader:
-                detector = make_detector(replay_for_clip(manifest.detector.model, args.input), manifest)
-                tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
-                                                max_frames=args.max_frames)
-            with ClipReader(args.input) as reader:
-                frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+        frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=True)
+        if tracks is None:  # a still: no trajectories, the scale comes from lane markings
+            tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         calibration, geometry = calibrate_clip(frame, tracks, camera.calibration if camera else None, args.mode)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
