@@ -44,8 +44,8 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     # velocity from the ground-contact guess, smoothed over a few frames per track
     g = pd.DataFrame({"id": obs["track_id"], "x": ground0[:, 0], "y": ground0[:, 1], "t": obs["t_s"]})
     for col in ("x", "y"):
-        g[col] = g.groupby("id")[col].transform(
-            lambda v: v.rolling(MEDIAN_FRAMES, center=True, min_periods=1).median())
+        g[col] = (g.groupby("id")[col].rolling(MEDIAN_FRAMES, center=True, min_periods=1).median()
+                  .reset_index(level=0, drop=True))
     grp = g.groupby("id")
     k = SMOOTH_FRAMES
     dx = grp["x"].shift(-k).fillna(g["x"]) - grp["x"].shift(k).fillna(g["x"])
@@ -53,8 +53,11 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     dt = grp["t"].shift(-k).fillna(g["t"]) - grp["t"].shift(k).fillna(g["t"])
     # near a track's ends the window is cut short and jitter dominates: use the nearest full-window velocity
     full = dt >= 2 * k / fps * 0.99
-    vx = (dx / dt).where(full).groupby(g["id"]).transform(lambda v: v.ffill().bfill()).to_numpy()
-    vy = (dy / dt).where(full).groupby(g["id"]).transform(lambda v: v.ffill().bfill()).to_numpy()
+    def nearest_full(v: pd.Series) -> np.ndarray:
+        v = v.where(full).groupby(g["id"]).ffill()
+        return v.groupby(g["id"]).bfill().to_numpy()
+
+    vx, vy = nearest_full(dx / dt), nearest_full(dy / dt)
     speed = np.hypot(vx, vy)  # NaN for tracks shorter than the window
     stationary = ~(speed >= STATIONARY_MPS)
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
@@ -105,7 +108,8 @@ def traffic_moves_away(obs: pd.DataFrame) -> bool:
     moving = obs[~obs["stationary"]]
     if moving.empty:
         return True
-    dy = moving.groupby("track_id")["y_m"].agg(lambda y: y.iloc[-1] - y.iloc[0])
+    ends = moving.groupby("track_id")["y_m"]
+    dy = ends.last() - ends.first()
     return bool((dy > 0).sum() >= (dy < 0).sum())
 
 
