@@ -135,7 +135,7 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
 
 
 def synthetic(methods, cnn, n: int = 40) -> pd.DataFrame:
-    from topview.synth.clip import _post
+    from topview.synth.clip import camera_look
     from topview.synth.render import Renderer
     from topview.synth.scene import make_scene
 
@@ -147,7 +147,7 @@ def synthetic(methods, cnn, n: int = 40) -> pd.DataFrame:
         states = np.stack([a.path.states()[59] for a in scene.agents])
         img = cv2.resize(Renderer(scene).render(states).image_bgr, (cam.width, cam.height),
                          interpolation=cv2.INTER_AREA)
-        img = _post(img, weather, np.random.default_rng(k), ("", ""))
+        img = camera_look(img, weather, np.random.default_rng(k), ("", ""))
         true = cam.vanishing_point([0, 1, 0])
         for method in methods:
             if method == "tracks":

@@ -27,7 +27,7 @@ WEATHERS = ("day", "night", "rain")
 def _render_scene(seed: int, frames_per_scene: int = 2) -> tuple[np.ndarray, np.ndarray, list[str]]:
     import cv2
 
-    from topview.synth.clip import _post
+    from topview.synth.clip import camera_look
     from topview.synth.render import Renderer
     from topview.synth.scene import make_scene
     from topview.vp.cnn import edges_300
@@ -42,7 +42,7 @@ def _render_scene(seed: int, frames_per_scene: int = 2) -> tuple[np.ndarray, np.
         states = np.stack([a.path.states()[f] for a in scene.agents])
         cam = scene.camera
         img = cv2.resize(renderer.render(states).image_bgr, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
-        img = _post(img, weather, rng, ("", ""))
+        img = camera_look(img, weather, rng, ("", ""))
         vp = cam.vanishing_point([0, 1, 0]) / [cam.width, cam.height]
         out_e.append(edges_300(img))
         out_y.append(vp)

@@ -10,7 +10,7 @@ import pytest
 from conftest import DATA, needs_data
 from topview.cli import main
 from topview.synth import make_scene
-from topview.synth.clip import _post
+from topview.synth.clip import camera_look
 from topview.synth.render import Renderer
 from topview.vp import estimate
 from topview.vp.auto import ray_angle_deg
@@ -24,7 +24,7 @@ def rendered(seed, frame=30):
     states = np.stack([a.path.states()[frame] for a in scene.agents])
     cam = scene.camera
     img = cv2.resize(Renderer(scene).render(states).image_bgr, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
-    return _post(img, scene.weather, np.random.default_rng(seed), ("Mon 01 Jun 12:00", "Synthetic")), scene
+    return camera_look(img, scene.weather, np.random.default_rng(seed), ("Mon 01 Jun 12:00", "Synthetic")), scene
 
 
 def synthetic_tracks(scene) -> pd.DataFrame:

@@ -44,7 +44,7 @@ class SynthClip:
     scene: Scene
 
 
-def _post(image: np.ndarray, weather: str, rng: np.random.Generator, text: tuple[str, str]) -> np.ndarray:
+def camera_look(image: np.ndarray, weather: str, rng: np.random.Generator, text: tuple[str, str]) -> np.ndarray:
     """Weather look, sensor noise and JamCam-like burned-in text."""
     img = image.astype(np.float32)
     if weather == "rain":
@@ -94,7 +94,7 @@ def render_clip(scene: Scene, out_dir: Path | str, pose: GeoPose, start_utc: dat
             vis_box[f], vis_px[f] = visible_boxes(frame.ids, n_agents)
             small = cv2.resize(frame.image_bgr, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
             when = start_utc + timedelta(seconds=f / scene.fps)
-            small = _post(small, scene.weather, rng, (f"{when:%a %d %b %H:%M}", pose.name))
+            small = camera_look(small, scene.weather, rng, (f"{when:%a %d %b %H:%M}", pose.name))
             # reformat copies into a frame that owns its pixels: x264 keeps frames for look-ahead, and a frame
             # that only borrows ``small`` would read memory the next iteration has already reused
             frame_yuv = av.VideoFrame.from_ndarray(small, format="bgr24").reformat(format="yuv420p")
