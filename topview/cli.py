@@ -17,6 +17,8 @@ EPILOG = """examples:
   topview run clip.mp4 --detector replay:gt.txt         # replay boxes from a MOT file instead of detecting
   topview synth --out synth/ --seed 3 --weather night   # a synthetic clip with exact ground truth
   rerun out/<camera>/<clip>/recording.rrd               # inspect the result in the Rerun viewer
+  topview analytics positions.parquet --camera 00001.03601 --out gis/   # occupancy, 2 m contacts, GeoPackage
+  topview report --manifest data_manifest.yaml --date 2019-06-28 --out report/
 
 Model files are found by name: --detector path, then $TOPVIEW_MODELS, then ~/.cache/topview/models.
 """
@@ -168,6 +170,103 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     return 0
 
 
+def _analytics_config(args, manifest):
+    from topview.analytics.camera_day import AnalyticsConfig
+
+    return AnalyticsConfig(cell_m=args.cell or manifest.analytics.grid_cell_m,
+                           threshold_m=args.threshold or manifest.analytics.proximity_threshold_m,
+                           classes=tuple(args.classes), clean=not args.no_clean)
+
+
+def _cmd_analytics(args: argparse.Namespace) -> int:
+    import json
+    from datetime import datetime, timezone
+
+    import geopandas as gpd
+    import pandas as pd
+
+    from topview.analytics.camera_day import analyse_camera
+    from topview.analytics.positions import BNG, PositionsError, check_positions, to_bng
+    from topview.analytics.proximity import EPOCH
+    from topview.geo.transform import lonlat_to_bng
+    from topview.io.manifest import ManifestError
+    from topview.outputs.geopackage import write_geopackage
+
+    try:
+        manifest = _load_manifest_or_default(args.manifest)
+        src = Path(args.positions)
+        if not src.exists():
+            raise PositionsError(f"{src}: no such file")
+        try:
+            table = pd.read_csv(src) if src.suffix.lower() in (".csv", ".txt") else pd.read_parquet(src)
+        except Exception as err:  # noqa: BLE001 - pyarrow/pandas raise many types for a bad file
+            raise PositionsError(f"{src}: not a readable Parquet/CSV table ({err})") from err
+        pos = to_bng(check_positions(table, str(src)), args.crs)
+        origin = EPOCH
+        if args.start:
+            origin = datetime.fromisoformat(args.start)
+            origin = origin if origin.tzinfo else origin.replace(tzinfo=timezone.utc)
+        cam = manifest.camera_table().get(args.camera)
+        attrs = {}
+        if cam is not None:
+            e, n = lonlat_to_bng(cam.lon, cam.lat)
+            attrs = {"name": cam.name, "lon": cam.lon, "lat": cam.lat, "easting": float(e), "northing": float(n),
+                     "heading_deg": cam.heading_deg}
+        area = None
+        if args.area:
+            shapes = gpd.read_file(args.area)
+            shapes = shapes.set_crs(args.crs) if shapes.crs is None else shapes
+            area = shapes.to_crs(BNG).union_all()
+    except (PositionsError, ManifestError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    result = analyse_camera(pos, args.camera, origin, attrs, area, _analytics_config(args, manifest))
+    out = Path(args.out)
+    path = write_geopackage(out / f"{args.camera}.gpkg", result.layers,
+                            {"camera_id": args.camera, "source": str(src), "input_crs": args.crs})
+    result.hourly.to_csv(out / f"{args.camera}_hourly.csv", index=False)
+    summary = {k: v for k, v in result.summary.items() if k not in ("lon", "lat")}
+    print(json.dumps({"gpkg": str(path), **summary, "cleaning": result.cleaning.as_dict()}, indent=2, default=str))
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from datetime import date
+
+    import pandas as pd
+
+    from topview.daily import analyse_day
+    from topview.geo.transform import lonlat_to_bng
+    from topview.io.manifest import ManifestError, load_manifest
+    from topview.outputs.report import write_report
+
+    try:
+        manifest = load_manifest(args.manifest)
+        day = date.fromisoformat(args.date)
+    except (ManifestError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    result = analyse_day(manifest, day, args.out, runs_root=args.runs, config=_analytics_config(args, manifest))
+    if result.cameras.empty:
+        print(f"error: no runs with map positions on {day} under {args.runs or manifest.resolve(manifest.outputs.root)}"
+              + "".join(f"\n  {p}" for p in result.problems), file=sys.stderr)
+        return 1
+    table = manifest.camera_table()
+    bg = pd.DataFrame([(c.id, c.lon, c.lat) for c in table.values()], columns=["camera_id", "lon", "lat"])
+    if len(bg):
+        bg["easting"], bg["northing"] = lonlat_to_bng(bg["lon"].to_numpy(), bg["lat"].to_numpy())
+    folder = Path(args.out) / f"{day:%Y-%m-%d}"
+    files = write_report(folder, f"{day:%Y-%m-%d}", result.cameras, result.hourly, bg,
+                         threshold_m=args.threshold or manifest.analytics.proximity_threshold_m,
+                         gpkg_files=result.gpkg_files + ([result.city_gpkg] if result.city_gpkg else []),
+                         problems=result.problems)
+    for p in result.problems:
+        print(f"warning: {p}", file=sys.stderr)
+    print(f"{len(result.cameras)} cameras, {int(result.cameras['contact_events'].sum())} contact events -> "
+          f"{files['report.html']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
                                      "from uncalibrated traffic CCTV clips (TfL JamCam).",
@@ -222,12 +321,43 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("--to-ground", nargs="+", metavar="X,Y", help="image points to map to ground metres")
     cam.add_argument("--json", action="store_true", help="one line of JSON")
     cam.set_defaults(func=_cmd_camera)
+
+    def analytics_options(p):
+        p.add_argument("--threshold", type=float, default=None, help="proximity threshold in metres (default: "
+                       "the manifest's analytics.proximity_threshold_m, 2.0)")
+        p.add_argument("--cell", type=float, default=None, help="occupancy cell size in metres (default 1.0)")
+        p.add_argument("--classes", nargs="+", default=["person"], metavar="CLASS",
+                       help="classes whose pairs count as contacts (default: person)")
+        p.add_argument("--no-clean", action="store_true", help="skip trajectory cleaning (stitch/split/drop)")
+
+    ana = sub.add_parser("analytics", help="occupancy grid, 2 m proximity and a GeoPackage from any table of ground "
+                                           "positions (t_s, track_id, class, x, y)")
+    ana.add_argument("positions", metavar="POSITIONS", help="Parquet or CSV with t_s, track_id, class, x, y (metres)")
+    ana.add_argument("--camera", required=True, help="camera id (names the output; located via the manifest)")
+    ana.add_argument("--out", type=Path, required=True, help="output folder")
+    ana.add_argument("--crs", default="EPSG:27700", help="CRS of x, y (default EPSG:27700); output is EPSG:27700")
+    ana.add_argument("--start", default=None, help="UTC time that t_s counts from (ISO; default: the Unix epoch)")
+    ana.add_argument("--area", default=None, help="visible-area polygon file (GeoJSON/GPKG); default: the hull of "
+                                                  "the positions")
+    ana.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
+    analytics_options(ana)
+    ana.set_defaults(func=_cmd_analytics)
+
+    rep = sub.add_parser("report", help="a day's city-scale exposure report: GeoPackages, map, CSV and HTML")
+    rep.add_argument("--manifest", type=Path, required=True)
+    rep.add_argument("--date", required=True, help="YYYY-MM-DD (UTC)")
+    rep.add_argument("--out", type=Path, required=True, help="report folder (a <date>/ subfolder is written)")
+    rep.add_argument("--runs", type=Path, default=None, help="where `topview run` wrote (default: the manifest's "
+                                                             "outputs.root)")
+    analytics_options(rep)
+    rep.set_defaults(func=_cmd_report)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    logging.getLogger("pyogrio").setLevel(logging.WARNING)  # one INFO line per layer written otherwise
     return args.func(args)
 
 

@@ -112,7 +112,12 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
                         "BEV metres only, no map coordinates")
     obs = add_map_coordinates(obs, camera.lon if camera else None, camera.lat if camera else None, heading)
+    from topview.camera.visible import visible_ground_polygon
+
+    area = visible_ground_polygon(calibration, frame.shape[1], frame.shape[0]) if mode != "paper" and \
+        getattr(calibration, "mode", "") != "paper" else np.zeros((0, 2))
     record = {**calibration.as_json(), "scene": geometry.as_json(), "heading_deg": heading,
+              "visible_area_bev_m": np.round(area, 3).tolist(),
               "heading_source": heading_source,
               "camera_lat": camera.lat if camera else None, "camera_lon": camera.lon if camera else None}
     return obs, record, warnings
@@ -164,7 +169,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = {"clip": str(info.path), "camera_id": info.camera_id or "", "fps": info.fps,
-            "detector": getattr(det, "name", str(detector)), "tracker": tracker_name, "frames": times.frames}
+            "detector": getattr(det, "name", str(detector)), "tracker": tracker_name, "frames": times.frames,
+            "start_time_utc": info.start_time_utc.isoformat() if info.start_time_utc else None}
     write_tracks_parquet(tracks, out_dir / "tracks.parquet", metadata={"topview": json.dumps(meta)})
     write_tracks_mot(tracks, out_dir / "tracks.mot.txt")
     if calibration is not None:

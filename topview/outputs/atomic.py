@@ -13,7 +13,7 @@ def atomic_path(final: Path | str) -> Iterator[Path]:
     """Yield a temporary path beside ``final``; on success rename it into place, on error remove it."""
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    tmp = final.with_name(f".{final.stem}.tmp-{os.getpid()}{final.suffix}")  # suffix kept: GDAL checks it
     try:
         yield tmp
         os.replace(tmp, final)

@@ -1,0 +1,96 @@
+"""One camera's positions -> every analytics product: cleaned tokens, occupancy, contacts, hourly counts.
+
+Pure: DataFrames in, GeoDataFrames out (the GeoPackage layers); writing is the caller's job.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime
+
+import geopandas as gpd
+import numpy as np
+import pandas as pd
+import shapely
+
+from topview.analytics.clean import CleaningConfig, CleaningReport, clean_trajectories
+from topview.analytics.occupancy import occupancy_grid
+from topview.analytics.positions import BNG
+from topview.analytics.proximity import EPOCH, hourly_counts, proximity
+from topview.analytics.tokens import event_features, observation_tokens, occupancy_features, track_tokens
+
+
+@dataclass(frozen=True)
+class AnalyticsConfig:
+    cell_m: float = 1.0
+    threshold_m: float = 2.0
+    classes: tuple[str, ...] = ("person",)  # proximity between these classes (all pairs among them)
+    event_gap_s: float = 1.0
+    clean: bool = True
+    cleaning: CleaningConfig = field(default_factory=CleaningConfig)
+
+
+@dataclass
+class CameraAnalytics:
+    camera_id: str
+    layers: dict[str, gpd.GeoDataFrame]
+    hourly: pd.DataFrame
+    cleaning: CleaningReport
+    summary: dict
+
+
+def area_from_positions(pos: pd.DataFrame, pad_m: float = 1.0):
+    """Without a camera model the analysed area is the hull of where road users were seen (padded)."""
+    pts = shapely.multipoints(pos[["x", "y"]].to_numpy(float)) if len(pos) else None
+    return shapely.convex_hull(pts).buffer(pad_m) if pts is not None else shapely.Polygon()
+
+
+def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPOCH, camera: dict | None = None,
+                   area=None, config: AnalyticsConfig | None = None) -> CameraAnalytics:
+    """All layers for one camera. ``pos``: positions in EPSG:27700, ``t_s`` from ``origin_utc``.
+
+    ``camera``: attributes for the ``cameras`` layer (``name, lon, lat, easting, northing, heading_deg``...);
+    ``area``: the visible-ground polygon, or None to use the hull of the positions.
+    """
+    cfg = config or AnalyticsConfig()
+    pos = pos.assign(camera_id=camera_id)
+    if cfg.clean:
+        pos, report = clean_trajectories(pos, cfg.cleaning)
+    else:
+        pos, report = pos.assign(source_track_id=pos["track_id"]), CleaningReport(
+            input_tracks=int(pos["track_id"].nunique()), input_observations=len(pos))
+    area_source = "camera model" if area is not None and not area.is_empty else "hull of the observations"
+    if area is None or area.is_empty:
+        area = area_from_positions(pos)
+    occ = occupancy_grid(pos, cfg.cell_m, {camera_id: area})
+    prox = proximity(pos, cfg.threshold_m, cfg.classes, cfg.event_gap_s)
+    hourly = hourly_counts(pos, prox, origin_utc, cfg.classes)
+    hourly["camera_id"] = camera_id
+    cam = dict(camera or {})
+    e, n = cam.get("easting"), cam.get("northing")
+    if e is None or n is None or not np.isfinite([e, n]).all():
+        c = area.centroid if not area.is_empty else shapely.Point(np.nan, np.nan)
+        e, n = c.x, c.y
+    point = shapely.Point(e, n)
+    summary = {
+        "camera_id": camera_id, "name": cam.get("name", ""), "lon": cam.get("lon"), "lat": cam.get("lat"),
+        "easting": e, "northing": n, "heading_deg": cam.get("heading_deg"), "clips": cam.get("clips", 0),
+        "observations": len(pos), "tracks": int(pos["track_id"].nunique()) if len(pos) else 0,
+        "people_observed": int(pos.loc[pos["class"] == "person", "track_id"].nunique()) if len(pos) else 0,
+        "pair_instants": len(prox.pairs), "contact_events": len(prox.events),
+        "people_exposed": int(pd.unique(np.r_[prox.pairs["track_a"].to_numpy(), prox.pairs["track_b"].to_numpy()]).size),
+        "contact_s": len(prox.pairs) * prox.period_s, "threshold_m": cfg.threshold_m,
+        "visible_area_m2": float(area.area), "area_source": area_source, "attribution": "Powered by TfL Open Data",
+    }
+    crs = BNG
+    layers = {
+        "cameras": gpd.GeoDataFrame([summary], geometry=[point], crs=crs),
+        "camera_areas": gpd.GeoDataFrame({"camera_id": [camera_id], "area_m2": [float(area.area)],
+                                          "area_source": [area_source]}, geometry=[area], crs=crs),
+        "observations": observation_tokens(pos, origin_utc, crs) if len(pos) else None,
+        "tracks": track_tokens(pos, origin_utc, crs, prox.period_s) if len(pos) else None,
+        "occupancy": occupancy_features(occ, crs),
+        "proximity_events": event_features(prox.events, origin_utc, crs),
+        "camera_hourly": gpd.GeoDataFrame(hourly, geometry=[point] * len(hourly), crs=crs),
+    }
+    return CameraAnalytics(camera_id, {k: v for k, v in layers.items() if v is not None}, hourly, report, summary)

@@ -1,0 +1,129 @@
+"""Who comes within a threshold (default 2 m) of whom, at each instant, and for how long.
+
+Pair-instants come from one KD-tree query over all observations at once: each instant (camera, time) is lifted
+to its own height ``z = instant x (2 x threshold)`` so points of different instants are never within range. Pairs
+then join into contact events by sorting (pair, time) and cutting where the gap exceeds ``event_gap_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timezone
+
+import numpy as np
+import pandas as pd
+from scipy.spatial import cKDTree
+
+from topview.analytics.kinematics import dwell_weights, sample_period_s, sort_tracks, track_key
+
+EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
+PAIR_COLUMNS = ["camera_id", "t_s", "track_a", "track_b", "class_a", "class_b", "distance_m", "mid_x", "mid_y"]
+EVENT_COLUMNS = ["camera_id", "event_id", "track_a", "track_b", "class_a", "class_b", "start_s", "end_s",
+                 "duration_s", "instants", "min_distance_m", "mid_x", "mid_y"]
+
+
+@dataclass
+class ProximityResult:
+    pairs: pd.DataFrame  # one row per pair and instant
+    events: pd.DataFrame  # one row per contact event
+    period_s: float
+
+
+def _instants(df: pd.DataFrame) -> np.ndarray:
+    """An int per (camera, instant); times equal to the microsecond are one instant."""
+    t_us = np.round(df["t_s"].to_numpy(float) * 1e6).astype(np.int64)
+    if "camera_id" in df:
+        return pd.MultiIndex.from_arrays([df["camera_id"], t_us]).factorize()[0]
+    return pd.factorize(t_us)[0]
+
+
+def proximity_pairs(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[str, ...] = ("person",)
+                    ) -> pd.DataFrame:
+    """Pairs of road users of ``classes`` closer than ``threshold_m`` (strictly) at the same instant.
+
+    ``track_a < track_b``; distance and the pair's midpoint are in the input's metres.
+    """
+    df = pos[pos["class"].isin(classes)].reset_index(drop=True)
+    if len(df) < 2:
+        return pd.DataFrame(columns=PAIR_COLUMNS)
+    inst = _instants(df)
+    xyz = np.column_stack([df["x"].to_numpy(float), df["y"].to_numpy(float), inst * (2.0 * threshold_m)])
+    ok = np.isfinite(xyz).all(1)
+    idx = np.flatnonzero(ok)
+    pairs = cKDTree(xyz[ok]).query_pairs(threshold_m, output_type="ndarray")
+    i, j = idx[pairs[:, 0]], idx[pairs[:, 1]]
+    x, y = df["x"].to_numpy(float), df["y"].to_numpy(float)
+    dist = np.hypot(x[i] - x[j], y[i] - y[j])
+    tid = df["track_id"].to_numpy()
+    keep = (dist < threshold_m) & (inst[i] == inst[j]) & (tid[i] != tid[j])
+    i, j, dist = i[keep], j[keep], dist[keep]
+    swap = tid[i] > tid[j]
+    i, j = np.where(swap, j, i), np.where(swap, i, j)
+    cls = df["class"].to_numpy()
+    out = pd.DataFrame({
+        "camera_id": df["camera_id"].to_numpy()[i] if "camera_id" in df else "",
+        "t_s": df["t_s"].to_numpy(float)[i], "track_a": tid[i], "track_b": tid[j],
+        "class_a": cls[i], "class_b": cls[j], "distance_m": dist,
+        "mid_x": (x[i] + x[j]) / 2, "mid_y": (y[i] + y[j]) / 2})
+    return out.sort_values(["camera_id", "track_a", "track_b", "t_s"], kind="stable").reset_index(drop=True)
+
+
+def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.0) -> pd.DataFrame:
+    """Join a pair's instants into events; a gap longer than ``event_gap_s`` starts a new one.
+
+    ``duration_s = end - start + period`` (an event seen at one instant lasts one sample period); the midpoint is
+    where the two were closest.
+    """
+    if pairs.empty:
+        return pd.DataFrame(columns=EVENT_COLUMNS)
+    p = pairs.sort_values(["camera_id", "track_a", "track_b", "t_s"], kind="stable").reset_index(drop=True)
+    same_pair = (p["camera_id"].eq(p["camera_id"].shift()) & p["track_a"].eq(p["track_a"].shift())
+                 & p["track_b"].eq(p["track_b"].shift())).to_numpy()
+    gap = p["t_s"].diff().to_numpy()
+    new = ~same_pair | (gap > event_gap_s + 1e-9)
+    p["event_id"] = np.cumsum(new)
+    g = p.groupby("event_id", sort=True)
+    closest = p.loc[g["distance_m"].idxmin()].set_index("event_id")
+    ev = g.agg(camera_id=("camera_id", "first"), track_a=("track_a", "first"), track_b=("track_b", "first"),
+               class_a=("class_a", "first"), class_b=("class_b", "first"), start_s=("t_s", "min"),
+               end_s=("t_s", "max"), instants=("t_s", "size"), min_distance_m=("distance_m", "min"))
+    ev["duration_s"] = ev["end_s"] - ev["start_s"] + period_s
+    ev["mid_x"], ev["mid_y"] = closest["mid_x"], closest["mid_y"]
+    return ev.reset_index()[EVENT_COLUMNS]
+
+
+def proximity(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[str, ...] = ("person",),
+              event_gap_s: float = 1.0) -> ProximityResult:
+    period = sample_period_s(pos) if len(pos) else 1.0
+    pairs = proximity_pairs(pos, threshold_m, classes)
+    return ProximityResult(pairs, contact_events(pairs, period, event_gap_s), period)
+
+
+def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: datetime = EPOCH,
+                  classes: tuple[str, ...] = ("person",)) -> pd.DataFrame:
+    """Per camera and UTC hour: pair-instants, contact events (by start), distinct people exposed, and the
+    denominators: distinct people observed and person-seconds tracked."""
+    def hour(t_s):
+        return (np.floor(np.asarray(t_s, float) / 3600.0)).astype(np.int64)
+
+    people = sort_tracks(pos[pos["class"].isin(classes)])
+    if "camera_id" not in people:
+        people = people.assign(camera_id="")
+    people = people.assign(hour=hour(people["t_s"]), w=dwell_weights(people, result.period_s),
+                           key=track_key(people))
+    base = people.groupby(["camera_id", "hour"]).agg(people_observed=("key", "nunique"), person_s=("w", "sum"))
+    pairs, events = result.pairs.assign(hour=hour(result.pairs["t_s"])), result.events.assign(
+        hour=hour(result.events["start_s"]))
+    pi = pairs.groupby(["camera_id", "hour"]).size().rename("pair_instants")
+    ev = events.groupby(["camera_id", "hour"]).size().rename("contact_events")
+    ids = pd.concat([pairs[["camera_id", "hour", "track_a"]].rename(columns={"track_a": "id"}),
+                     pairs[["camera_id", "hour", "track_b"]].rename(columns={"track_b": "id"})])
+    ex = ids.groupby(["camera_id", "hour"])["id"].nunique().rename("people_exposed")
+    out = base.join([pi, ev, ex], how="outer").fillna(0).reset_index()
+    for c in ("pair_instants", "contact_events", "people_exposed", "people_observed"):
+        out[c] = out[c].astype(np.int64)
+    out["hour_start_utc"] = pd.Timestamp(origin_utc) + pd.to_timedelta(out["hour"] * 3600, unit="s")
+    out["contact_s"] = pairs.groupby(["camera_id", "hour"]).size().reindex(
+        pd.MultiIndex.from_frame(out[["camera_id", "hour"]])).fillna(0).to_numpy() * result.period_s
+    return out[["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",
+                "people_observed", "person_s", "contact_s"]]

@@ -1,0 +1,104 @@
+"""A day's analytics over the pipeline's outputs: per camera-day GeoPackages, the city one, the exposure report.
+
+Wires :mod:`topview.io.runs` (read back) -> :mod:`topview.analytics` (pure) -> :mod:`topview.outputs` (write).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from datetime import date, datetime, time, timezone
+from pathlib import Path
+
+import pandas as pd
+import shapely
+
+from topview.analytics.camera_day import AnalyticsConfig, CameraAnalytics, analyse_camera
+from topview.analytics.positions import from_observations, seconds_since
+from topview.geo.transform import lonlat_to_bng
+from topview.io.manifest import Manifest
+from topview.io.runs import RunRecord, find_runs
+from topview.outputs.geopackage import merge_layers, write_geopackage
+
+log = logging.getLogger(__name__)
+#: clips of one camera-day get track ids clip_index * this + track_id, unique within the camera-day
+TRACK_ID_STRIDE = 1_000_000
+
+
+@dataclass
+class DayResult:
+    day: date
+    cameras: pd.DataFrame  # one row per camera (the cameras layer's attributes)
+    hourly: pd.DataFrame  # per camera and hour
+    gpkg_files: list[Path] = field(default_factory=list)
+    city_gpkg: Path | None = None
+    problems: list[str] = field(default_factory=list)
+
+
+def camera_day_positions(runs: list[RunRecord], origin: datetime, problems: list[str]) -> tuple[pd.DataFrame, object]:
+    """One camera's clips as one positions table (t_s from ``origin``) and the union of their visible areas."""
+    parts, areas = [], []
+    for i, run in enumerate(sorted(runs, key=lambda r: r.start_utc or origin)):
+        try:
+            obs = run.tracks()
+        except Exception as err:  # noqa: BLE001 - any unreadable parquet: report it, keep the day going
+            problems.append(f"{run.folder / 'tracks.parquet'}: unreadable ({err}); skipped")
+            continue
+        pos = from_observations(obs, run.camera_id, run.clip, seconds_since(origin, run.start_utc), run.pose)
+        if pos.empty:
+            if len(obs):
+                problems.append(f"{run.folder}: no map coordinates (camera without a pose or heading); "
+                                "not in the GIS outputs")
+            continue
+        pos["track_id"] = pos["track_id"] + i * TRACK_ID_STRIDE
+        parts.append(pos)
+        areas.append(run.visible_area_bng())
+    pos = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    area = shapely.union_all([a for a in areas if not a.is_empty]) if areas else shapely.Polygon()
+    if area.geom_type == "MultiPolygon":  # a camera that moved between clips: keep the hull of both views
+        area = area.convex_hull
+    return pos, area
+
+
+def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: Path | str | None = None,
+                config: AnalyticsConfig | None = None) -> DayResult:
+    """Analyse every camera with runs on ``day``; write ``<out>/<day>/<camera>.gpkg`` and ``<out>/<day>/london.gpkg``."""
+    cfg = config or AnalyticsConfig(cell_m=manifest.analytics.grid_cell_m,
+                                    threshold_m=manifest.analytics.proximity_threshold_m)
+    root = Path(runs_root) if runs_root else manifest.resolve(manifest.outputs.root)
+    problems: list[str] = []
+    runs = find_runs(root, day, problems)
+    origin = datetime.combine(day, time(0), tzinfo=timezone.utc)
+    table = manifest.camera_table()
+    out = Path(out_dir) / f"{day:%Y-%m-%d}"
+    by_camera: dict[str, list[RunRecord]] = {}
+    for run in runs:
+        by_camera.setdefault(run.camera_id, []).append(run)
+    results: list[CameraAnalytics] = []
+    files = []
+    for camera_id, camera_runs in sorted(by_camera.items()):
+        pos, area = camera_day_positions(camera_runs, origin, problems)
+        if pos.empty:
+            continue
+        cam = table.get(camera_id)
+        attrs = {"clips": len(camera_runs)}
+        if cam is not None:
+            e, n = lonlat_to_bng(cam.lon, cam.lat)
+            attrs |= {"name": cam.name or "", "lon": cam.lon, "lat": cam.lat, "easting": float(e),
+                      "northing": float(n), "heading_deg": camera_runs[0].pose[2] if camera_runs[0].pose else None}
+        result = analyse_camera(pos, camera_id, origin, attrs, area, cfg)
+        path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
+                                {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})
+        files.append(path)
+        results.append(result)
+        log.info("%s: %d observations, %d contact events -> %s", camera_id, len(pos),
+                 result.summary["contact_events"], path)
+    cameras = pd.DataFrame([r.summary | {"cleaning": r.cleaning.as_dict()} for r in results])
+    hourly = pd.concat([r.hourly for r in results], ignore_index=True) if results else pd.DataFrame()
+    city = None
+    if results:
+        city = write_geopackage(out / "london.gpkg", merge_layers([r.layers for r in results]),
+                                {"date": f"{day:%Y-%m-%d}", "cameras": len(results), "crs": "EPSG:27700"})
+    for p in problems:
+        log.warning(p)
+    return DayResult(day, cameras, hourly, files, city, problems)

@@ -1,0 +1,136 @@
+"""The city-scale exposure report: CSV tables, a map (PNG) and one HTML page tying them together.
+
+Reads only the analytics' tables; draws with matplotlib's Agg backend (no display, no tiles to download), on the
+British National Grid so distances on the map are metres.
+"""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from topview.outputs.atomic import atomic_path
+from topview.outputs.geopackage import ATTRIBUTION
+
+TOP_N = 15
+
+
+def _nice_length(span_m: float) -> float:
+    """A round scale-bar length about a fifth of the map's width."""
+    target = span_m / 5
+    base = 10 ** np.floor(np.log10(max(target, 1.0)))
+    return float(max(m * base for m in (1, 2, 5) if m * base <= target) if target >= base else base)
+
+
+def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None, title: str) -> Path:
+    """Cameras sized and coloured by contact events, over every known camera (grey), with scale bar and north."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 8), dpi=110)
+    if background is not None and len(background):
+        ax.scatter(background["easting"], background["northing"], s=4, c="#c8c8c8", lw=0,
+                   label=f"TfL JamCams ({len(background)})", zorder=1)
+    ev = cameras["contact_events"].to_numpy(float)
+    size = 30 + 400 * np.sqrt(ev / max(ev.max(), 1.0))
+    sc = ax.scatter(cameras["easting"], cameras["northing"], s=size, c=ev, cmap="inferno_r", edgecolor="k",
+                    lw=0.6, zorder=3, vmin=0, vmax=max(ev.max(), 1.0), label="analysed cameras")
+    fig.colorbar(sc, ax=ax, shrink=0.7, label="contact events (< threshold) per day")
+    top = cameras.nlargest(min(5, len(cameras)), "contact_events")
+    for _, row in top.iterrows():
+        ax.annotate(str(row["camera_id"]), (row["easting"], row["northing"]), xytext=(6, 6),
+                    textcoords="offset points", fontsize=7, zorder=4)
+    pts = cameras[["easting", "northing"]].to_numpy(float)
+    if background is not None and len(background):
+        pts = np.vstack([pts, background[["easting", "northing"]].to_numpy(float)])
+    lo, hi = np.nanmin(pts, 0), np.nanmax(pts, 0)
+    pad = max(float((hi - lo).max()) * 0.08, 300.0)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    bar = _nice_length(x1 - x0)
+    bx, by = x0 + 0.05 * (x1 - x0), y0 + 0.05 * (y1 - y0)
+    ax.plot([bx, bx + bar], [by, by], color="k", lw=3, zorder=5)
+    ax.text(bx + bar / 2, by + 0.015 * (y1 - y0), f"{bar / 1000:g} km" if bar >= 1000 else f"{bar:g} m",
+            ha="center", va="bottom", fontsize=9, zorder=5)
+    ax.annotate("N", xy=(0.94, 0.95), xytext=(0.94, 0.83), xycoords="axes fraction", ha="center", va="center",
+                fontsize=12, fontweight="bold", arrowprops=dict(arrowstyle="-|>", color="k", lw=1.5))
+    ax.set_xlabel("easting (m, EPSG:27700)")
+    ax.set_ylabel("northing (m, EPSG:27700)")
+    ax.set_title(title, fontsize=11)
+    ax.legend(loc="upper left", fontsize=8, markerscale=0.5)
+    fig.tight_layout()
+    fig.text(0.99, 0.01, ATTRIBUTION + " · north arrow: grid north", ha="right", va="bottom", fontsize=7)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
+
+
+def _table_html(df: pd.DataFrame) -> str:
+    return df.to_html(index=False, border=0, classes="t", float_format=lambda v: f"{v:,.1f}", escape=True)
+
+
+def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: pd.DataFrame,
+                 background: pd.DataFrame | None = None, threshold_m: float = 2.0,
+                 gpkg_files: list[Path] | None = None, problems: list[str] | None = None) -> dict[str, Path]:
+    """Write ``contacts_hourly.csv``, ``cameras.csv``, ``top_cameras.csv``, ``map.png`` and ``report.html``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    hourly_cols = ["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",
+                   "people_observed", "person_s", "contact_s"]
+    hourly = hourly[hourly_cols] if len(hourly) else pd.DataFrame(columns=hourly_cols)
+    cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "clips", "observations", "tracks",
+                "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_s",
+                "visible_area_m2", "area_source"]
+    cams = cameras.reindex(columns=cam_cols)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cams["exposed_share"] = np.where(cams["people_observed"] > 0,
+                                         cams["people_exposed"] / cams["people_observed"], np.nan)
+    top = cams.sort_values(["contact_events", "pair_instants"], ascending=False).head(TOP_N)
+    for name, df in (("contacts_hourly.csv", hourly), ("cameras.csv", cams), ("top_cameras.csv", top)):
+        with atomic_path(out / name) as tmp:
+            df.to_csv(tmp, index=False)
+        files[name] = out / name
+    if len(cams):
+        files["map.png"] = draw_map(out / "map.png", cams, background,
+                                    f"Pedestrian contacts closer than {threshold_m:g} m — {day}")
+    totals = {"cameras analysed": len(cams), "people observed": int(cams["people_observed"].sum()),
+              "people within {:g} m of another".format(threshold_m): int(cams["people_exposed"].sum()),
+              "contact events": int(cams["contact_events"].sum()),
+              "pair-instants": int(cams["pair_instants"].sum())}
+    by_hour = (hourly.groupby("hour_start_utc")[["contact_events", "pair_instants", "people_exposed",
+                                                 "people_observed"]].sum().reset_index()
+               if len(hourly) else pd.DataFrame())
+    links = "".join(f'<li><a href="{html.escape(p.name)}">{html.escape(p.name)}</a></li>'
+                    for p in (gpkg_files or []))
+    issues = "".join(f"<li>{html.escape(p)}</li>" for p in (problems or []))
+    page = f"""<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>topview exposure report {html.escape(day)}</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}}
+table.t{{border-collapse:collapse;font-size:13px}} table.t td,table.t th{{padding:3px 8px;border-bottom:1px solid #ddd;
+text-align:right}} footer{{color:#666;font-size:12px;margin-top:3em}}</style></head><body>
+<h1>Pedestrian proximity — {html.escape(day)}</h1>
+<p>Pairs of people closer than <b>{threshold_m:g} m</b> on the ground at the same instant, from TfL JamCam clips
+through topview (detection, tracking, VP-derived metric bird's-eye view, trajectory cleaning). A <i>contact event</i>
+is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i> count every pair at every instant.</p>
+<ul>{''.join(f'<li>{html.escape(k)}: <b>{v:,}</b></li>' for k, v in totals.items())}</ul>
+<h2>Map</h2><img src="map.png" alt="map of cameras sized by contact events" style="max-width:100%">
+<h2>Top cameras</h2>{_table_html(top)}
+<h2>By hour (all cameras, UTC)</h2>{_table_html(by_hour) if len(by_hour) else '<p>no observations</p>'}
+<h2>Files</h2><ul><li><a href="contacts_hourly.csv">contacts_hourly.csv</a> (per camera per hour)</li>
+<li><a href="cameras.csv">cameras.csv</a></li><li><a href="top_cameras.csv">top_cameras.csv</a></li>{links}</ul>
+{f'<h2>Problems</h2><ul>{issues}</ul>' if issues else ''}
+<footer>{ATTRIBUTION}. Coordinates EPSG:27700 (British National Grid).</footer></body></html>"""
+    with atomic_path(out / "report.html") as tmp:
+        tmp.write_text(page)
+    files["report.html"] = out / "report.html"
+    return files
