@@ -130,7 +130,12 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
         cos = (vb * vf).sum(1) / (sb * sf)
     reverse = (sb > cfg.reversal_min_mps) & (sf > cfg.reversal_min_mps) & (cos < np.cos(np.radians(cfg.reversal_deg)))
     reverse = np.nan_to_num(reverse).astype(bool) & same
-    reverse_start = reverse & ~np.r_[False, reverse[:-1]]  # one split per run of flagged rows
+    # a swap at row s flags rows s-k .. s+k-1 (the windows straddling it): split once, in the run's middle
+    run_first = np.flatnonzero(reverse & ~np.r_[False, reverse[:-1]])
+    run_last = np.flatnonzero(reverse & ~np.r_[reverse[1:], False])
+    reverse_start = np.zeros(len(df), bool)
+    reverse_start[(run_first + run_last + 1) // 2] = True
+    reverse_start &= same
     split = jump | reverse_start
     report.jump_splits, report.reversal_splits = int(jump.sum()), int((reverse_start & ~jump).sum())
     seg = np.cumsum(~same | split) - 1  # 0-based segment per row, contiguous

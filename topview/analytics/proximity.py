@@ -103,8 +103,10 @@ def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: dateti
                   classes: tuple[str, ...] = ("person",)) -> pd.DataFrame:
     """Per camera and UTC hour: pair-instants, contact events (by start), distinct people exposed, and the
     denominators: distinct people observed and person-seconds tracked."""
-    def hour(t_s):
-        return (np.floor(np.asarray(t_s, float) / 3600.0)).astype(np.int64)
+    offset = (pd.Timestamp(origin_utc) - pd.Timestamp(EPOCH)).total_seconds()
+
+    def hour(t_s):  # clock hours (UTC), whatever time of day t_s counts from
+        return (np.floor((np.asarray(t_s, float) + offset) / 3600.0)).astype(np.int64)
 
     people = sort_tracks(pos[pos["class"].isin(classes)])
     if "camera_id" not in people:
@@ -122,7 +124,7 @@ def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: dateti
     out = base.join([pi, ev, ex], how="outer").fillna(0).reset_index()
     for c in ("pair_instants", "contact_events", "people_exposed", "people_observed"):
         out[c] = out[c].astype(np.int64)
-    out["hour_start_utc"] = pd.Timestamp(origin_utc) + pd.to_timedelta(out["hour"] * 3600, unit="s")
+    out["hour_start_utc"] = pd.Timestamp(EPOCH) + pd.to_timedelta(out["hour"] * 3600, unit="s")
     out["contact_s"] = pairs.groupby(["camera_id", "hour"]).size().reindex(
         pd.MultiIndex.from_frame(out[["camera_id", "hour"]])).fillna(0).to_numpy() * result.period_s
     return out[["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",

@@ -1,0 +1,215 @@
+"""Analytics against exact synthetic truth: proximity pairs and events, occupancy dwell, cleaning, tokens."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import shapely
+
+from topview.analytics import clean_trajectories, occupancy_grid, proximity
+from topview.analytics.camera_day import analyse_camera
+from topview.analytics.proximity import hourly_counts
+from topview.analytics.tokens import track_tokens
+from topview.synth import GeoPose, make_scene, render_clip
+
+FPS = 25.0
+
+
+@pytest.fixture(scope="module")
+def truth(tmp_path_factory):
+    """A rendered scene with three planted walking pairs; positions straight from its ground truth."""
+    scene = make_scene(21, frames=100, n_close_pairs=3)
+    clip = render_clip(scene, tmp_path_factory.mktemp("prox"), GeoPose("90000.00021", "t", 51.51, -0.12, 30.0))
+    objects = pd.read_parquet(clip.objects)
+    info = json.loads(clip.truth_json.read_text())
+    pos = pd.DataFrame({"t_s": objects["t_s"], "track_id": objects["object_id"], "class": objects["class"],
+                        "x": objects["easting"], "y": objects["northing"], "frame": objects["frame"]})
+    return pos, info
+
+
+def naive_pairs(pos: pd.DataFrame, threshold: float) -> pd.DataFrame:
+    """Every pair of people at every frame by a self-merge: the obvious, slow, independent answer."""
+    p = pos[pos["class"] == "person"]
+    m = p.merge(p, on="frame", suffixes=("_a", "_b"))
+    m = m[m["track_id_a"] < m["track_id_b"]]
+    d = np.hypot(m["x_a"] - m["x_b"], m["y_a"] - m["y_b"])
+    return m.assign(distance_m=d)[d < threshold]
+
+
+def naive_events(pairs: pd.DataFrame, gap_s: float) -> int:
+    n = 0
+    for _, g in pairs.groupby(["track_id_a", "track_id_b"]):
+        t = np.sort(g["t_s_a"].to_numpy())
+        n += 1 + int((np.diff(t) > gap_s + 1e-9).sum())
+    return n
+
+
+@pytest.mark.parametrize("threshold", [1.0, 2.0, 3.5])
+def test_proximity_pairs_and_events_equal_the_truth_exactly(truth, threshold):
+    pos, _ = truth
+    result = proximity(pos, threshold_m=threshold)
+    expected = naive_pairs(pos, threshold)
+    got = set(zip(result.pairs["t_s"].round(6), result.pairs["track_a"], result.pairs["track_b"]))
+    want = set(zip(expected["t_s_a"].round(6), expected["track_id_a"], expected["track_id_b"]))
+    assert len(got) == len(result.pairs)  # no duplicates
+    assert got == want and len(want) > 0
+    assert len(result.events) == naive_events(expected, 1.0)
+    assert (result.events["min_distance_m"] < threshold).all()
+
+
+def test_planted_pairs_are_found_with_their_gap(truth):
+    pos, info = truth
+    result = proximity(pos, threshold_m=2.0)
+    ev = result.events.set_index(["track_a", "track_b"])
+    seen = set(zip(pos["track_id"], pos["frame"]))
+    for pair in info["close_pairs"]:
+        a, b = sorted((pair["a"], pair["b"]))
+        together = [f for f in range(100) if (a, f) in seen and (b, f) in seen]
+        if not together:
+            continue
+        assert (a, b) in ev.index, f"planted pair {a}-{b} (gap {pair['gap_m']:.2f} m) not found"
+        row = ev.loc[[(a, b)]]
+        # side by side at the same speed: the ground distance is the planted lateral gap
+        assert row["min_distance_m"].min() == pytest.approx(pair["gap_m"], abs=1e-6)
+        assert row["instants"].sum() == len(together)
+
+
+def test_hourly_counts_add_up(truth):
+    pos, _ = truth
+    result = proximity(pos)
+    hourly = hourly_counts(pos, result)
+    assert hourly["pair_instants"].sum() == len(result.pairs)
+    assert hourly["contact_events"].sum() == len(result.events)
+    exposed = set(result.pairs["track_a"]) | set(result.pairs["track_b"])
+    assert hourly["people_exposed"].sum() == len(exposed)  # one hour here
+    assert hourly["people_observed"].sum() == pos.loc[pos["class"] == "person", "track_id"].nunique()
+
+
+def test_hourly_buckets_follow_utc_time():
+    t = np.array([3590.0, 3595.0, 3605.0, 3610.0])  # two instants either side of 01:00
+    pos = pd.DataFrame({"t_s": np.repeat(t, 2), "track_id": np.tile([1, 2], 4), "class": "person",
+                        "x": np.tile([0.0, 1.0], 4), "y": 0.0})
+    result = proximity(pos, event_gap_s=1.0)  # 5 s apart: four separate events
+    hourly = hourly_counts(pos, result).set_index("hour_start_utc")
+    assert list(hourly["pair_instants"]) == [2, 2]
+    assert list(hourly["contact_events"]) == [2, 2]
+    assert list(hourly.index.hour) == [0, 1]
+
+
+def test_occupancy_dwell_equals_tracked_time_and_cells_align(truth):
+    pos, _ = truth
+    occ = occupancy_grid(pos, cell_m=1.0)
+    period = 1 / FPS
+    # tracks here are continuous (one row per frame while visible); tracked time = span + one period,
+    # minus the gaps over 2 s, where the road user was not seen
+    g = pos.sort_values(["track_id", "t_s"])
+    steps = g.groupby("track_id")["t_s"].diff()
+    lost = steps[steps > 2.0].sum()
+    spans = g.groupby("track_id")["t_s"].agg(lambda t: t.max() - t.min() + period).sum()
+    assert occ["dwell_s"].sum() == pytest.approx(spans - lost, rel=1e-9)
+    assert occ["observations"].sum() == len(pos)
+    for cls, dwell in occ.groupby("class")["dwell_s"].sum().items():
+        sub = g[g["class"] == cls]
+        assert dwell == pytest.approx(sub.groupby("track_id")["t_s"].agg(
+            lambda t: t.max() - t.min() + period).sum() - steps[(steps > 2.0) & (g["class"] == cls)].sum())
+    assert np.allclose(occ["cell_x"] % 1.0, 0) and np.allclose(occ["cell_y"] % 1.0, 0)
+    # every observation lies in its cell
+    one = occ.iloc[0]
+    inside = pos[(pos["x"] >= one["cell_x"]) & (pos["x"] < one["cell_x"] + 1) & (pos["y"] >= one["cell_y"])
+                 & (pos["y"] < one["cell_y"] + 1) & (pos["class"] == one["class"])]
+    assert len(inside) >= one["observations"]
+    # distinct tracks per cell never exceed observations; at 2 m cells the count of cells drops
+    assert (occ["tracks"] <= occ["observations"]).all()
+    assert len(occupancy_grid(pos, cell_m=2.0)) < len(occ)
+
+
+def test_occupancy_keeps_only_cells_in_the_visible_area(truth):
+    pos, _ = truth
+    x0 = float(pos["x"].median())
+    area = shapely.box(x0, pos["y"].min() - 10, pos["x"].max() + 10, pos["y"].max() + 10)
+    occ = occupancy_grid(pos.assign(camera_id="c"), 1.0, {"c": area})
+    assert (occ["cell_x"] + 0.5 > x0).all()
+    assert 0 < len(occ) < len(occupancy_grid(pos, 1.0))
+
+
+def test_stationary_and_moving_split(truth):
+    pos, _ = truth
+    occ = occupancy_grid(pos)
+    people = occ[occ["class"] == "person"].groupby("state")["dwell_s"].sum()
+    # the scene has standing groups and walking pairs: both states appear for people, cars only move
+    assert people.get("stationary", 0) > 0 and people.get("moving", 0) > 0
+    assert (occ.loc[occ["class"] == "car", "state"] == "moving").all()
+
+
+def _fragmented(pos: pd.DataFrame):
+    """Damage true tracks like a tracker would: cut gaps (new ids), a spike, a short spurious track."""
+    cars = pos[pos["class"] == "car"]
+    victim = cars["track_id"].value_counts().index[0]
+    rows = pos.index[pos["track_id"] == victim]
+    t = pos.loc[rows, "t_s"]
+    damaged = pos.copy()
+    cut = (t > t.min() + 1.0) & (t < t.min() + 1.6)  # 0.6 s unseen
+    damaged = damaged.drop(rows[cut.to_numpy()])
+    after = damaged.index[(damaged["track_id"] == victim) & (damaged["t_s"] >= t.min() + 1.6)]
+    damaged.loc[after, "track_id"] = 9001
+    spike = damaged.index[damaged["track_id"] == victim][5]
+    damaged.loc[spike, "x"] += 25.0
+    ghost = pd.DataFrame({"t_s": [0.0, 0.04], "track_id": 9002, "class": "car", "x": pos["x"].mean(),
+                          "y": pos["y"].mean(), "frame": [0, 1]})
+    return pd.concat([damaged, ghost], ignore_index=True), victim
+
+
+def test_cleaning_rejoins_fragments_drops_spikes_and_ghosts(truth):
+    pos, _ = truth
+    damaged, victim = _fragmented(pos)
+    cleaned, report = clean_trajectories(damaged)
+    assert report.stitches >= 1 and report.spikes_dropped >= 1 and report.short_tracks_dropped >= 1
+    joined = cleaned.groupby("track_id")["source_track_id"].agg(set)
+    assert any(s == {victim, 9001} for s in joined), "the two fragments of one car are one track again"
+    assert 9002 not in set(cleaned["source_track_id"])
+    # nothing else was merged: every cleaned track is one true object
+    assert all(len(s) == 1 or s == {victim, 9001} for s in joined)
+    assert cleaned["track_id"].nunique() == pos["track_id"].nunique()
+
+
+def test_cleaning_splits_an_identity_swap():
+    t = np.arange(0, 6, 0.04)
+    # two cars driving toward each other; at t = 3 s the tracker swaps their ids
+    a = pd.DataFrame({"t_s": t, "class": "car", "x": -30 + 10 * t, "y": 0.0})
+    b = pd.DataFrame({"t_s": t, "class": "car", "x": 30 - 10 * t, "y": 3.0})
+    a["track_id"] = np.where(t < 3, 1, 2)
+    b["track_id"] = np.where(t < 3, 2, 1)
+    cleaned, report = clean_trajectories(pd.concat([a, b], ignore_index=True))
+    assert report.jump_splits + report.reversal_splits >= 2
+    # afterwards each track moves one way only
+    vx = cleaned.sort_values("t_s").groupby("track_id")["x"].apply(lambda x: np.sign(np.diff(x.to_numpy())))
+    assert all(len(set(v)) == 1 for v in vx)
+
+
+def test_track_tokens_length_time_and_geometry(truth):
+    pos, _ = truth
+    tracks = track_tokens(pos)
+    assert len(tracks) == pos["track_id"].nunique()
+    assert tracks.crs.to_epsg() == 27700
+    assert (tracks.geometry.geom_type == "LineString").all()
+    # walking pairs: ~1.0-1.4 m/s; cars several m/s; standing people ~0
+    pair_ids = pos.loc[pos["class"] == "person"].groupby("track_id")["x"].std()
+    walkers = tracks[tracks["track_id"].isin(pair_ids[pair_ids > 0.2].index)]
+    assert walkers["mean_speed_mps"].between(0.8, 1.8).all()
+    span = pos.groupby("track_id")["t_s"].agg(lambda s: s.max() - s.min() + 1 / FPS)
+    assert np.allclose(tracks.set_index("track_id")["tracked_s"].sort_index(), span.sort_index(), atol=1e-6)
+
+
+def test_camera_day_layers_are_consistent(truth):
+    pos, _ = truth
+    result = analyse_camera(pos, "90000.00021")
+    layers = result.layers
+    assert set(layers) == {"cameras", "camera_areas", "observations", "tracks", "occupancy", "proximity_events",
+                           "camera_hourly"}
+    assert len(layers["proximity_events"]) == result.summary["contact_events"] == \
+        layers["camera_hourly"]["contact_events"].sum()
+    assert layers["occupancy"]["dwell_s"].sum() == pytest.approx(layers["tracks"]["tracked_s"].sum(), rel=1e-6)
+    assert layers["cameras"]["attribution"].iloc[0] == "Powered by TfL Open Data"

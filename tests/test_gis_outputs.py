@@ -1,0 +1,131 @@
+"""GeoPackage read back through GDAL (pyogrio) and geopandas; the analytics and report commands end to end."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import geopandas as gpd
+import numpy as np
+import pandas as pd
+import pyogrio
+import pytest
+
+from topview.analytics.camera_day import analyse_camera
+from topview.cli import main
+from topview.outputs.geopackage import LAYERS, write_geopackage
+from topview.synth import GeoPose, make_scene, render_clip
+
+POSE = GeoPose("90000.00031", "Synthetic: Whitehall", 51.5040, -0.1265, 10.0)
+
+
+@pytest.fixture(scope="module")
+def synth_clip(tmp_path_factory):
+    from datetime import datetime, timezone
+
+    root = tmp_path_factory.mktemp("gis")
+    clip = render_clip(make_scene(33, frames=75, n_close_pairs=2), root / "archive", POSE,
+                       datetime(2026, 6, 1, 9, 15, tzinfo=timezone.utc))
+    return root, clip
+
+
+@pytest.fixture(scope="module")
+def truth_positions(synth_clip):
+    _, clip = synth_clip
+    o = pd.read_parquet(clip.objects)
+    return pd.DataFrame({"t_s": o["t_s"], "track_id": o["object_id"], "class": o["class"], "x": o["easting"],
+                         "y": o["northing"]})
+
+
+def test_geopackage_read_back_every_layer_crs_and_field(tmp_path, truth_positions):
+    result = analyse_camera(truth_positions, POSE.camera_id)
+    path = write_geopackage(tmp_path / "cam.gpkg", result.layers, {"date": "2026-06-01"})
+    listed = dict(map(tuple, pyogrio.list_layers(path)))
+    assert listed == {name: geom for name, (geom, _) in LAYERS.items()}
+    for name, gdf in result.layers.items():
+        info = pyogrio.read_info(path, layer=name)
+        assert info["crs"] == "EPSG:27700", name
+        assert info["features"] == len(gdf), name
+        fields = set(info["fields"])
+        assert set(gdf.columns) - {"geometry"} <= fields, (name, set(gdf.columns) - fields)
+        assert "Powered by TfL Open Data" in info["layer_metadata"]["DESCRIPTION"]
+        back = gpd.read_file(path, layer=name)
+        assert back.crs.to_epsg() == 27700
+    assert pyogrio.read_info(path, layer="cameras")["dataset_metadata"]["attribution"] == "Powered by TfL Open Data"
+    occ = gpd.read_file(path, layer="occupancy")
+    assert occ["dwell_s"].sum() == pytest.approx(result.layers["occupancy"]["dwell_s"].sum())
+    assert np.allclose(occ.geometry.area, occ["cell_m"] ** 2)
+    ev = gpd.read_file(path, layer="proximity_events")
+    assert (ev["min_distance_m"] < 2.0).all() and len(ev) == result.summary["contact_events"]
+    obs = gpd.read_file(path, layer="observations")
+    assert str(obs["time_utc"].dtype).startswith("datetime64")
+    assert np.allclose(obs.geometry.x, obs["easting"]) and obs["stationary"].dtype == bool
+
+
+def test_analytics_command_on_a_csv_in_another_crs(tmp_path, truth_positions, capsys):
+    from pyproj import Transformer
+
+    tf = Transformer.from_crs("EPSG:27700", "EPSG:32630", always_xy=True)  # UTM 30N metres
+    utm = truth_positions.copy()
+    utm["x"], utm["y"] = tf.transform(utm["x"].to_numpy(), utm["y"].to_numpy())
+    utm.to_csv(tmp_path / "positions.csv", index=False)
+    (tmp_path / "m.yaml").write_text("cameras: []\n")
+    assert main(["analytics", str(tmp_path / "positions.csv"), "--camera", "ext.1", "--out", str(tmp_path / "o"),
+                 "--crs", "EPSG:32630", "--start", "2026-06-01T09:15:00", "--manifest", str(tmp_path / "m.yaml"),
+                 "--no-clean"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    back = gpd.read_file(summary["gpkg"], layer="observations")
+    # back on the national grid within the Helmert transform's metre-level absolute accuracy
+    assert np.abs(back["easting"].to_numpy() - np.sort(truth_positions["x"].to_numpy())[0]).min() < 5
+    direct = analyse_camera(truth_positions, "ref").summary
+    assert abs(summary["pair_instants"] - direct["pair_instants"]) <= 0.02 * direct["pair_instants"] + 2
+    hourly = pd.read_csv(tmp_path / "o" / "ext.1_hourly.csv")
+    assert hourly["hour_start_utc"].str.startswith("2026-06-01 09:00").all()
+
+
+def test_analytics_command_names_the_missing_column(tmp_path, capsys):
+    pd.DataFrame({"t_s": [0.0], "id": [1], "class": ["person"], "x": [0.0], "y": [0.0]}).to_parquet(tmp_path / "p.parquet")
+    assert main(["analytics", str(tmp_path / "p.parquet"), "--camera", "c", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "p.parquet" in err and "track_id" in err
+    (tmp_path / "bad.parquet").write_bytes(b"not parquet")
+    assert main(["analytics", str(tmp_path / "bad.parquet"), "--camera", "c", "--out", str(tmp_path)]) == 2
+    assert "bad.parquet" in capsys.readouterr().err
+
+
+def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
+    import matplotlib.image as mpimg
+    import yaml
+
+    root, clip = synth_clip
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({
+        "cameras": [{"id": POSE.camera_id, "name": POSE.name, "lat": POSE.lat, "lon": POSE.lon,
+                     "heading_deg": POSE.heading_deg}],
+        "detector": {"model": "replay:auto?noise=0.02&seed=3"}, "outputs": {"root": str(tmp_path / "runs")}}))
+    assert main(["run", str(clip.video), "--manifest", str(manifest), "--out", str(tmp_path / "runs"),
+                 "--no-rerun", "-q"]) == 0
+    # a second camera's run whose parquet is corrupt: reported, the rest of the day still reported
+    good = next((tmp_path / "runs").glob("*/*/run.json")).parent
+    broken = tmp_path / "runs" / "90000.00099" / good.name.replace("00031", "00099")
+    shutil.copytree(good, broken)
+    (broken / "tracks.parquet").write_bytes(b"garbage")
+    meta = json.loads((broken / "run.json").read_text())
+    (broken / "run.json").write_text(json.dumps(meta | {"camera_id": "90000.00099"}))
+    assert main(["report", "--manifest", str(manifest), "--date", "2026-06-01", "--out", str(tmp_path / "rep")]) == 0
+    day = tmp_path / "rep" / "2026-06-01"
+    html = (day / "report.html").read_text()
+    assert 'src="map.png"' in html and "Powered by TfL Open Data" in html and "90000.00099" in html
+    img = mpimg.imread(day / "map.png")
+    assert img.shape[0] > 400 and img.shape[1] > 400
+    cams = pd.read_csv(day / "cameras.csv")
+    assert list(cams["camera_id"].astype(str)) == [POSE.camera_id]
+    hourly = pd.read_csv(day / "contacts_hourly.csv")
+    assert hourly["contact_events"].sum() == cams["contact_events"].sum()
+    city = day / "london.gpkg"
+    assert len(gpd.read_file(city, layer="proximity_events")) == cams["contact_events"].sum()
+    cam_layer = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="cameras")
+    assert cam_layer["area_source"].iloc[0] == "camera model"
+    area = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="camera_areas").geometry.iloc[0]
+    obs = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="observations")
+    assert obs.within(area.buffer(5)).mean() > 0.9  # the analysed area is where the road users are seen
