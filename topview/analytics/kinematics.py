@@ -16,10 +16,19 @@ def sort_tracks(pos: pd.DataFrame) -> pd.DataFrame:
     return pos.sort_values(keys, kind="stable").reset_index(drop=True)
 
 
+def pack_codes(*columns) -> np.ndarray:
+    """One int per distinct combination of the columns (hash factorize of packed int64 codes: no tuples)."""
+    key = np.zeros(len(columns[0]), np.int64)
+    for col in columns:
+        codes, uniques = pd.factorize(col)
+        key = key * (len(uniques) + 1) + codes
+    return pd.factorize(key)[0]
+
+
 def track_key(pos: pd.DataFrame) -> np.ndarray:
     """An int per distinct track; track ids need only be unique within a camera."""
     if "camera_id" in pos:
-        return pd.MultiIndex.from_arrays([pos["camera_id"], pos["track_id"]]).factorize()[0]
+        return pack_codes(pos["camera_id"], pos["track_id"])
     return pd.factorize(pos["track_id"])[0]
 
 
@@ -86,7 +95,7 @@ def with_motion(pos: pd.DataFrame) -> pd.DataFrame:
     out = sort_tracks(pos)
     if "speed_mps" not in out or out["speed_mps"].isna().all():
         out["speed_mps"] = smoothed_speed(out)
-    else:
+    elif out["speed_mps"].isna().any():
         out["speed_mps"] = out["speed_mps"].fillna(pd.Series(smoothed_speed(out), index=out.index))
     if "stationary" not in out:
         out["stationary"] = out["speed_mps"].to_numpy() < STATIONARY_MPS

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
-from topview.analytics.kinematics import dwell_weights, sample_period_s, sort_tracks, track_key
+from topview.analytics.kinematics import dwell_weights, pack_codes, sample_period_s, sort_tracks, track_key
 
 EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
 PAIR_COLUMNS = ["camera_id", "t_s", "track_a", "track_b", "class_a", "class_b", "distance_m", "mid_x", "mid_y"]
@@ -33,7 +33,7 @@ def _instants(df: pd.DataFrame) -> np.ndarray:
     """An int per (camera, instant); times equal to the microsecond are one instant."""
     t_us = np.round(df["t_s"].to_numpy(float) * 1e6).astype(np.int64)
     if "camera_id" in df:
-        return pd.MultiIndex.from_arrays([df["camera_id"], t_us]).factorize()[0]
+        return pack_codes(df["camera_id"], t_us)
     return pd.factorize(t_us)[0]
 
 
