@@ -169,6 +169,13 @@ def test_cleaning_rejoins_fragments_drops_spikes_and_ghosts(truth):
     assert report.stitches >= 1 and report.spikes_dropped >= 1 and report.short_tracks_dropped >= 1
     joined = cleaned.groupby("track_id")["source_track_id"].agg(set)
     assert any(s == {victim, 9001} for s in joined), "the two fragments of one car are one track again"
+    # the 0.6 s gap (14 frames) and the dropped spike are filled back, on the car's straight path
+    rejoined = cleaned[cleaned["track_id"] == joined[joined == {victim, 9001}].index[0]].sort_values("t_s")
+    assert np.diff(rejoined["t_s"]).max() < 1 / FPS + 1e-6
+    assert report.filled_observations >= 15 and rejoined["filled"].sum() == 15
+    truth_xy = pos[pos["track_id"] == victim].set_index("frame")[["x", "y"]]
+    filled = rejoined[rejoined["filled"]].set_index("frame")[["x", "y"]]
+    assert np.hypot(*(filled - truth_xy.loc[filled.index]).to_numpy().T).max() < 0.3
     assert 9002 not in set(cleaned["source_track_id"])
     # nothing else was merged: every cleaned track is one true object
     assert all(len(s) == 1 or s == {victim, 9001} for s in joined)

@@ -14,7 +14,7 @@ carried along; the original id is kept as ``source_track_id``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -28,6 +28,11 @@ from topview.analytics.kinematics import sample_period_s, sort_tracks, track_key
 MAX_SPEED_MPS = {"person": 7.0, "bicycle": 15.0, "motorcycle": 35.0, "car": 35.0, "bus": 25.0, "truck": 30.0}
 
 
+#: stitching gates per class: people walk in groups and enter where others leave, so theirs are tight
+STITCH_GATES = {"person": (0.8, 0.4, 0.5), "bicycle": (1.5, 0.8, 1.5), "motorcycle": (2.5, 1.0, 3.0),
+                "car": (2.5, 1.0, 3.0), "bus": (2.5, 1.0, 3.0), "truck": (2.5, 1.0, 3.0)}
+
+
 @dataclass(frozen=True)
 class CleaningConfig:
     jump_slack_m: float = 3.0  # position noise allowed on top of max speed x time step
@@ -35,12 +40,12 @@ class CleaningConfig:
     reversal_min_mps: float = 2.5  # a swap reversal needs both sides faster than this
     reversal_deg: float = 120.0
     stitch_max_gap_s: float = 4.0
-    stitch_radius_m: float = 2.5  # prediction error allowed at a zero gap ...
-    stitch_radius_per_s: float = 1.0  # ... growing with the gap
-    stitch_speed_tol_mps: float = 3.0
+    #: class -> (prediction error allowed at a zero gap m, its growth m/s, velocity mismatch allowed m/s)
+    stitch_gates: dict = field(default_factory=lambda: dict(STITCH_GATES))
     velocity_window_s: float = 1.0
     min_duration_s: float = 0.5
     min_observations: int = 3
+    fill_max_gap_s: float = 2.0  # interpolate missed instants in gaps up to this long
 
 
 @dataclass
@@ -53,11 +58,25 @@ class CleaningReport:
     stitches: int = 0
     short_tracks_dropped: int = 0
     short_observations_dropped: int = 0
+    filled_observations: int = 0
     output_tracks: int = 0
     output_observations: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+def _median_path(df: pd.DataFrame, tid: np.ndarray, window: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Per-track centred moving median of the positions: removes jitter and single outliers, keeps real steps."""
+    g = pd.DataFrame({"k": tid, "x": df["x"].to_numpy(float), "y": df["y"].to_numpy(float)}).groupby("k")
+    return tuple(g[c].rolling(window, center=True, min_periods=1).median().to_numpy() for c in ("x", "y"))
+
+
+def _run_middles(flag: np.ndarray) -> np.ndarray:
+    """Row index of the middle of each run of consecutive True values."""
+    first = np.flatnonzero(flag & ~np.r_[False, flag[:-1]])
+    last = np.flatnonzero(flag & ~np.r_[flag[1:], False])
+    return (first + last + 1) // 2
 
 
 def _steps(x, y, t, tid):
@@ -84,6 +103,35 @@ def _segment_velocity(x, y, t, first, last, k, at_end: bool):
     return vx, vy
 
 
+INTERPOLATED = ("x", "y", "t_s", "x_m", "y_m", "range_m", "clip_t_s", "frame")
+
+
+def fill_gaps(df: pd.DataFrame, period_s: float, max_gap_s: float) -> tuple[pd.DataFrame, int]:
+    """Insert the instants a track skipped (gaps up to ``max_gap_s``), positions and times interpolated linearly;
+    other columns copied from the observation before the gap. New rows have ``filled = True``."""
+    key = track_key(df)
+    t = df["t_s"].to_numpy(float)
+    same_next = np.r_[key[1:] == key[:-1], False]
+    dt = np.r_[np.diff(t), 0.0]
+    missing = np.where(same_next & (dt <= max_gap_s + 1e-9), np.rint(dt / period_s).astype(np.int64) - 1, 0)
+    missing = np.clip(missing, 0, None)
+    out = df.assign(filled=df["filled"].to_numpy() if "filled" in df else False)
+    if not missing.any():
+        return out, 0
+    src = np.repeat(np.arange(len(df)), missing)
+    j = np.concatenate([np.arange(1, m + 1) for m in missing[missing > 0]])
+    frac = j / (missing[src] + 1)
+    new = out.iloc[src].copy()
+    for col in INTERPOLATED:
+        if col in df:
+            a, b = df[col].to_numpy(float)[src], df[col].to_numpy(float)[src + 1]
+            value = a + (b - a) * frac
+            new[col] = np.rint(value).astype(df[col].dtype) if col == "frame" else value
+    new["filled"] = True
+    filled = pd.concat([out, new], ignore_index=True)
+    return sort_tracks(filled), len(new)
+
+
 def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
                        ) -> tuple[pd.DataFrame, CleaningReport]:
     """Cleaned positions (new consecutive ``track_id``, original in ``source_track_id``) and what was done."""
@@ -100,44 +148,40 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     rng = df["range_m"].to_numpy(float) if "range_m" in df else np.zeros(len(df))
     slack = cfg.jump_slack_m + cfg.jump_slack_per_m * np.nan_to_num(rng)
 
-    # 1a. spikes: one observation far off while its neighbours agree with each other
+    # 1a. spikes: one observation far from the median of its neighbours (a moving median keeps straight motion)
     x, y, t = (df[c].to_numpy(float) for c in ("x", "y", "t_s"))
     tid = track_key(df)
-    same, d, dt = _steps(x, y, t, tid)
-    jump = same & (d > _allowed(vmax, dt, slack))
-    nxt_same = np.r_[same[1:], False]
-    skip_d = np.hypot(np.r_[x[2:] - x[:-2], 0, 0], np.r_[y[2:] - y[:-2], 0, 0])
-    skip_d = np.r_[0.0, skip_d[:-1]]  # distance from i-1 to i+1, stored at i
-    skip_dt = np.r_[0.0, np.r_[t[2:] - t[:-2], 0, 0][:-1]]
-    spike = jump & nxt_same & (skip_d <= _allowed(vmax, skip_dt, slack))
+    period = sample_period_s(df)
+    mx, my = _median_path(df, tid)
+    spike = np.hypot(x - mx, y - my) > slack + 2 * vmax * period
     df, slack, vmax = df[~spike].reset_index(drop=True), slack[~spike], vmax[~spike]
     report.spikes_dropped = int(spike.sum())
 
-    # 1b. split at the remaining jumps and at fast reversals
+    # 1b. split at jumps of the median path (it keeps steps, drops jitter) and at fast reversals
     x, y, t = (df[c].to_numpy(float) for c in ("x", "y", "t_s"))
     tid = track_key(df)
-    same, d, dt = _steps(x, y, t, tid)
-    jump = same & (d > _allowed(vmax, dt, slack))
-    period = sample_period_s(df)
+    sx, sy = _median_path(df, tid)
+    same, d, dt = _steps(sx, sy, t, tid)
+    jump_rows = same & (d > _allowed(vmax, dt, slack))
+    jump = np.zeros(len(df), bool)
+    jump[_run_middles(jump_rows)] = True  # an edge of the median path can take a row or two
     k = max(1, int(round(cfg.velocity_window_s / period)))
-    grp = df.assign(_tk=tid).groupby("_tk")
-    back = {c: grp[c].shift(k) for c in ("x", "y", "t_s")}
-    fwd = {c: grp[c].shift(-k) for c in ("x", "y", "t_s")}
+    grp = pd.DataFrame({"_tk": tid, "x": sx, "y": sy, "t_s": t}).groupby("_tk")
+    back = {c: grp[c].shift(k).to_numpy() for c in ("x", "y", "t_s")}
+    fwd = {c: grp[c].shift(-k).to_numpy() for c in ("x", "y", "t_s")}
     with np.errstate(invalid="ignore", divide="ignore"):
-        vb = np.column_stack([(x - back["x"]) / (t - back["t_s"]), (y - back["y"]) / (t - back["t_s"])])
-        vf = np.column_stack([(fwd["x"] - x) / (fwd["t_s"] - t), (fwd["y"] - y) / (fwd["t_s"] - t)])
+        vb = np.column_stack([(sx - back["x"]) / (t - back["t_s"]), (sy - back["y"]) / (t - back["t_s"])])
+        vf = np.column_stack([(fwd["x"] - sx) / (fwd["t_s"] - t), (fwd["y"] - sy) / (fwd["t_s"] - t)])
         sb, sf = np.hypot(*vb.T), np.hypot(*vf.T)
         cos = (vb * vf).sum(1) / (sb * sf)
     reverse = (sb > cfg.reversal_min_mps) & (sf > cfg.reversal_min_mps) & (cos < np.cos(np.radians(cfg.reversal_deg)))
     reverse = np.nan_to_num(reverse).astype(bool) & same
     # a swap at row s flags rows s-k .. s+k-1 (the windows straddling it): split once, in the run's middle
-    run_first = np.flatnonzero(reverse & ~np.r_[False, reverse[:-1]])
-    run_last = np.flatnonzero(reverse & ~np.r_[reverse[1:], False])
     reverse_start = np.zeros(len(df), bool)
-    reverse_start[(run_first + run_last + 1) // 2] = True
-    reverse_start &= same
-    split = jump | reverse_start
-    report.jump_splits, report.reversal_splits = int(jump.sum()), int((reverse_start & ~jump).sum())
+    reverse_start[_run_middles(reverse)] = True
+    reverse_start &= same & ~jump
+    split = (jump & same) | reverse_start
+    report.jump_splits, report.reversal_splits = int((jump & same).sum()), int(reverse_start.sum())
     seg = np.cumsum(~same | split) - 1  # 0-based segment per row, contiguous
 
     # 2. stitch segments: ends x starts, gated, one assignment
@@ -145,10 +189,11 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     starts = np.r_[0, np.flatnonzero(np.diff(seg)) + 1]
     ends = np.r_[starts[1:] - 1, len(df) - 1]
     cls = df["class"].to_numpy()[starts]
+    seg_range = (df["range_m"].to_numpy(float) if "range_m" in df else np.zeros(len(df)))[ends]
     cam = (pd.factorize(df["camera_id"])[0] if "camera_id" in df else np.zeros(len(df), int))[starts]
     kv = max(1, int(round(cfg.velocity_window_s / period)))
-    vex, vey = _segment_velocity(x, y, t, starts, ends, kv, at_end=True)
-    vsx, vsy = _segment_velocity(x, y, t, starts, ends, kv, at_end=False)
+    vex, vey = _segment_velocity(sx, sy, t, starts, ends, kv, at_end=True)
+    vsx, vsy = _segment_velocity(sx, sy, t, starts, ends, kv, at_end=False)
     t0, t1 = t[starts], t[ends]
     order = np.argsort(t0, kind="stable")
     lo = np.searchsorted(t0[order], t1, side="right")
@@ -157,11 +202,13 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     a = np.repeat(np.arange(n_seg), counts)
     b = order[np.concatenate([np.arange(l, h) for l, h in zip(lo, hi)])] if counts.sum() else np.zeros(0, int)
     gap = t0[b] - t1[a]
-    px, py = x[ends[a]] + vex[a] * gap, y[ends[a]] + vey[a] * gap
-    err = np.hypot(px - x[starts[b]], py - y[starts[b]])
-    radius = cfg.stitch_radius_m + cfg.stitch_radius_per_s * gap
+    px, py = sx[ends[a]] + vex[a] * gap, sy[ends[a]] + vey[a] * gap
+    err = np.hypot(px - sx[starts[b]], py - sy[starts[b]])
+    gates = np.array([cfg.stitch_gates.get(c, STITCH_GATES["car"]) for c in cls]).reshape(-1, 3)[a]
+    radius = gates[:, 0] + gates[:, 1] * gap + cfg.jump_slack_per_m * np.nan_to_num(seg_range[a])
     dv = np.hypot(vex[a] - vsx[b], vey[a] - vsy[b])
-    ok = (cls[a] == cls[b]) & (cam[a] == cam[b]) & (gap > 0) & (err < radius) & (dv < cfg.stitch_speed_tol_mps + 0.3 * np.hypot(vex[a], vey[a]))
+    ok = (cls[a] == cls[b]) & (cam[a] == cam[b]) & (gap > 0) & (err < radius) & \
+        (dv < gates[:, 2] + 0.3 * np.hypot(vex[a], vey[a]))
     a, b, cost = a[ok], b[ok], (err / radius)[ok]
     label = np.arange(n_seg)
     if len(a):
@@ -188,6 +235,10 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     df = df[~short]
     df["track_id"] = pd.factorize(df["track_id"], sort=False)[0] + 1
     df = sort_tracks(df)
+
+    # 4. fill short gaps (missed detections, the gap of a stitch) by linear interpolation
+    if cfg.fill_max_gap_s > 0 and len(df):
+        df, report.filled_observations = fill_gaps(df, period, cfg.fill_max_gap_s)
     report.output_tracks = int(df["track_id"].nunique())
     report.output_observations = len(df)
     return df, report
