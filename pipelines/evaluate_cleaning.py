@@ -31,12 +31,14 @@ from topview.io.mot import read_mot  # noqa: E402
 from topview.pipeline import geometry_stage  # noqa: E402
 from topview.track import make_tracker  # noqa: E402
 
-OFF = dict(stitch_max_gap_s=0.0, min_duration_s=0.0, min_observations=0, jump_slack_m=1e9, reversal_min_mps=1e9)
+OFF = dict(stitch_max_gap_s=0.0, min_duration_s=0.0, min_observations=0, jump_slack_m=1e9, reversal_min_mps=1e9,
+           fill_max_gap_s=0.0)
 VARIANTS = {
     "tracker only": None,
     "drop spikes/jumps + split": CleaningConfig(**{**OFF, "jump_slack_m": 3.0, "reversal_min_mps": 2.5}),
     "stitch fragments": CleaningConfig(**{**OFF, "stitch_max_gap_s": 4.0}),
     "drop short tracks": CleaningConfig(**{**OFF, "min_duration_s": 0.5, "min_observations": 3}),
+    "fill gaps": CleaningConfig(**{**OFF, "fill_max_gap_s": 2.0}),
     "all (default)": CleaningConfig(),
 }
 
