@@ -39,11 +39,14 @@ def naive_pairs(pos: pd.DataFrame, threshold: float) -> pd.DataFrame:
     return m.assign(distance_m=d)[d < threshold]
 
 
-def naive_events(pairs: pd.DataFrame, gap_s: float) -> int:
+def naive_events(pos: pd.DataFrame, threshold: float, gap_s: float, hysteresis: float = 0.5) -> int:
+    """Runs of a pair's instants within threshold + hysteresis (gaps <= gap_s) holding one instant < threshold."""
+    band = naive_pairs(pos, threshold + hysteresis)
     n = 0
-    for _, g in pairs.groupby(["track_id_a", "track_id_b"]):
-        t = np.sort(g["t_s_a"].to_numpy())
-        n += 1 + int((np.diff(t) > gap_s + 1e-9).sum())
+    for _, g in band.groupby(["track_id_a", "track_id_b"]):
+        g = g.sort_values("t_s_a")
+        run = np.cumsum(np.r_[True, np.diff(g["t_s_a"].to_numpy()) > gap_s + 1e-9])
+        n += len(set(run[(g["distance_m"] < threshold).to_numpy()]))
     return n
 
 
@@ -56,7 +59,8 @@ def test_proximity_pairs_and_events_equal_the_truth_exactly(truth, threshold):
     want = set(zip(expected["t_s_a"].round(6), expected["track_id_a"], expected["track_id_b"]))
     assert len(got) == len(result.pairs)  # no duplicates
     assert got == want and len(want) > 0
-    assert len(result.events) == naive_events(expected, 1.0)
+    assert len(result.events) == naive_events(pos, threshold, 1.0)
+    assert result.events["instants"].sum() == len(expected)
     assert (result.events["min_distance_m"] < threshold).all()
 
 

@@ -11,7 +11,7 @@ import pandas as pd
 import pyogrio
 import pytest
 
-from topview.analytics.camera_day import analyse_camera
+from topview.analytics.camera_day import AnalyticsConfig, analyse_camera
 from topview.cli import main
 from topview.outputs.geopackage import LAYERS, write_geopackage
 from topview.synth import GeoPose, make_scene, render_clip
@@ -77,7 +77,7 @@ def test_analytics_command_on_a_csv_in_another_crs(tmp_path, truth_positions, ca
     back = gpd.read_file(summary["gpkg"], layer="observations")
     # back on the national grid within the Helmert transform's metre-level absolute accuracy
     assert np.abs(back["easting"].to_numpy() - np.sort(truth_positions["x"].to_numpy())[0]).min() < 5
-    direct = analyse_camera(truth_positions, "ref").summary
+    direct = analyse_camera(truth_positions, "ref", config=AnalyticsConfig(clean=False)).summary
     assert abs(summary["pair_instants"] - direct["pair_instants"]) <= 0.02 * direct["pair_instants"] + 2
     hourly = pd.read_csv(tmp_path / "o" / "ext.1_hourly.csv")
     assert hourly["hour_start_utc"].str.startswith("2026-06-01 09:00").all()

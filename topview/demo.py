@@ -23,12 +23,13 @@ DEMO_CAMERAS = (
     (12, "night", GeoPose("90000.00012", "Synthetic: Strand", 51.51070, -0.12130, 65.0)),
     (13, "rain", GeoPose("90000.00013", "Synthetic: Borough High St", 51.50290, -0.09080, 15.0)),
 )
+DEMO_START = datetime(2026, 6, 1, 8, 30, tzinfo=timezone.utc)
 DEMO_DETECTOR = "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"
 
 
 def build_demo(out: Path, frames: int = 250) -> Path:
     """Render the demo cameras into ``out/archive/<date>/<camera>/`` and write ``out/data_manifest.yaml``."""
-    start = datetime(2026, 6, 1, 8, 30, tzinfo=timezone.utc)
+    start = DEMO_START
     for seed, weather, pose in DEMO_CAMERAS:
         folder = out / "archive" / f"{start:%Y-%m-%d}" / pose.camera_id
         render_clip(make_scene(seed, frames=frames, weather=weather), folder, pose, start)
@@ -59,9 +60,14 @@ def main(argv: list[str] | None = None) -> int:
         result = run_clip(clip, manifest, out_root=out_root)
         print(f"  {result.info.camera_id}: {result.times.frames} frames, {result.tracks['track_id'].nunique()} tracks"
               f" -> {result.out_dir}")
+    from topview.cli import main as cli
+
+    day = f"{DEMO_START:%Y-%m-%d}"
+    cli(["report", "--manifest", str(manifest_path), "--date", day, "--out", str(args.out / "report")])
     print(f"\ndone in {time.perf_counter() - t0:.0f} s. Open a recording in the Rerun viewer:")
     first = sorted(out_root.glob("*/*/recording.rrd"))[0]
     print(f"  .venv/bin/rerun {first}")
+    print(f"GIS: {args.out}/report/{day}/report.html (map, top cameras), london.gpkg and one .gpkg per camera")
     print(f"Tracks: {out_root}/<camera>/<clip>/tracks.parquet (and tracks.mot.txt); ground truth beside each clip "
           f"in {args.out}/archive (*.truth.json, *.objects.parquet)")
     return 0

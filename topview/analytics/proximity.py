@@ -41,13 +41,14 @@ def proximity_pairs(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[
                     ) -> pd.DataFrame:
     """Pairs of road users of ``classes`` closer than ``threshold_m`` (strictly) at the same instant.
 
-    ``track_a < track_b``; distance and the pair's midpoint are in the input's metres.
+    ``track_a < track_b``; distance and the pair's midpoint are in the input's metres. (``pairs_within`` with a
+    wider radius gives the hysteresis band events use.)
     """
     df = pos[pos["class"].isin(classes)].reset_index(drop=True)
     if len(df) < 2:
         return pd.DataFrame(columns=PAIR_COLUMNS)
     inst = _instants(df)
-    xyz = np.column_stack([df["x"].to_numpy(float), df["y"].to_numpy(float), inst * (2.0 * threshold_m)])
+    xyz = np.column_stack([df["x"].to_numpy(float), df["y"].to_numpy(float), inst * (2.0 * threshold_m + 1.0)])
     ok = np.isfinite(xyz).all(1)
     idx = np.flatnonzero(ok)
     pairs = cKDTree(xyz[ok]).query_pairs(threshold_m, output_type="ndarray")
@@ -68,11 +69,15 @@ def proximity_pairs(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[
     return out.sort_values(["camera_id", "track_a", "track_b", "t_s"], kind="stable").reset_index(drop=True)
 
 
-def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.0) -> pd.DataFrame:
+def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.0, threshold_m: float | None = None
+                   ) -> pd.DataFrame:
     """Join a pair's instants into events; a gap longer than ``event_gap_s`` starts a new one.
 
-    ``duration_s = end - start + period`` (an event seen at one instant lasts one sample period); the midpoint is
-    where the two were closest.
+    With ``threshold_m`` and ``pairs`` found with a wider radius (hysteresis), the pair's instants within the wider
+    band keep an event going, so two people hovering around the threshold make one event, not many; an event
+    needs at least one instant under the threshold, and its start, end, instants and minimum distance count only
+    those. ``duration_s = end - start + period`` (one instant lasts one sample period); the midpoint is where the
+    two were closest.
     """
     if pairs.empty:
         return pd.DataFrame(columns=EVENT_COLUMNS)
@@ -82,6 +87,10 @@ def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.
     gap = p["t_s"].diff().to_numpy()
     new = ~same_pair | (gap > event_gap_s + 1e-9)
     p["event_id"] = np.cumsum(new)
+    if threshold_m is not None:
+        p = p[p["distance_m"] < threshold_m]
+        if p.empty:
+            return pd.DataFrame(columns=EVENT_COLUMNS)
     g = p.groupby("event_id", sort=True)
     closest = p.loc[g["distance_m"].idxmin()].set_index("event_id")
     ev = g.agg(camera_id=("camera_id", "first"), track_a=("track_a", "first"), track_b=("track_b", "first"),
@@ -89,14 +98,18 @@ def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.
                end_s=("t_s", "max"), instants=("t_s", "size"), min_distance_m=("distance_m", "min"))
     ev["duration_s"] = ev["end_s"] - ev["start_s"] + period_s
     ev["mid_x"], ev["mid_y"] = closest["mid_x"], closest["mid_y"]
-    return ev.reset_index()[EVENT_COLUMNS]
+    ev = ev.reset_index(drop=True)
+    ev["event_id"] = np.arange(1, len(ev) + 1)
+    return ev[EVENT_COLUMNS]
 
 
 def proximity(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[str, ...] = ("person",),
-              event_gap_s: float = 1.0) -> ProximityResult:
+              event_gap_s: float = 1.0, hysteresis_m: float = 0.5) -> ProximityResult:
+    """Pair-instants under ``threshold_m`` and contact events (kept going while within threshold + hysteresis)."""
     period = sample_period_s(pos) if len(pos) else 1.0
-    pairs = proximity_pairs(pos, threshold_m, classes)
-    return ProximityResult(pairs, contact_events(pairs, period, event_gap_s), period)
+    band = proximity_pairs(pos, threshold_m + hysteresis_m, classes)
+    pairs = band[band["distance_m"] < threshold_m].reset_index(drop=True)
+    return ProximityResult(pairs, contact_events(band, period, event_gap_s, threshold_m), period)
 
 
 def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: datetime = EPOCH,
