@@ -233,12 +233,8 @@ def _cmd_analytics(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from datetime import date
 
-    import pandas as pd
-
-    from topview.daily import analyse_day
-    from topview.geo.transform import lonlat_to_bng
+    from topview.daily import report_day
     from topview.io.manifest import ManifestError, load_manifest
-    from topview.outputs.report import write_report
 
     try:
         manifest = load_manifest(args.manifest)
@@ -246,26 +242,49 @@ def _cmd_report(args: argparse.Namespace) -> int:
     except (ManifestError, ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    result = analyse_day(manifest, day, args.out, runs_root=args.runs, config=_analytics_config(args, manifest))
-    if result.cameras.empty:
-        print(f"error: no runs with map positions on {day} under {args.runs or manifest.resolve(manifest.outputs.root)}"
-              + "".join(f"\n  {p}" for p in result.problems), file=sys.stderr)
-        return 1
-    table = manifest.camera_table()
-    bg = pd.DataFrame([(c.id, c.lon, c.lat) for c in table.values()], columns=["camera_id", "lon", "lat"])
-    if len(bg):
-        bg["easting"], bg["northing"] = lonlat_to_bng(bg["lon"].to_numpy(), bg["lat"].to_numpy())
-    folder = Path(args.out) / f"{day:%Y-%m-%d}"
-    files = write_report(folder, f"{day:%Y-%m-%d}", result.cameras, result.hourly, bg,
-                         threshold_m=args.threshold or manifest.analytics.proximity_threshold_m,
-                         gpkg_files=result.gpkg_files + ([result.city_gpkg] if result.city_gpkg else []),
-                         problems=result.problems)
+    result, files = report_day(manifest, day, args.out, runs_root=args.runs,
+                               config=_analytics_config(args, manifest))
     for p in result.problems:
         print(f"warning: {p}", file=sys.stderr)
+    if result.cameras.empty:
+        print(f"error: no runs with map positions on {day} under {args.runs or manifest.resolve(manifest.outputs.root)}",
+              file=sys.stderr)
+        return 1
     print(f"{len(result.cameras)} cameras, {int(result.cameras['contact_events'].sum())} contact events -> "
           f"{files['report.html']}")
     return 0
 
+
+def _cmd_nightly(args: argparse.Namespace) -> int:
+    from datetime import date
+
+    from topview.batch.nightly import run_nightly
+    from topview.io.manifest import ManifestError, load_manifest
+
+    try:
+        manifest = load_manifest(args.manifest)
+        day = date.fromisoformat(args.date)
+    except (ManifestError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    options = {"max_frames": args.max_frames, "blur_people": args.blur_people}
+    if args.no_frames:
+        options["log_frames"] = False
+    if args.no_rerun:
+        options["rerun"] = False
+
+    def progress(entry):
+        if not args.quiet:
+            extra = entry.get("error") or entry.get("reason") or f"{entry.get('frames', 0)} frames"
+            print(f"  {entry['status']:<8} {Path(entry['clip']).name}  {extra}", flush=True)
+
+    result = run_nightly(manifest, day, args.out, engine=args.engine, workers=args.workers,
+                         ray_address=args.ray_address, options=options, progress=progress)
+    print(f"{day}: {result.done} done, {result.failed} failed, {result.skipped} skipped in {result.seconds:.0f} s"
+          + (f"; report: {result.report}" if result.report else "; no report (no clip with map positions)"))
+    for f in result.failures:
+        print(f"  failed: {f['clip']} [{f['stage']}] {f['error']}", file=sys.stderr)
+    return result.exit_code
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
@@ -351,6 +370,21 @@ def build_parser() -> argparse.ArgumentParser:
                                                              "outputs.root)")
     analytics_options(rep)
     rep.set_defaults(func=_cmd_report)
+
+    nig = sub.add_parser("nightly", help="a day of archived clips end to end: pipeline per clip (process pool or "
+                                         "Ray), GeoPackages and the city report; resumable")
+    nig.add_argument("--manifest", type=Path, required=True)
+    nig.add_argument("--date", required=True, help="YYYY-MM-DD (UTC): clips whose name or folder has this date")
+    nig.add_argument("--out", type=Path, required=True, help="output root: runs/, report/, ledger/")
+    nig.add_argument("--engine", choices=["local", "ray"], default="local")
+    nig.add_argument("--workers", type=int, default=2, help="parallel clips (default 2)")
+    nig.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: start a local one)")
+    nig.add_argument("--max-frames", type=int, default=None, help="frames per clip (default: all)")
+    nig.add_argument("--no-rerun", action="store_true", help="no .rrd recordings")
+    nig.add_argument("--no-frames", action="store_true", help="recordings without the video")
+    nig.add_argument("--blur-people", action="store_true", help="blur people in the recordings' video")
+    nig.add_argument("-q", "--quiet", action="store_true")
+    nig.set_defaults(func=_cmd_nightly)
     return parser
 
 

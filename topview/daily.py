@@ -102,3 +102,23 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
     for p in problems:
         log.warning(p)
     return DayResult(day, cameras, hourly, files, city, problems)
+
+
+def report_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: Path | str | None = None,
+               config: AnalyticsConfig | None = None) -> tuple[DayResult, dict[str, Path]]:
+    """:func:`analyse_day`, then the report (map, CSV, HTML) in ``<out_dir>/<day>/``; no report without cameras."""
+    from topview.outputs.report import write_report
+
+    result = analyse_day(manifest, day, out_dir, runs_root, config)
+    if result.cameras.empty:
+        return result, {}
+    bg = pd.DataFrame([(c.id, c.lon, c.lat) for c in manifest.camera_table().values()],
+                      columns=["camera_id", "lon", "lat"])
+    if len(bg):
+        bg["easting"], bg["northing"] = lonlat_to_bng(bg["lon"].to_numpy(), bg["lat"].to_numpy())
+    threshold = config.threshold_m if config else manifest.analytics.proximity_threshold_m
+    files = write_report(Path(out_dir) / f"{day:%Y-%m-%d}", f"{day:%Y-%m-%d}", result.cameras, result.hourly, bg,
+                         threshold_m=threshold,
+                         gpkg_files=result.gpkg_files + ([result.city_gpkg] if result.city_gpkg else []),
+                         problems=result.problems)
+    return result, files

@@ -123,6 +123,37 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     return obs, record, warnings
 
 
+def clip_contacts(tracks: pd.DataFrame, threshold_m: float) -> pd.DataFrame:
+    """Per-frame pairs of people closer than ``threshold_m`` in the BEV (for the recording's contact view)."""
+    from topview.analytics.proximity import proximity_pairs
+
+    if "x_m" not in tracks or tracks.empty:
+        return pd.DataFrame(columns=["frame", "track_a", "track_b"])
+    pos = tracks[np.isfinite(tracks["x_m"])].assign(x=tracks["x_m"], y=tracks["y_m"], t_s=tracks["frame"].astype(float))
+    pairs = proximity_pairs(pos, threshold_m)
+    return pairs.assign(frame=pairs["t_s"].astype(np.int64))[["frame", "track_a", "track_b", "distance_m"]]
+
+
+def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: int, log_frames: bool,
+                 blur_people: bool, calibration: dict | None, camera, threshold_m: float) -> None:
+    video = info.path if log_frames else None
+    blurred = None
+    if video is not None and blur_people:
+        from topview.outputs.video import write_blurred
+
+        blurred = out_dir / f".blurred-{info.path.stem}.mp4"
+        video = write_blurred(info.path, blurred, tracks, max_frames=frames)
+    try:
+        write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, info.path.stem),
+                        tracks=tracks, num_frames=frames, video_path=video, fps=info.fps, calibration=calibration,
+                        contacts=clip_contacts(tracks, threshold_m),
+                        camera_lonlat=(camera.lon, camera.lat) if camera is not None else None,
+                        size=(info.width, info.height))
+    finally:
+        if blurred is not None:
+            blurred.unlink(missing_ok=True)
+
+
 def clip_output_dir(out_root: Path, info: ClipInfo) -> Path:
     return Path(out_root) / (info.camera_id or "unknown_camera") / info.path.stem
 
@@ -130,13 +161,16 @@ def clip_output_dir(out_root: Path, info: ClipInfo) -> Path:
 def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path | str = "out",
              detector: str | Detector | None = None, tracker: str | None = None, max_frames: int | None = None,
              write_rerun: bool | None = None, log_frames: bool | None = None,
-             on_frames: Callable[[int], None] | None = None, geometry: bool = True) -> ClipResult:
+             on_frames: Callable[[int], None] | None = None, geometry: bool = True,
+             run_keys: dict | None = None, blur_people: bool = False) -> ClipResult:
     """Run one clip end to end and write ``<out>/<camera id>/<clip stem>/``.
 
     A clip whose camera is not in the manifest still runs; the result carries a warning and its geographic
     outputs stay empty.
     """
     manifest = manifest or parse_manifest({})
+    with ClipReader(clip):  # a bad clip fails here, named, before any model is loaded
+        pass
     detector = detector or manifest.detector.model
     if isinstance(detector, str):
         detector = replay_for_clip(detector, clip)
@@ -178,11 +212,11 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
             tmp.write_text(json.dumps(calibration, indent=2, default=float))
     if write_rerun if write_rerun is not None else manifest.outputs.rerun:
         frames_on = log_frames if log_frames is not None else manifest.outputs.log_frames
-        write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, info.path.stem), tracks=tracks,
-                        num_frames=times.frames, video_path=info.path if frames_on else None, fps=info.fps)
+        _write_rerun(out_dir, info, tracks, times.frames, frames_on, blur_people, calibration, camera,
+                     manifest.analytics.proximity_threshold_m)
     times.write_s = time.perf_counter() - t0
-    with atomic_path(out_dir / "run.json") as tmp:
-        tmp.write_text(json.dumps({**meta, "times": times.as_dict(), "warnings": warnings,
+    with atomic_path(out_dir / "run.json") as tmp:  # last: its presence means the clip's outputs are complete
+        tmp.write_text(json.dumps({**meta, **(run_keys or {}), "times": times.as_dict(), "warnings": warnings,
                                    "observations": len(tracks),
                                    "tracks": int(tracks["track_id"].nunique())}, indent=2))
     return ClipResult(info, tracks, dets, times, out_dir, warnings)

@@ -102,7 +102,8 @@ class OnnxDetector:
         self.batch_size = int(batch_size)
         self.merge_vehicle_classes = merge_vehicle_classes
         options = ort.SessionOptions()
-        options.intra_op_num_threads = threads or os.cpu_count() or 1
+        # TOPVIEW_THREADS: set by the batch engines so N workers share the cores instead of each taking all
+        options.intra_op_num_threads = threads or int(os.environ.get("TOPVIEW_THREADS") or 0) or os.cpu_count() or 1
         options.inter_op_num_threads = 1
         model = str(self.model_path) if input_size is None else _with_input_size(self.model_path, input_size)
         try:

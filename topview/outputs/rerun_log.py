@@ -1,5 +1,13 @@
-"""The clip's Rerun recording: the source video (referenced, not re-encoded) and tracked 2D boxes.
+"""The clip's Rerun recording: what the pipeline saw and concluded, frame by frame, with a layout to read it.
 
+Entities (all on the ``frame`` and ``time`` timelines):
+  ``camera/video``        the source clip as an AssetVideo + frame references (not re-encoded), or a blurred copy
+  ``camera/boxes``        2D boxes labelled ``class #id``        ``camera/boxes3d``  3D box wireframes in the image
+  ``camera/vp``, ``camera/horizon``  the road vanishing point and the horizon (static)
+  ``bev/road_users``      positions in BEV metres (x right, forward drawn up)   ``bev/footprints``, ``bev/trajectories``
+  ``bev/contacts``        segments between people closer than the threshold
+  ``map/road_users``, ``map/tracks``, ``map/camera``   GeoPoints / GeoLineStrings (WGS84) for the map view
+  ``counts/road_users``, ``counts/<class>``, ``counts/contacts``   time series
 One ``RecordingStream`` per clip saved to its own file, so pool workers never share the global recording.
 """
 
@@ -17,6 +25,8 @@ from topview.outputs.atomic import atomic_path
 CLASS_COLOURS = {"person": (230, 60, 60), "bicycle": (240, 160, 30), "car": (60, 140, 240),
                  "motorcycle": (200, 80, 220), "bus": (40, 190, 90), "truck": (250, 220, 40)}
 VIDEO_ENTITY = "camera/video"
+#: corner order bottom FL, FR, RR, RL, then the top face alike: a path through all 12 edges (3 retraced)
+WIREFRAME = [0, 1, 2, 3, 0, 4, 5, 1, 5, 6, 2, 6, 7, 3, 7, 4]
 BOXES_ENTITY = "camera/boxes"
 
 
@@ -43,7 +53,9 @@ def read_recording(path: Path | str, index: str = "frame") -> pd.DataFrame:
 
 
 def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_frames: int,
-                    video_path: Path | str | None = None, fps: float = 25.0) -> None:
+                    video_path: Path | str | None = None, fps: float = 25.0, calibration: dict | None = None,
+                    contacts: pd.DataFrame | None = None, camera_lonlat: tuple[float, float] | None = None,
+                    size: tuple[int, int] | None = None) -> None:
     """Write ``recording.rrd``: video frames and labelled boxes on a ``frame`` timeline.
 
     Args:
@@ -51,13 +63,17 @@ def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_fr
         clip_id: recording id (one recording per clip).
         tracks: the Tracks table (``frame`` 0-based, ``track_id``, ``class``, ``x1..y2``).
         num_frames: frames processed; every one gets a (possibly empty) box set.
-        video_path: the source clip, logged as an AssetVideo; None logs no frames.
+        video_path: the source clip (or a blurred copy), logged as an AssetVideo; None logs no frames.
+        calibration: the ``calibration.json`` record (VP, horizon) when the geometry stage ran.
+        contacts: pair-instants (``frame, track_a, track_b``) closer than the proximity threshold.
+        camera_lonlat: the camera's position for the map view.
+        size: (width, height) of the frames, for the horizon line.
     """
     import rerun as rr
 
     rec = rr.RecordingStream("topview", recording_id=clip_id)
     with atomic_path(path) as tmp:
-        rec.save(str(tmp))
+        rec.save(str(tmp), default_blueprint=blueprint(has_geo="lat" in tracks and tracks["lat"].notna().any()))
         rec.log("camera", rr.AnnotationContext([
             rr.AnnotationInfo(id=CLASS_ID[c], label=c, color=CLASS_COLOURS[c]) for c in ROAD_USER_CLASSES]),
             static=True)
@@ -71,6 +87,12 @@ def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_fr
                                       rr.TimeColumn("time", duration=frames[:len(ts)] / fps)],
                              columns=rr.VideoFrameReference.columns_nanos(ts))
         _send_boxes(rec, tracks, num_frames, fps)
+        if calibration:
+            _send_scene(rec, calibration, size)
+        if "x_m" in tracks:
+            _send_geometry(rec, tracks, num_frames, fps, contacts)
+        if "lat" in tracks and tracks["lat"].notna().any():
+            _send_map(rec, tracks, num_frames, fps, camera_lonlat)
         rec.flush()
         rec.disconnect()
 
@@ -89,5 +111,123 @@ def _send_boxes(rec, tracks: pd.DataFrame, num_frames: int, fps: float) -> None:
     frames = np.arange(num_frames)
     rec.send_columns(BOXES_ENTITY, indexes=[rr.TimeColumn("frame", sequence=frames),
                                             rr.TimeColumn("time", duration=frames / fps)], columns=columns)
-    rec.send_columns("counts/road_users", indexes=[rr.TimeColumn("frame", sequence=frames)],
+    rec.send_columns("counts/road_users", indexes=[rr.TimeColumn("frame", sequence=frames),
+                                                   rr.TimeColumn("time", duration=frames / fps)],
                      columns=rr.Scalars.columns(scalars=lengths.astype(float)))
+
+
+def blueprint(has_geo: bool = True):
+    """Camera view with boxes beside the BEV and the map, time series below."""
+    import rerun.blueprint as rrb
+
+    right = [rrb.Spatial2DView(origin="bev", name="bird's-eye view (m, forward up)")]
+    if has_geo:
+        right.append(rrb.MapView(origin="map", name="map"))
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(rrb.Spatial2DView(origin="camera", name="camera: 2D + 3D boxes, VP, horizon"),
+                           rrb.Vertical(*right), column_shares=[3, 2]),
+            rrb.TimeSeriesView(origin="counts", name="road users and contacts per frame"),
+            row_shares=[3, 1]),
+        collapse_panels=True)
+
+
+def _timeline(frames: np.ndarray, fps: float) -> list:
+    import rerun as rr
+
+    return [rr.TimeColumn("frame", sequence=frames), rr.TimeColumn("time", duration=frames / fps)]
+
+
+def _per_frame(frame: np.ndarray, num_frames: int, repeat: int = 1) -> np.ndarray:
+    return np.bincount(frame.astype(np.int64), minlength=num_frames)[:num_frames] * repeat
+
+
+def _send_scene(rec, calibration: dict, size: tuple[int, int] | None) -> None:
+    import rerun as rr
+
+    vp = calibration.get("vp") or (calibration.get("scene") or {}).get("vp")
+    if vp is not None and np.isfinite(vp).all():
+        rec.log("camera/vp", rr.Points2D([vp], radii=4, colors=[(255, 0, 255)], labels=["road VP"]), static=True)
+    horizon = calibration.get("horizon") or (calibration.get("scene") or {}).get("horizon")
+    if horizon is not None and size is not None:
+        a, b, c = horizon
+        if abs(b) > 1e-9:
+            w = size[0]
+            rec.log("camera/horizon", rr.LineStrips2D([[[0, -c / b], [w, -(a * w + c) / b]]], colors=[(255, 0, 255)],
+                                                      labels=["horizon"]), static=True)
+
+
+def _send_geometry(rec, tracks: pd.DataFrame, num_frames: int, fps: float, contacts: pd.DataFrame | None) -> None:
+    """3D wireframes in the image; BEV points, footprints, trajectories and contact segments."""
+    import rerun as rr
+
+    t = tracks[(tracks["frame"] < num_frames) & np.isfinite(tracks["x_m"])].sort_values("frame", kind="stable")
+    frames = np.arange(num_frames)
+    cls = t["class"].map(CLASS_ID).to_numpy(np.uint16)
+    if "corners_px" in t and len(t):
+        c = np.stack(t["corners_px"].to_numpy()).reshape(-1, 8, 2)
+        ok = np.isfinite(c).all((1, 2))
+        c, fr, ccls = c[ok], t["frame"].to_numpy()[ok], cls[ok]
+        wire = c[:, WIREFRAME]  # one 16-point strip per box covers all 12 edges
+        rec.send_columns("camera/boxes3d", indexes=_timeline(frames, fps), columns=rr.LineStrips2D.columns(
+            strips=list(wire), class_ids=ccls, radii=np.full(len(c), 0.6, np.float32),
+        ).partition(_per_frame(fr, num_frames)))
+    # BEV: +x right, forward (+y) drawn up, so image-style y is -y_m
+    xy = np.column_stack([t["x_m"].to_numpy(), -t["y_m"].to_numpy()])
+    labels = (t["class"].astype(str) + " #" + t["track_id"].astype(str)).tolist()
+    rec.log("bev", rr.AnnotationContext([rr.AnnotationInfo(id=CLASS_ID[k], label=k, color=CLASS_COLOURS[k])
+                                         for k in ROAD_USER_CLASSES]), static=True)
+    rec.send_columns("bev/road_users", indexes=_timeline(frames, fps), columns=rr.Points2D.columns(
+        positions=xy, class_ids=cls, labels=labels, radii=np.full(len(xy), 0.6, np.float32),
+    ).partition(_per_frame(t["frame"].to_numpy(), num_frames)))
+    if "footprint_m" in t and len(t):
+        fp = np.stack(t["footprint_m"].to_numpy()).reshape(-1, 4, 2)
+        ok = np.isfinite(fp).all((1, 2))
+        ring = fp[ok][:, [0, 1, 2, 3, 0]] * [1, -1]
+        rec.send_columns("bev/footprints", indexes=_timeline(frames, fps), columns=rr.LineStrips2D.columns(
+            strips=list(ring), class_ids=cls[ok]).partition(_per_frame(t["frame"].to_numpy()[ok], num_frames)))
+    by_track = t.sort_values(["track_id", "frame"])
+    idx = by_track.groupby("track_id").indices
+    paths = np.column_stack([by_track["x_m"].to_numpy(), -by_track["y_m"].to_numpy()])
+    ids = np.fromiter(idx.keys(), dtype=np.int64)
+    track_cls = by_track.groupby("track_id")["class"].first().map(CLASS_ID).to_numpy(np.uint16)
+    rec.log("bev/trajectories", rr.LineStrips2D([paths[i] for i in idx.values()], class_ids=track_cls,
+                                                labels=[f"#{i}" for i in ids], radii=0.15), static=True)
+    for name in ROAD_USER_CLASSES:
+        sub = t["frame"].to_numpy()[t["class"].to_numpy() == name]
+        if len(sub):
+            rec.send_columns(f"counts/{name}", indexes=_timeline(frames, fps),
+                             columns=rr.Scalars.columns(scalars=_per_frame(sub, num_frames).astype(float)))
+    n_contacts = np.zeros(num_frames)
+    if contacts is not None and len(contacts):
+        key = t.set_index(["frame", "track_id"])[["x_m", "y_m"]]
+        ca = key.reindex(pd.MultiIndex.from_arrays([contacts["frame"], contacts["track_a"]])).to_numpy()
+        cb = key.reindex(pd.MultiIndex.from_arrays([contacts["frame"], contacts["track_b"]])).to_numpy()
+        ok = np.isfinite(ca).all(1) & np.isfinite(cb).all(1)
+        seg = np.stack([ca[ok], cb[ok]], 1) * [1, -1]
+        fr = contacts["frame"].to_numpy()[ok]
+        order = np.argsort(fr, kind="stable")
+        n_contacts = _per_frame(fr, num_frames).astype(float)
+        rec.send_columns("bev/contacts", indexes=_timeline(frames, fps), columns=rr.LineStrips2D.columns(
+            strips=list(seg[order]), colors=np.tile(np.array([[255, 0, 0, 255]], np.uint8), (len(seg), 1)),
+            radii=np.full(len(seg), 0.1, np.float32)).partition(_per_frame(fr, num_frames)))
+    rec.send_columns("counts/contacts", indexes=_timeline(frames, fps), columns=rr.Scalars.columns(scalars=n_contacts))
+
+
+def _send_map(rec, tracks: pd.DataFrame, num_frames: int, fps: float, camera_lonlat) -> None:
+    import rerun as rr
+
+    t = tracks[(tracks["frame"] < num_frames) & tracks["lat"].notna()].sort_values("frame", kind="stable")
+    frames = np.arange(num_frames)
+    colours = np.array([CLASS_COLOURS[c] for c in t["class"]], np.uint8).reshape(-1, 3)
+    rec.send_columns("map/road_users", indexes=_timeline(frames, fps), columns=rr.GeoPoints.columns(
+        positions=t[["lat", "lon"]].to_numpy(), colors=colours, radii=np.full(len(t), -4.0, np.float32),
+    ).partition(_per_frame(t["frame"].to_numpy(), num_frames)))
+    by_track = t.sort_values(["track_id", "frame"])
+    ll = by_track[["lat", "lon"]].to_numpy()
+    lines = [ll[i] for i in by_track.groupby("track_id").indices.values() if len(i) > 1]
+    if lines:
+        rec.log("map/tracks", rr.GeoLineStrings(lat_lon=lines, radii=-1.5, colors=[(80, 80, 220)]), static=True)
+    if camera_lonlat is not None:
+        rec.log("map/camera", rr.GeoPoints(lat_lon=[[camera_lonlat[1], camera_lonlat[0]]], radii=-8.0,
+                                           colors=[(0, 0, 0)]), static=True)

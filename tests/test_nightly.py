@@ -1,0 +1,200 @@
+"""The nightly runner: failures isolated and reported, resume after SIGKILL equals an uninterrupted run, Ray
+equals local, full recordings read back."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import geopandas as gpd
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from topview.cli import main
+from topview.synth import GeoPose, make_scene, render_clip
+
+DAY = "2026-06-02"
+START = datetime(2026, 6, 2, 7, 0, tzinfo=timezone.utc)
+CAMERAS = [GeoPose(f"90000.0010{i}", f"Synthetic {i}", 51.50 + 0.004 * i, -0.13 + 0.006 * i, 40.0 * i) for i in (1, 2, 3)]
+FRAMES = 60
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    """Three good synthetic clips, a corrupt one and an empty one, under <root>/archive/<date>/<camera>/."""
+    root = tmp_path_factory.mktemp("night")
+    for seed, pose in zip((11, 12, 13), CAMERAS):
+        render_clip(make_scene(seed, frames=FRAMES), root / "archive" / DAY / pose.camera_id, pose, START)
+    bad = root / "archive" / DAY / "90000.00104"
+    bad.mkdir(parents=True)
+    (bad / f"{START:%Y-%m-%d_%H-%M-%S}.000000_90000.00104.mp4").write_bytes(os.urandom(5000))
+    (bad / f"{START:%Y-%m-%d_%H-%M-%S}.000000_90000.00105.mp4").write_bytes(b"")
+    manifest = root / "data_manifest.yaml"
+    manifest.write_text(yaml.safe_dump({
+        "cameras": [{"id": p.camera_id, "name": p.name, "lat": p.lat, "lon": p.lon, "heading_deg": p.heading_deg}
+                    for p in CAMERAS],
+        "clips": {"archive_root": "archive", "glob": "**/*.mp4"},
+        "detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}}))
+    return root, manifest
+
+
+def nightly(manifest: Path, out: Path, *extra: str) -> int:
+    return main(["nightly", "--manifest", str(manifest), "--date", DAY, "--out", str(out), "-q", *extra])
+
+
+@pytest.fixture(scope="module")
+def baseline(archive, tmp_path_factory):
+    root, manifest = archive
+    out = tmp_path_factory.mktemp("baseline")
+    code = nightly(manifest, out, "--workers", "2")
+    return out, code
+
+
+def ledger(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "ledger" / f"{DAY}.jsonl").read_text().splitlines()]
+
+
+def clip_outputs(out: Path) -> dict[str, pd.DataFrame]:
+    return {p.parent.name: pd.read_parquet(p) for p in sorted((out / "runs").glob("*/*/tracks.parquet"))}
+
+
+def test_bad_clips_are_reported_and_the_rest_finish(baseline):
+    out, code = baseline
+    assert code == 1  # some clips failed
+    entries = [e for e in ledger(out) if e["status"] in ("done", "failed", "skipped")]
+    done = [e for e in entries if e["status"] == "done"]
+    failed = {Path(e["clip"]).name: e for e in entries if e["status"] == "failed"}
+    assert len(done) == 3 and len(failed) == 2
+    for name, entry in failed.items():
+        assert entry["stage"] == "read" and name in entry["error"], entry
+    summary = json.loads((out / f"nightly_{DAY}.json").read_text())
+    assert (summary["done"], summary["failed"], summary["skipped"]) == (3, 2, 0)
+    report = out / "report" / DAY
+    assert (report / "report.html").exists() and (report / "london.gpkg").exists()
+    cams = gpd.read_file(report / "london.gpkg", layer="cameras")
+    assert sorted(cams["camera_id"]) == [p.camera_id for p in CAMERAS]
+
+
+def test_rerun_skips_everything_done(archive, baseline):
+    _, manifest = archive
+    out, _ = baseline
+    before = {k: v.copy() for k, v in clip_outputs(out).items()}
+    assert nightly(manifest, out, "--workers", "2") == 1  # the bad clips fail again
+    last_run = [e for e in ledger(out) if e["run"] == ledger(out)[-1]["run"]]
+    assert sum(e["status"] == "skipped" for e in last_run) == 3
+    after = clip_outputs(out)
+    assert before.keys() == after.keys()
+    for k in before:
+        pd.testing.assert_frame_equal(before[k], after[k])
+
+
+def test_sigkill_midway_then_resume_equals_an_uninterrupted_run(archive, baseline, tmp_path):
+    _, manifest = archive
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "topview", "nightly", "--manifest", str(manifest), "--date", DAY, "--out", str(out),
+           "--workers", "1", "-q"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    path = out / "ledger" / f"{DAY}.jsonl"
+    deadline = time.time() + 240
+    while time.time() < deadline:  # kill as soon as the first clip is recorded as done
+        if path.exists() and '"status": "done"' in path.read_text():
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first = [e for e in ledger(out) if e["status"] == "done"]
+    assert 1 <= len(first) < 3, "the kill must land midway"
+    assert nightly(manifest, out, "--workers", "1") == 1
+    resumed = [e for e in ledger(out) if e["run"] == ledger(out)[-1]["run"]]
+    assert sum(e["status"] == "skipped" for e in resumed) == len(first)
+    base, got = clip_outputs(baseline[0]), clip_outputs(out)
+    assert base.keys() == got.keys() and len(got) == 3
+    for k in base:
+        pd.testing.assert_frame_equal(base[k], got[k])
+    assert not list(out.rglob(".*.tmp-*")), "no temporary file left behind"
+    for layer in ("observations", "proximity_events", "occupancy"):
+        a = gpd.read_file(baseline[0] / "report" / DAY / "london.gpkg", layer=layer)
+        b = gpd.read_file(out / "report" / DAY / "london.gpkg", layer=layer)
+        assert len(a) == len(b), layer
+
+
+def test_ray_engine_gives_the_local_engines_outputs(archive, baseline, tmp_path):
+    pytest.importorskip("ray")
+    _, manifest = archive
+    assert nightly(manifest, tmp_path / "ray", "--engine", "ray", "--workers", "2") == 1
+    base, got = clip_outputs(baseline[0]), clip_outputs(tmp_path / "ray")
+    assert base.keys() == got.keys()
+    for k in base:
+        pd.testing.assert_frame_equal(base[k], got[k])
+
+
+def test_full_recording_has_every_view(baseline):
+    from topview.outputs.rerun_log import read_recording
+
+    out, _ = baseline
+    rrd = next((out / "runs").glob("90000.00101/*/recording.rrd"))
+    df = read_recording(rrd, index="frame")
+    assert sorted(df["frame"]) == list(range(FRAMES))
+    cols = set(df.columns)
+    for entity in ("/camera/video:AssetVideo:blob", "/camera/video:VideoFrameReference:timestamp",
+                   "/camera/boxes:Boxes2D:labels", "/camera/boxes3d:LineStrips2D:strips", "/camera/vp:Points2D:positions",
+                   "/camera/horizon:LineStrips2D:strips", "/bev/road_users:Points2D:positions",
+                   "/bev/footprints:LineStrips2D:strips", "/bev/trajectories:LineStrips2D:strips",
+                   "/map/road_users:GeoPoints:positions", "/map/tracks:GeoLineStrings:line_strings",
+                   "/counts/road_users:Scalars:scalars", "/counts/contacts:Scalars:scalars"):
+        assert entity in cols, entity
+    assert {"frame", "time"} <= cols
+    tracks = pd.read_parquet(rrd.parent / "tracks.parquet")
+    row = df.set_index("frame").loc[10]
+    n = (tracks["frame"] == 10).sum()
+    assert len(row["/camera/boxes:Boxes2D:labels"]) == n
+    assert np.asarray(row["/counts/road_users:Scalars:scalars"]).ravel()[0] == n
+    latlon = np.stack(row["/map/road_users:GeoPoints:positions"])
+    want = tracks.loc[tracks["frame"] == 10, ["lat", "lon"]].dropna().to_numpy()
+    assert np.allclose(np.sort(latlon, 0), np.sort(want, 0))
+
+
+def test_recording_size_is_the_clip_plus_the_vectors(archive, tmp_path):
+    root, manifest = archive
+    clip = next((root / "archive" / DAY / CAMERAS[0].camera_id).glob("*.mp4"))
+    args = ["run", str(clip), "--manifest", str(manifest), "-q"]
+    assert main([*args, "--out", str(tmp_path / "with")]) == 0
+    assert main([*args, "--out", str(tmp_path / "without"), "--no-frames"]) == 0
+    with_video = next((tmp_path / "with").rglob("recording.rrd")).stat().st_size
+    vectors = next((tmp_path / "without").rglob("recording.rrd")).stat().st_size
+    assert with_video <= 1.5 * clip.stat().st_size + vectors
+
+
+def test_blurred_copy_hides_people_and_keeps_the_rest(archive, tmp_path):
+    from topview.io.video import ClipReader
+    from topview.outputs.video import write_blurred
+
+    root, _ = archive
+    clip = next((root / "archive" / DAY / CAMERAS[0].camera_id).glob("*.mp4"))
+    objects = pd.read_parquet(clip.with_suffix(".objects.parquet"))
+    people = objects[(objects["class"] == "person") & ((objects["y2"] - objects["y1"]) > 12)]
+    assert len(people), "the scene has visible people"
+    dst = write_blurred(clip, tmp_path / "blurred.mp4", people, max_frames=FRAMES)
+    with ClipReader(clip) as a, ClipReader(dst) as b:
+        src = [f.image_bgr.astype(float) for f in a.frames(max_frames=FRAMES)]
+        out = [f.image_bgr.astype(float) for f in b.frames(max_frames=FRAMES)]
+    inside, outside = [], []
+    for _, p in people.iterrows():
+        f = int(p["frame"])
+        x1, y1, x2, y2 = (int(v) for v in (p["x1"], p["y1"], p["x2"], p["y2"]))
+        inside.append(np.abs(np.diff(out[f][y1:y2, x1:x2], axis=0)).mean() /
+                      max(np.abs(np.diff(src[f][y1:y2, x1:x2], axis=0)).mean(), 1e-6))
+    mask = np.ones(src[0].shape[:2], bool)
+    for _, p in people[people["frame"] == 0].iterrows():
+        mask[max(0, int(p["y1"]) - 10):int(p["y2"]) + 10, max(0, int(p["x1"]) - 10):int(p["x2"]) + 10] = False
+    outside = np.abs(out[0] - src[0])[mask].mean()
+    assert np.median(inside) < 0.6  # detail (vertical gradients) inside people's boxes mostly gone
+    assert outside < 4.0  # elsewhere only re-encoding noise

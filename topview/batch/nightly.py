@@ -1,0 +1,102 @@
+"""``topview nightly``: a day's archived clips -> per-clip outputs -> per-camera GIS -> the city report.
+
+Layout under ``OUT``: ``runs/<camera>/<clip>/`` (what ``topview run`` writes), ``report/<date>/`` (GeoPackages,
+map, CSV, HTML), ``ledger/<date>.jsonl`` (every clip's outcome, appended as it happens) and
+``nightly_<date>.json`` (the summary). Running the same command again skips clips already done with the same
+input bytes and configuration, so a killed night resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass, field
+from datetime import date, datetime, timezone
+from pathlib import Path
+
+from topview.batch.ledger import Ledger, summarise
+from topview.batch.tasks import process_clip
+from topview.io.manifest import Manifest
+from topview.io.video import start_time_from_name
+from topview.outputs.atomic import atomic_path
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class NightlyResult:
+    day: date
+    done: int = 0
+    failed: int = 0
+    skipped: int = 0
+    failures: list[dict] = field(default_factory=list)
+    report: Path | None = None
+    seconds: float = 0.0
+
+    @property
+    def exit_code(self) -> int:
+        return 0 if self.failed == 0 else 1
+
+
+def clips_for_day(manifest: Manifest, day: date) -> list[Path]:
+    """The manifest's clips that belong to ``day``: by the start time in the file name, else a ``<date>`` folder."""
+    tag = f"{day:%Y-%m-%d}"
+    out = []
+    for clip in manifest.clip_paths():
+        start = start_time_from_name(clip)
+        if (start is not None and start.date() == day) or (start is None and tag in clip.parts):
+            out.append(clip)
+    return out
+
+
+def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "local", workers: int = 2,
+                ray_address: str | None = None, options: dict | None = None, report: bool = True,
+                progress=None) -> NightlyResult:
+    from topview.batch import engines
+
+    if manifest.source is None:
+        raise ValueError("run_nightly needs a manifest loaded from a file (workers re-read it)")
+    t0 = time.perf_counter()
+    out = Path(out)
+    runs = out / "runs"
+    options = {"rerun": manifest.outputs.rerun, "log_frames": manifest.outputs.log_frames, **(options or {})}
+    clips = clips_for_day(manifest, day)
+    ledger = Ledger(out / "ledger" / f"{day:%Y-%m-%d}.jsonl")
+    jobs = [(str(c), str(manifest.source), str(runs), options) for c in clips]
+    run_id = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    ledger.append({"event": "start", "status": "start", "run": run_id, "day": str(day), "clips": len(jobs),
+                   "engine": engine, "workers": workers})
+    if engine == "ray":
+        results = engines.run_ray(process_clip, jobs, workers, ray_address)
+    elif engine == "local" and workers > 1:
+        results = engines.run_local(process_clip, jobs, workers)
+    elif engine in ("local", "serial"):
+        results = engines.run_serial(process_clip, jobs)
+    else:
+        raise ValueError(f"unknown engine {engine!r}; choose local or ray")
+    entries = []
+    for entry in results:
+        entry = entry | {"run": run_id}
+        ledger.append(entry)
+        entries.append(entry)
+        if entry["status"] == "failed":
+            log.warning("%s: failed in %s: %s", Path(entry["clip"]).name, entry.get("stage"), entry.get("error"))
+        if progress:
+            progress(entry)
+    summary = summarise(entries)
+    result = NightlyResult(day, summary["done"], summary["failed"], summary["skipped"], summary["failures"])
+    if report:
+        from topview.daily import report_day
+
+        _, files = report_day(manifest, day, out / "report", runs)
+        result.report = files.get("report.html")
+    result.seconds = time.perf_counter() - t0
+    ledger.append({"event": "end", "status": "end", "run": run_id, "done": result.done, "failed": result.failed,
+                   "skipped": result.skipped, "seconds": result.seconds})
+    with atomic_path(out / f"nightly_{day:%Y-%m-%d}.json") as tmp:
+        tmp.write_text(json.dumps({"day": str(day), "engine": engine, "workers": workers, "clips": len(jobs),
+                                   "done": result.done, "failed": result.failed, "skipped": result.skipped,
+                                   "failures": result.failures, "report": str(result.report or ""),
+                                   "seconds": result.seconds}, indent=2))
+    return result
