@@ -198,3 +198,25 @@ def test_blurred_copy_hides_people_and_keeps_the_rest(archive, tmp_path):
     outside = np.abs(out[0] - src[0])[mask].mean()
     assert np.median(inside) < 0.6  # detail (vertical gradients) inside people's boxes mostly gone
     assert outside < 4.0  # elsewhere only re-encoding noise
+
+
+def test_recording_opens_in_the_real_web_viewer(baseline, tmp_path):
+    """Rerun's web viewer in headless Chromium loads the recording and draws the blueprint's views."""
+    import shutil
+
+    pytest.importorskip("playwright")
+    if not shutil.which("chromium"):
+        pytest.skip("Debian's chromium is not installed (apt install chromium)")
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
+    from check_recording_in_browser import check
+
+    out, _ = baseline
+    rrd = next((out / "runs").glob("90000.00101/*/recording.rrd"))
+    artifacts = Path(os.environ.get("TOPVIEW_ARTIFACTS", Path(__file__).resolve().parent.parent / "artifacts"))
+    artifacts.mkdir(parents=True, exist_ok=True)
+    shot = artifacts / "recording_in_web_viewer.png"  # kept for a person to look at
+    result = check(rrd, shot, wait_s=8)
+    assert shot.stat().st_size > 20_000
+    assert result["page"]["distinct_colours"] > 200 and result["views_drawn"], result
+    assert result["video_decoded"], f"the camera view shows no video frame: {result['camera_view']}"
+    assert not [e for e in result["page_errors"] if "panicked" in e or "RuntimeError" in e], result["page_errors"]

@@ -129,6 +129,7 @@ def blueprint(has_geo: bool = True):
                            rrb.Vertical(*right), column_shares=[3, 2]),
             rrb.TimeSeriesView(origin="counts", name="road users and contacts per frame"),
             row_shares=[3, 1]),
+        rrb.TimePanel(state="collapsed", timeline="frame", play_state="paused"),  # opens on the first frame
         collapse_panels=True)
 
 
