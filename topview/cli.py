@@ -286,6 +286,32 @@ def _cmd_nightly(args: argparse.Namespace) -> int:
         print(f"  failed: {f['clip']} [{f['stage']}] {f['error']}", file=sys.stderr)
     return result.exit_code
 
+def _cmd_archive(args: argparse.Namespace) -> int:
+    import json
+
+    from topview.io.archive import ingest
+    from topview.io.manifest import ManifestError
+
+    try:
+        manifest = _load_manifest_or_default(args.manifest)
+    except ManifestError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if not args.cameras and not args.all:
+        print("error: name cameras with --cameras ID ... or fetch every camera with --all", file=sys.stderr)
+        return 2
+    result = ingest(manifest.tfl, None if args.all else args.cameras, args.out)
+    for r in result.fetched:
+        print(f"  fetched   {r['camera_id']}  {r['bytes']:,} bytes -> {r['path']}")
+    for r in result.unchanged:
+        print(f"  unchanged {r['camera_id']}  (already archived, sha256 {r['sha256'][:12]})")
+    for r in result.failed:
+        print(f"  failed    {r['camera_id']}  {r['error']}", file=sys.stderr)
+    print(json.dumps({"fetched": len(result.fetched), "unchanged": len(result.unchanged),
+                      "failed": len(result.failed)}))
+    return result.exit_code
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
                                      "from uncalibrated traffic CCTV clips (TfL JamCam).",
@@ -385,6 +411,15 @@ def build_parser() -> argparse.ArgumentParser:
     nig.add_argument("--blur-people", action="store_true", help="blur people in the recordings' video")
     nig.add_argument("-q", "--quiet", action="store_true")
     nig.set_defaults(func=_cmd_nightly)
+
+    arc = sub.add_parser("archive", help="fetch each camera's current JamCam clip and TfL's metadata into the "
+                                         "archive layout (retries, timeouts, checksums)")
+    arc.add_argument("--cameras", nargs="+", metavar="ID", help="camera ids, e.g. 00001.03601")
+    arc.add_argument("--all", action="store_true", help="every camera in TfL's metadata")
+    arc.add_argument("--out", type=Path, required=True, help="archive root: <date>/<camera>/<time>_<camera>.mp4")
+    arc.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"),
+                     help="the tfl: section holds the endpoints, timeout and retries")
+    arc.set_defaults(func=_cmd_archive)
     return parser
 
 

@@ -128,6 +128,17 @@ class Dataset(_Strict):
     path: Path | None = None
 
 
+class TflEndpoints(_Strict):
+    """Where ``topview archive`` fetches the current JamCam clips and camera metadata (TfL's public endpoints)."""
+
+    metadata_url: str = "https://api.tfl.gov.uk/Place/Type/JamCam"
+    video_url: str = Field("https://s3-eu-west-1.amazonaws.com/jamcams.tfl.gov.uk/{camera_id}.mp4",
+                           description="used when the metadata gives no videoUrl for a camera")
+    timeout_s: float = Field(20.0, gt=0)
+    retries: int = Field(3, ge=0)
+    backoff_s: float = Field(1.0, ge=0)
+
+
 class Manifest(_Strict):
     cameras: list[Camera] = Field(default_factory=list)
     camera_metadata: CameraMetadata | None = None
@@ -138,6 +149,7 @@ class Manifest(_Strict):
     outputs: Outputs = Field(default_factory=Outputs)
     analytics: Analytics = Field(default_factory=Analytics)
     datasets: list[Dataset] = Field(default_factory=list)
+    tfl: TflEndpoints = Field(default_factory=TflEndpoints)
 
     #: where the file was read from (relative paths inside it resolve against its folder)
     source: Path | None = Field(None, exclude=True)
