@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -54,7 +56,8 @@ def check(rrd: Path, out: Path, wait_s: float = 25.0) -> dict:
     web, grpc = _free_port(), _free_port()
     rerun = [sys.executable, "-m", "rerun"]
     server = subprocess.Popen([*rerun, "--web-viewer", "--web-viewer-port", str(web), "--port", str(grpc),
-                               str(rrd)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                               str(rrd)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)  # `python -m rerun` starts the viewer binary as a child
     try:
         _wait_port(web, 30)
         _wait_port(grpc, 30)
@@ -76,8 +79,11 @@ def check(rrd: Path, out: Path, wait_s: float = 25.0) -> dict:
             page.screenshot(path=str(out))
             browser.close()
     finally:
-        server.terminate()
-        server.wait(10)
+        os.killpg(server.pid, signal.SIGTERM)  # the wrapper and the binary it started
+        try:
+            server.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(server.pid, signal.SIGKILL)
     import matplotlib.image as mpimg
 
     img = (mpimg.imread(out)[..., :3] * 255).astype(np.uint8)

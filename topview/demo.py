@@ -13,8 +13,6 @@ from pathlib import Path
 
 import yaml
 
-from topview.io.manifest import load_manifest
-from topview.pipeline import run_clip
 from topview.synth import GeoPose, make_scene, render_clip
 
 #: (seed, weather, pose): places in central London, headings chosen along their streets.
@@ -54,23 +52,20 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     manifest_path = build_demo(args.out, args.frames)
     print(f"rendered {len(DEMO_CAMERAS)} synthetic cameras in {time.perf_counter() - t0:.0f} s -> {args.out}/archive")
-    manifest = load_manifest(manifest_path)
-    out_root = manifest.resolve(manifest.outputs.root)
-    for clip in manifest.clip_paths():
-        result = run_clip(clip, manifest, out_root=out_root)
-        print(f"  {result.info.camera_id}: {result.times.frames} frames, {result.tracks['track_id'].nunique()} tracks"
-              f" -> {result.out_dir}")
     from topview.cli import main as cli
 
     day = f"{DEMO_START:%Y-%m-%d}"
-    cli(["report", "--manifest", str(manifest_path), "--date", day, "--out", str(args.out / "report")])
+    # the nightly runner on the demo archive: every clip through the pipeline (2 worker processes), then the GIS
+    code = cli(["nightly", "--manifest", str(manifest_path), "--date", day, "--out", str(args.out)])
+    out_root = args.out / "runs"
     print(f"\ndone in {time.perf_counter() - t0:.0f} s. Open a recording in the Rerun viewer:")
     first = sorted(out_root.glob("*/*/recording.rrd"))[0]
     print(f"  .venv/bin/rerun {first}")
+    print(f"Ledger: {args.out}/ledger/{day}.jsonl; summary: {args.out}/nightly_{day}.json")
     print(f"GIS: {args.out}/report/{day}/report.html (map, top cameras), london.gpkg and one .gpkg per camera")
     print(f"Tracks: {out_root}/<camera>/<clip>/tracks.parquet (and tracks.mot.txt); ground truth beside each clip "
           f"in {args.out}/archive (*.truth.json, *.objects.parquet)")
-    return 0
+    return code
 
 
 if __name__ == "__main__":
