@@ -312,6 +312,57 @@ def _cmd_archive(args: argparse.Namespace) -> int:
     return result.exit_code
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    import json
+
+    from topview.camera.preview import draw_preview
+    from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride, ManifestError, load_manifest
+    from topview.io.manifest_edit import save_camera_overrides
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import ClipError, camera_id_from_name
+
+    try:
+        manifest = load_manifest(args.manifest)
+        camera = manifest.camera_table().get(args.camera)
+        clip = args.clip or next((str(c) for c in manifest.clip_paths() if camera_id_from_name(c) == args.camera), None)
+        if clip is None:
+            raise ValueError(f"no clip of camera {args.camera} in the manifest's archive; give one with --clip")
+        frame, tracks = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True)
+        old = camera.calibration if camera is not None and camera.calibration else CalibrationOverride()
+        manual = args.z is not None or args.x is not None
+        override = old.model_copy(update={"mode": "paper", "z": args.z if args.z is not None else (old.z or 1.0),
+                                          "x": args.x if args.x is not None else (old.x or 0.0)}) if manual else old
+        calibration, geometry = calibrate_clip(frame, tracks, override, "paper" if manual else None)
+    except (ManifestError, ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    heading = args.heading if args.heading is not None else (camera.heading_deg if camera is not None else None)
+    units = "m" if getattr(calibration, "mode", "") != "paper" else "BEV units"
+    title = (f"{args.camera}  mode {calibration.mode}"
+             + (f", z {override.z:g}, x {override.x:g}" if manual else "") + f"  ({Path(clip).name})")
+    if args.preview:
+        draw_preview(frame, calibration, tracks, title, heading, units, out=args.preview)
+    out = {"camera": args.camera, "clip": str(clip), "mode": calibration.mode, "vp": geometry.vp.tolist(),
+           "z": override.z if manual else None, "x": override.x if manual else None, "heading_deg": heading,
+           "preview": str(args.preview) if args.preview else None, "saved": False}
+    if args.save:
+        values = {"mode": "paper", "z": float(override.z), "x": float(override.x)} if manual else None
+        defaults = {"name": camera.name, "lat": camera.lat, "lon": camera.lon} if camera is not None else None
+        if defaults is None:
+            print(f"error: camera {args.camera} has no location in the manifest or TfL's metadata; add it under "
+                  "cameras: first", file=sys.stderr)
+            return 2
+        try:
+            save_camera_overrides(args.manifest, args.camera, values, args.heading, defaults)
+        except ManifestError as err:
+            print(f"error: not saved, the edit would break the manifest: {err}", file=sys.stderr)
+            return 2
+        out["saved"] = True
+    print(json.dumps(out, indent=2, default=float))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="topview", description="Georeferenced bird's-eye view of road users "
                                      "from uncalibrated traffic CCTV clips (TfL JamCam).",
@@ -420,6 +471,20 @@ def build_parser() -> argparse.ArgumentParser:
     arc.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"),
                      help="the tfl: section holds the endpoints, timeout and retries")
     arc.set_defaults(func=_cmd_archive)
+
+    cal = sub.add_parser("calibrate", help="the paper's manual tool: set z (depth stretch), x (lateral shift) and the "
+                                           "heading, preview the grid and the BEV, save them into the manifest")
+    cal.add_argument("camera", metavar="CAMERA", help="camera id, e.g. 00001.03601")
+    cal.add_argument("--manifest", type=Path, required=True)
+    cal.add_argument("--clip", default=None, help="default: the camera's first clip in the manifest's archive")
+    cal.add_argument("--z", type=float, default=None, help="paper mode: depth stretch (> 0)")
+    cal.add_argument("--x", type=float, default=None, help="paper mode: lateral shift")
+    cal.add_argument("--heading", type=float, default=None, help="view direction, degrees clockwise from north")
+    cal.add_argument("--max-frames", type=int, default=None, help="frames tracked for the preview (default: all; "
+                     "the VP needs the trajectories of a whole clip)")
+    cal.add_argument("--preview", type=Path, default=None, help="write the side-by-side preview PNG here")
+    cal.add_argument("--save", action="store_true", help="write z, x and heading into the camera's manifest entry")
+    cal.set_defaults(func=_cmd_calibrate)
     return parser
 
 

@@ -1,0 +1,88 @@
+"""``topview calibrate``: the preview follows z and x; --save writes the manifest and keeps its comments."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from topview.cli import main
+from topview.io.manifest import load_manifest
+from topview.synth import GeoPose, make_scene, render_clip
+
+POSE = GeoPose("90000.00301", "Synthetic: Aldwych", 51.5128, -0.1175, 80.0)
+MANIFEST = f"""# a hand-kept manifest: these comments must survive a save
+cameras:
+  - id: "90000.00399"   # another camera, untouched by the save
+    lat: 51.5
+    lon: -0.12
+  - id: "{POSE.camera_id}"
+    name: "{POSE.name}"
+    lat: {POSE.lat}
+    lon: {POSE.lon}
+clips:
+  archive_root: archive   # relative to this file
+detector:
+  model: "replay:auto?noise=0.02&seed=2"
+"""
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cal")
+    render_clip(make_scene(11, frames=120), root / "archive", POSE)
+    return root
+
+
+def _png(path):
+    import matplotlib.image as mpimg
+
+    return mpimg.imread(path)[..., :3]
+
+
+def test_preview_changes_with_z_and_x(setup, capsys):
+    (setup / "m.yaml").write_text(MANIFEST)
+    shots = {}
+    for z, x in ((1.0, 0.0), (2.0, 0.0), (1.0, 40.0)):
+        out = setup / f"p_{z}_{x}.png"
+        assert main(["calibrate", POSE.camera_id, "--manifest", str(setup / "m.yaml"), "--z", str(z), "--x", str(x),
+                     "--preview", str(out)]) == 0
+        record = json.loads(capsys.readouterr().out)
+        assert record["mode"] == "paper" and record["z"] == z and record["x"] == x and not record["saved"]
+        shots[(z, x)] = _png(out)
+    base = shots[(1.0, 0.0)]
+    assert base.shape[0] > 300 and base.std() > 0.05
+    for key in ((2.0, 0.0), (1.0, 40.0)):
+        assert np.abs(shots[key] - base).mean() > 0.002, f"preview unchanged for z, x = {key}"
+    assert (setup / "m.yaml").read_text() == MANIFEST  # no --save: the manifest is not touched
+
+
+def test_save_round_trips_through_the_schema_and_keeps_comments(setup, capsys):
+    path = setup / "m2.yaml"
+    path.write_text(MANIFEST)
+    assert main(["calibrate", POSE.camera_id, "--manifest", str(path), "--z", "1.7", "--x", "-3.5",
+                 "--heading", "81.5", "--save"]) == 0
+    assert json.loads(capsys.readouterr().out)["saved"] is True
+    text = path.read_text()
+    assert "# a hand-kept manifest: these comments must survive a save" in text
+    assert "# another camera, untouched by the save" in text and "# relative to this file" in text
+    cam = load_manifest(path).camera_table()[POSE.camera_id]
+    assert cam.calibration.mode == "paper" and cam.calibration.z == 1.7 and cam.calibration.x == -3.5
+    assert cam.heading_deg == 81.5
+    other = load_manifest(path).camera_table()["90000.00399"]
+    assert other.calibration is None and other.heading_deg is None
+    # a later run uses the saved values: the camera's calibration now previews in paper mode without --z/--x
+    assert main(["calibrate", POSE.camera_id, "--manifest", str(path)]) == 0
+    assert json.loads(capsys.readouterr().out)["mode"] == "paper"
+
+
+def test_save_refuses_a_value_the_schema_rejects(setup, capsys):
+    path = setup / "m3.yaml"
+    path.write_text(MANIFEST)
+    code = main(["calibrate", POSE.camera_id, "--manifest", str(path), "--z", "1.0", "--heading", "400", "--save"])
+    assert code == 0  # headings are taken modulo 360 ...
+    assert load_manifest(path).camera_table()[POSE.camera_id].heading_deg == 40.0
+    code = main(["calibrate", POSE.camera_id, "--manifest", str(path), "--z", "-2", "--save"])
+    assert code == 2 and "not saved" in capsys.readouterr().err  # ... but z must be > 0
+    assert load_manifest(path).camera_table()[POSE.camera_id].calibration.z == 1.0

@@ -1,0 +1,97 @@
+"""The calibration preview: the frame with the ground grid the camera model implies, beside the BEV of the tracks.
+
+The paper's manual tool in two values: ``z`` stretches depth, ``x`` shifts sideways (paper mode), and a heading
+turns the BEV onto the map. The same functions back ``topview calibrate`` and the notebook's sliders.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from topview.outputs.atomic import atomic_path
+
+
+def _nice(v: float) -> float:
+    base = 10 ** np.floor(np.log10(max(v, 1e-9)))
+    return float(min((m * base for m in (1, 2, 5, 10)), key=lambda s: abs(s - v)))
+
+
+def ground_extent(camera, width: int, height: int) -> tuple[float, float, float, float, float]:
+    """(x0, x1, y0, y1, step) of the ground seen in the lower 60% of the image, in the camera's BEV units (metres,
+    or the paper mode's arbitrary units), with a round grid step."""
+    u, v = np.meshgrid(np.linspace(0, width, 25), np.linspace(0.4 * height, height, 15))
+    g = np.asarray(camera.to_ground(np.column_stack([u.ravel(), v.ravel()])), float)
+    g = g[np.isfinite(g).all(1)]
+    if len(g) < 4:
+        return -20.0, 20.0, 0.0, 80.0, 5.0
+    x0, x1 = np.percentile(g[:, 0], [2, 98])
+    y0, y1 = np.percentile(g[:, 1], [2, 98])
+    step = _nice(max(x1 - x0, y1 - y0) / 8)
+    return x0, x1, min(y0, 0.0), y1, step
+
+
+def ground_grid(x0: float, x1: float, y0: float, y1: float, step: float) -> list[np.ndarray]:
+    """Grid lines on the ground aligned to ``step``, each a (K, 2) polyline sampled densely (perspective bends them)."""
+    t = np.linspace(0, 1, 60)
+    xs = np.arange(np.floor(x0 / step) * step, x1 + 1e-9, step)
+    ys = np.arange(max(np.floor(y0 / step), 0) * step, y1 + 1e-9, step)
+    lines = [np.column_stack([np.full_like(t, x), ys[0] + t * (ys[-1] - ys[0])]) for x in xs]
+    lines += [np.column_stack([xs[0] + t * (xs[-1] - xs[0]), np.full_like(t, y)]) for y in ys]
+    return lines
+
+
+def draw_preview(frame_bgr: np.ndarray, camera, tracks: pd.DataFrame | None, title: str = "",
+                 heading_deg: float | None = None, units: str = "m", out: Path | str | None = None):
+    """A matplotlib figure (saved to ``out`` when given): left the frame with the projected ground grid and the
+    tracks' foot points, right the BEV of the tracks on the same grid with the camera and its heading."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h, w = frame_bgr.shape[:2]
+    fig, (ax_img, ax_bev) = plt.subplots(1, 2, figsize=(12, 5.2), dpi=100, gridspec_kw={"width_ratios": [1.25, 1]})
+    ax_img.imshow(frame_bgr[..., ::-1])
+    x0, x1, y0, y1, step = ground_extent(camera, w, h)
+    grid = ground_grid(x0, x1, y0, y1, step)
+    for line in grid:
+        px = camera.to_image(line)
+        ok = np.isfinite(px).all(1) & (px[:, 0] > -w) & (px[:, 0] < 2 * w) & (px[:, 1] > -h) & (px[:, 1] < 2 * h)
+        ax_img.plot(px[ok, 0], px[ok, 1], color="yellow", lw=0.6, alpha=0.8)
+    ax_img.set_xlim(0, w)
+    ax_img.set_ylim(h, 0)
+    ax_img.set_title(f"frame with the model's ground grid ({step:g} {units})", fontsize=10)
+    ax_img.axis("off")
+    if tracks is not None and len(tracks):
+        foot = np.column_stack([((tracks["x1"] + tracks["x2"]) / 2).to_numpy(), tracks["y2"].to_numpy()])
+        ax_img.scatter(foot[:, 0], foot[:, 1], s=2, c="cyan")
+        g = camera.to_ground(foot)
+        ok = np.isfinite(g).all(1)
+        for cls, colour in (("person", "red"), ("car", "tab:blue"), ("bus", "green"), ("truck", "orange")):
+            sel = ok & (tracks["class"].to_numpy() == cls)
+            ax_bev.scatter(g[sel, 0], g[sel, 1], s=3, c=colour, label=cls)
+    for line in grid:
+        ax_bev.plot(line[:, 0], line[:, 1], color="0.85", lw=0.5, zorder=0)
+    ax_bev.plot([0], [0], marker="^", color="k", ms=10)
+    if heading_deg is not None:
+        ax_bev.annotate(f"view {heading_deg:.0f}° from north", (0, 0), xytext=(8, 8), textcoords="offset points",
+                        fontsize=8)
+    pad = 0.05 * max(x1 - x0, y1 - y0)
+    ax_bev.set_xlim(min(x0, 0) - pad, max(x1, 0) + pad)
+    ax_bev.set_ylim(min(y0, 0) - pad, y1 + pad)
+    ax_bev.set_aspect("equal")
+    ax_bev.set_xlabel(f"x ({units}, right)")
+    ax_bev.set_ylabel(f"y ({units}, along the view)")
+    ax_bev.set_title("bird's-eye view of the clip's tracks", fontsize=10)
+    if tracks is not None and len(tracks):
+        ax_bev.legend(fontsize=7, loc="upper right", markerscale=3)
+    fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    if out is not None:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format="png")
+        plt.close(fig)
+    return fig
