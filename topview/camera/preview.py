@@ -29,6 +29,8 @@ def ground_extent(camera, width: int, height: int) -> tuple[float, float, float,
         return -20.0, 20.0, 0.0, 80.0, 5.0
     x0, x1 = np.percentile(g[:, 0], [2, 98])
     y0, y1 = np.percentile(g[:, 1], [2, 98])
+    if not (y1 > 0 and x1 > x0):  # a camera model that puts the ground behind the camera: show the default grid
+        return -20.0, 20.0, 0.0, 80.0, 5.0
     step = _nice(max(x1 - x0, y1 - y0) / 8)
     return x0, x1, min(y0, 0.0), y1, step
 
@@ -38,6 +40,8 @@ def ground_grid(x0: float, x1: float, y0: float, y1: float, step: float) -> list
     t = np.linspace(0, 1, 60)
     xs = np.arange(np.floor(x0 / step) * step, x1 + 1e-9, step)
     ys = np.arange(max(np.floor(y0 / step), 0) * step, y1 + 1e-9, step)
+    if len(xs) < 2 or len(ys) < 2:
+        return []
     lines = [np.column_stack([np.full_like(t, x), ys[0] + t * (ys[-1] - ys[0])]) for x in xs]
     lines += [np.column_stack([xs[0] + t * (xs[-1] - xs[0]), np.full_like(t, y)]) for y in ys]
     return lines
