@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -224,3 +225,27 @@ def test_camera_day_layers_are_consistent(truth):
         layers["camera_hourly"]["contact_events"].sum()
     assert layers["occupancy"]["dwell_s"].sum() == pytest.approx(layers["tracks"]["tracked_s"].sum(), rel=1e-6)
     assert layers["cameras"]["attribution"].iloc[0] == "Powered by TfL Open Data"
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parent.parent.parent / "shared/data/opentraj_eth").is_dir(),
+                    reason="../shared/data/opentraj_eth absent")
+@pytest.mark.parametrize("seq", ["seq_eth", "seq_hotel"])
+def test_eth_counts_exact_on_world_tracks_and_close_through_the_image(seq):
+    """On ETH/BIWI's annotated world tracks our counts equal the naive ones; the same tracks seen as noisy foot
+    points in the image (2 px, 10% missed) and mapped back give pair-instants within 5% once cleaned."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
+    from evaluate_proximity import eth_tracks, seen_by_pipeline
+
+    root = Path(__file__).resolve().parent.parent.parent / "shared/data/opentraj_eth" / seq
+    pos, H_xy, size = eth_tracks(root)
+    pos = pos.assign(frame=np.round(pos["t_s"] * 1e6).astype(np.int64))  # one instant per annotated time
+    truth = naive_pairs(pos, 2.0)
+    ours = proximity(pos, 2.0)
+    assert len(ours.pairs) == len(truth) > 1000
+    seen = seen_by_pipeline(pos, H_xy, size, 2.0, 0.1, np.random.default_rng(0))
+    cleaned, _ = clean_trajectories(seen)
+    got = len(proximity(cleaned, 2.0).pairs)
+    assert abs(got - len(truth)) / len(truth) < 0.05, (got, len(truth))
+    assert len(proximity(seen, 2.0).pairs) < 0.9 * len(truth)  # uncleaned, the missed instants are lost

@@ -48,16 +48,22 @@ def ground_grid(x0: float, x1: float, y0: float, y1: float, step: float) -> list
 
 
 def draw_preview(frame_bgr: np.ndarray, camera, tracks: pd.DataFrame | None, title: str = "",
-                 heading_deg: float | None = None, units: str = "m", out: Path | str | None = None):
+                 heading_deg: float | None = None, units: str = "m", out: Path | str | None = None,
+                 camera_lonlat: tuple[float, float] | None = None):
     """A matplotlib figure (saved to ``out`` when given): left the frame with the projected ground grid and the
-    tracks' foot points, right the BEV of the tracks on the same grid with the camera and its heading."""
+    tracks' foot points, middle the BEV of the tracks on the same grid with the camera and its heading, and (with
+    ``camera_lonlat`` and a heading) right the tracks turned onto the national grid, north up, to line up by eye
+    with the street's direction."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     h, w = frame_bgr.shape[:2]
-    fig, (ax_img, ax_bev) = plt.subplots(1, 2, figsize=(12, 5.2), dpi=100, gridspec_kw={"width_ratios": [1.25, 1]})
+    on_map = camera_lonlat is not None and heading_deg is not None
+    fig, axes = plt.subplots(1, 3 if on_map else 2, figsize=(17 if on_map else 12, 5.2), dpi=100,
+                             gridspec_kw={"width_ratios": [1.25, 1, 1] if on_map else [1.25, 1]})
+    ax_img, ax_bev = axes[0], axes[1]
     ax_img.imshow(frame_bgr[..., ::-1])
     x0, x1, y0, y1, step = ground_extent(camera, w, h)
     grid = ground_grid(x0, x1, y0, y1, step)
@@ -92,6 +98,24 @@ def draw_preview(frame_bgr: np.ndarray, camera, tracks: pd.DataFrame | None, tit
     ax_bev.set_title("bird's-eye view of the clip's tracks", fontsize=10)
     if tracks is not None and len(tracks):
         ax_bev.legend(fontsize=7, loc="upper right", markerscale=3)
+    if on_map:
+        from topview.geo.transform import bev_to_bng, lonlat_to_bng
+
+        ax_map = axes[2]
+        e0, n0 = lonlat_to_bng(*camera_lonlat)
+        if tracks is not None and len(tracks):
+            ge, gn = bev_to_bng(g[ok, 0], g[ok, 1], camera_lonlat[0], camera_lonlat[1], heading_deg)
+            ax_map.scatter(ge - e0, gn - n0, s=2, c="tab:blue")
+        view = np.radians(heading_deg)
+        reach = 0.5 * max(x1 - x0, y1 - y0)
+        ax_map.annotate("", xy=(reach * np.sin(view), reach * np.cos(view)), xytext=(0, 0),
+                        arrowprops=dict(arrowstyle="->", color="k"))
+        ax_map.plot([0], [0], "k^", ms=9)
+        ax_map.set_aspect("equal")
+        ax_map.grid(alpha=0.3)
+        ax_map.set_xlabel(f"easting − camera ({units})")
+        ax_map.set_ylabel(f"northing − camera ({units})")
+        ax_map.set_title(f"on the national grid, north up (heading {heading_deg:.0f}°)", fontsize=10)
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     if out is not None:
