@@ -46,7 +46,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             with tqdm(total=total, desc=Path(clip).name[-30:], unit="frame", disable=args.quiet) as bar:
                 result = run_clip(clip, manifest, out_root=args.out, detector=args.detector, tracker=args.tracker,
                                   max_frames=args.max_frames, write_rerun=not args.no_rerun,
-                                  log_frames=False if args.no_frames else None, on_frames=bar.update)
+                                  log_frames=False if args.no_frames else None, on_frames=bar.update,
+                                  blur_people=args.blur_people)
         except (ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
             print(f"error: {err}", file=sys.stderr)
             status = 1
@@ -385,6 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--max-frames", type=int, default=None, help="stop after N frames")
     run.add_argument("--no-rerun", action="store_true", help="skip the .rrd recording")
     run.add_argument("--no-frames", action="store_true", help="log boxes but not the video in the recording")
+    run.add_argument("--blur-people", action="store_true", help="log a copy of the video with people blurred")
     run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
