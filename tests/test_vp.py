@@ -105,3 +105,27 @@ def test_cli_json_is_in_input_pixels_for_any_size(tmp_path, capsys):
 def test_unknown_method_lists_choices():
     with pytest.raises(ValueError, match="cnn, lines, tracks, auto"):
         estimate(np.zeros((10, 10, 3), np.uint8), "magic")
+
+
+def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
+    """A short synthetic clip whose turning car makes the trajectories vote for a VP far outside the image: the
+    horizon stays where the lines put it (it used to swing through that VP, below the image)."""
+    import json
+
+    from topview.cli import _frame_and_tracks
+    from topview.io.manifest import parse_manifest
+    from topview.synth import make_scene, render_clip
+    from topview.vp import estimate as estimate_vp
+
+    from topview.demo import DEMO_CAMERAS, DEMO_START
+
+    seed, weather, pose = DEMO_CAMERAS[0]  # the demo's first camera, tracked for its first 2 s only
+    clip = render_clip(make_scene(seed, frames=250, weather=weather), tmp_path, pose, DEMO_START)
+    truth = json.loads(clip.truth_json.read_text())
+    manifest = parse_manifest({"detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}})
+    frame, tracks = _frame_and_tracks(str(clip.video), manifest, 50, with_tracks=True)
+    g = estimate_vp(frame, "auto", tracks=tracks)
+    h, w = frame.shape[:2]
+    a, b, c = g.horizon
+    ta, tb, tc = truth["horizon"]
+    assert abs(-(a * w / 2 + c) / b - (-(ta * w / 2 + tc) / tb)) < 0.05 * h

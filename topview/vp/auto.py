@@ -16,6 +16,10 @@ from topview.vp.types import SceneGeometry, normalise_line
 AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
 
 
+#: a road VP this many image sizes from the centre is treated as a direction (see estimate_auto)
+FAR_VP_SIZES = 4.0
+
+
 def ray_angle_deg(a, b, width: int, height: int) -> float:
     """Angle at the image's bottom centre between the rays to two image points (the field's VP error)."""
     base = np.array([width / 2, height])
@@ -76,6 +80,14 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         if best is not None and share >= 0.4:
             vp = np.asarray(candidates[best], float)
             conf = float(np.clip(0.5 * from_lines.confidence + 0.5 * share, 0, 1))
+            if np.hypot(vp[0] - w / 2, vp[1] - h / 2) > FAR_VP_SIZES * max(w, h):
+                # a far VP (traffic across the view) fixes a direction, not a height: moving the horizon through
+                # it would swing the horizon by the candidate's small angular error times its distance (seen: a
+                # 50-frame clip whose turning car chose a VP 47,000 px away and put the horizon below the image);
+                # keep the lines' horizon and put the VP on it
+                a, b, c = from_lines.horizon
+                d = a * vp[0] + b * vp[1] + c
+                return SceneGeometry(vp - d * np.array([a, b]), from_lines.horizon, "auto", conf, evidence)
             return SceneGeometry(vp, _through(from_lines.horizon, vp), "auto", conf, evidence)
     if hint is not None and from_lines.confidence > 0:
         gap = ray_angle_deg(from_lines.vp, hint, w, h)
