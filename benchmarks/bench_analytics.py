@@ -52,6 +52,19 @@ def naive_pairs(pos: pd.DataFrame, threshold: float) -> int:
     return int((np.hypot(m["x_a"] - m["x_b"], m["y_a"] - m["y_b"]) < threshold).sum())
 
 
+def against_naive(label: str, pos: pd.DataFrame) -> list[tuple]:
+    """Two table rows: our proximity and the naive self-merge on the same positions, timed, counts compared."""
+    t0 = time.perf_counter()
+    ours = len(proximity(pos, 2.0).pairs)
+    t_ours = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    naive = naive_pairs(pos, 2.0)
+    t_naive = time.perf_counter() - t0
+    return [(f"{label}: ours", t_ours, peak_gib(), f"{ours:,} pair-instants"),
+            (f"{label}: naive pandas self-merge", t_naive, peak_gib(),
+             f"{naive:,} pair-instants; naive/ours time {t_naive / t_ours:.1f}x; equal: {naive == ours}")]
+
+
 def peak_gib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # ru_maxrss is KiB on Linux
 
@@ -75,34 +88,16 @@ def main(argv: list[str] | None = None) -> int:
     t_occ = time.perf_counter() - t0
     rows.append(("occupancy (1 m cells)", t_occ, peak_gib(), f"{len(occ):,} cell rows"))
     rows.append(("proximity + occupancy", t_prox + t_occ, peak_gib(), "target < 60 s, < 8 GiB"))
-    # naive vs ours on the same subset of cameras
+    # naive vs ours on the same subset of cameras, then on a crowded scene (a station forecourt: 80 people in
+    # view per frame, one camera, 3,000 frames)
     sub = pos[pos["camera_id"].isin(pos["camera_id"].cat.categories[: args.naive_cameras])].copy()
     sub["camera_id"] = sub["camera_id"].cat.remove_unused_categories()
-    t0 = time.perf_counter()
-    ours = len(proximity(sub, 2.0).pairs)
-    t_ours = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    naive = naive_pairs(sub, 2.0)
-    t_naive = time.perf_counter() - t0
-    rows.append((f"subset ({args.naive_cameras} cameras, {len(sub):,} obs): ours", t_ours, peak_gib(),
-                 f"{ours:,} pair-instants"))
-    rows.append(("subset: naive pandas self-merge", t_naive, peak_gib(),
-                 f"{naive:,} pair-instants; naive/ours time {t_naive / t_ours:.1f}x; equal: {naive == ours}"))
-    # a crowded scene (a station forecourt): 80 people in view per frame, one camera, 3,000 frames
+    rows += against_naive(f"subset ({args.naive_cameras} cameras, {len(sub):,} obs)", sub)
     crowd = city_positions(80 * CLIP_FRAMES * CLIPS, 1, seed=1)
-    t0 = time.perf_counter()
-    ours = len(proximity(crowd, 2.0).pairs)
-    t_ours = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    naive = naive_pairs(crowd, 2.0)
-    t_naive = time.perf_counter() - t0
-    rows.append((f"crowded camera ({len(crowd):,} obs, ~80 in view): ours", t_ours, peak_gib(),
-                 f"{ours:,} pair-instants"))
-    rows.append(("crowded camera: naive pandas self-merge", t_naive, peak_gib(),
-                 f"naive/ours time {t_naive / t_ours:.1f}x; equal: {naive == ours}"))
-    print(f"{'stage':<52} {'seconds':>8} {'peak GiB':>9}  notes")
+    rows += against_naive(f"crowded camera ({len(crowd):,} obs, ~80 in view)", crowd)
+    print(f"{'stage':<66} {'seconds':>8} {'peak GiB':>9}  notes")
     for name, s, mem, note in rows:
-        print(f"{name:<52} {s:8.1f} {mem:9.2f}  {note}")
+        print(f"{name:<66} {s:8.1f} {mem:9.2f}  {note}")
     return 0
 
 

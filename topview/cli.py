@@ -231,17 +231,24 @@ def _cmd_analytics(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_report(args: argparse.Namespace) -> int:
+def _manifest_and_day(args: argparse.Namespace):
+    """The ``--manifest`` and ``--date`` of a day command; (None, None) after printing why they are unusable."""
     from datetime import date
 
-    from topview.daily import report_day
     from topview.io.manifest import ManifestError, load_manifest
 
     try:
-        manifest = load_manifest(args.manifest)
-        day = date.fromisoformat(args.date)
+        return load_manifest(args.manifest), date.fromisoformat(args.date)
     except (ManifestError, ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
+        return None, None
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from topview.daily import report_day
+
+    manifest, day = _manifest_and_day(args)
+    if manifest is None:
         return 2
     result, files = report_day(manifest, day, args.out, runs_root=args.runs,
                                config=_analytics_config(args, manifest))
@@ -257,16 +264,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_nightly(args: argparse.Namespace) -> int:
-    from datetime import date
-
     from topview.batch.nightly import run_nightly
-    from topview.io.manifest import ManifestError, load_manifest
 
-    try:
-        manifest = load_manifest(args.manifest)
-        day = date.fromisoformat(args.date)
-    except (ManifestError, ValueError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
+    manifest, day = _manifest_and_day(args)
+    if manifest is None:
         return 2
     options = {"max_frames": args.max_frames, "blur_people": args.blur_people}
     if args.no_frames:

@@ -34,8 +34,9 @@ def track_key(pos: pd.DataFrame) -> np.ndarray:
 
 def sample_period_s(pos: pd.DataFrame) -> float:
     """The typical time between two observations of one track (the frame or annotation period)."""
-    s = sort_tracks(pos)
-    key, t = track_key(s), s["t_s"].to_numpy(float)
+    key, t = track_key(pos), pos["t_s"].to_numpy(float)
+    order = np.lexsort((t, key))  # two arrays, not the whole table
+    key, t = key[order], t[order]
     dt = np.diff(t)[key[1:] == key[:-1]]
     dt = dt[dt > 0]
     return float(np.median(dt)) if len(dt) else 1.0

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import shapely
 
-from topview.analytics.kinematics import MAX_GAP_S, dwell_weights, sort_tracks, track_key, with_motion
+from topview.analytics.kinematics import MAX_GAP_S, dwell_weights, track_key, with_motion
 
 OCCUPANCY_COLUMNS = ["camera_id", "cell_x", "cell_y", "cell_m", "class", "state", "observations", "dwell_s",
                      "tracks"]
@@ -27,8 +27,7 @@ def occupancy_grid(pos: pd.DataFrame, cell_m: float = 1.0, areas: dict | None = 
     """
     if pos.empty:
         return pd.DataFrame(columns=OCCUPANCY_COLUMNS)
-    df = with_motion(pos)
-    df = sort_tracks(df)
+    df = with_motion(pos)  # sorted by track and time
     w = dwell_weights(df, period_s, max_gap_s)
     cam_codes, cams = pd.factorize(df["camera_id"] if "camera_id" in df else pd.Series([""] * len(df)))
     cls_codes, classes = pd.factorize(df["class"])

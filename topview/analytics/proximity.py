@@ -138,7 +138,6 @@ def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: dateti
     for c in ("pair_instants", "contact_events", "people_exposed", "people_observed"):
         out[c] = out[c].astype(np.int64)
     out["hour_start_utc"] = pd.Timestamp(EPOCH) + pd.to_timedelta(out["hour"] * 3600, unit="s")
-    out["contact_s"] = pairs.groupby(["camera_id", "hour"]).size().reindex(
-        pd.MultiIndex.from_frame(out[["camera_id", "hour"]])).fillna(0).to_numpy() * result.period_s
+    out["contact_s"] = out["pair_instants"] * result.period_s
     return out[["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",
                 "people_observed", "person_s", "contact_s"]]

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import shapely
 
-from topview.analytics.kinematics import dwell_weights, sort_tracks, track_key, with_motion
+from topview.analytics.kinematics import dwell_weights, track_key, with_motion
 from topview.analytics.occupancy import cell_polygons
 from topview.analytics.positions import BNG
 from topview.analytics.proximity import EPOCH
@@ -60,8 +60,7 @@ def track_tokens(pos: pd.DataFrame, origin_utc: datetime = EPOCH, crs: str = BNG
     Length is measured on the smoothed path (a rolling median over about a second), since raw detector positions
     zig-zag and would inflate it.
     """
-    df = with_motion(pos)
-    df = sort_tracks(df)
+    df = with_motion(pos)  # sorted by track and time
     key = track_key(df)
     w = dwell_weights(df, period_s)
     k = 9 if len(df) > 0 and (df.groupby(key).size().median() >= 25) else 3
