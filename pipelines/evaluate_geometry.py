@@ -2,6 +2,13 @@
 
     python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 8]
 
+(iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
+the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
+to the image through ``H.txt`` (which maps (row, col, 1) pixels to metres) and back to the ground through our camera.
+Two figures: pairwise distances between people annotated at the same instant (no alignment needed), and position
+error after the best rigid fit of our BEV frame to the world frame (our origin and axes are the camera's, theirs
+are arbitrary); the same again with the scale fitted to the truth, which isolates the VP / focal / tilt geometry.
+
 (ii) BrnoCompSpeed sessions 0-3: our automatic calibration from the session's own screen.png alone (its line
 segments and lane markings; never the ground-truth lines) against every ``distanceMeasurement`` pair, beside the
 published Dubska BMVC14 calibration on the same pairs (their projector: the road plane normal to VP3 at distance
@@ -82,6 +89,87 @@ def brno() -> pd.DataFrame:
     out["mean_along_road"] = df[df["along_road"]].groupby("method")["rel_err"].mean()
     out["mean_across_road"] = df[~df["along_road"]].groupby("method")["rel_err"].mean()
     return out
+
+
+def _rigid_fit(src: np.ndarray, dst: np.ndarray, scale: bool) -> np.ndarray:
+    """``src`` moved onto ``dst`` by the least-squares rotation (reflection allowed: the world frame's handedness
+    is a convention), translation and, when asked, scale."""
+    ms, md = src.mean(0), dst.mean(0)
+    u, sv, vt = np.linalg.svd((src - ms).T @ (dst - md))
+    k = sv.sum() / ((src - ms) ** 2).sum() if scale else 1.0
+    return (src - ms) @ (u @ vt) * k + md
+
+
+def eth(max_pairs: int = 20000) -> pd.DataFrame:
+    from topview.classes import ROAD_USER_CLASSES
+    from topview.detect import make_detector
+    from topview.io.manifest import load_manifest
+
+    manifest = load_manifest(ROOT / "data_manifest.yaml")
+    detector = make_detector(manifest.detector.model, manifest)
+    rows, summary = [], []
+    for seq in ("seq_eth", "seq_hotel"):
+        root = DATA / "opentraj_eth" / seq
+        img = cv2.imread(str(root / "reference.png"))
+        h, w = img.shape[:2]
+        det = detector.detect([img], [0])
+        det = det[det.score >= manifest.tracker.high_score]
+        people = pd.DataFrame(det.xyxy_px, columns=["x1", "y1", "x2", "y2"]).assign(
+            frame=0, track_id=np.arange(len(det)), **{"class": np.asarray(ROAD_USER_CLASSES)[det.class_id]})
+        g = estimate_lines(img)
+        vp2, zen = pick_vp2(g, w, h), g.extra.get("zenith")
+        cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=people, vp2=vp2, zenith=zen)
+        H = np.loadtxt(root / "H.txt")
+        obs = np.loadtxt(root / "obsmat.txt")
+        world = obs[:, [2, 4]]
+        rc = np.column_stack([world, np.ones(len(world))]) @ np.linalg.inv(H).T
+        px = rc[:, [1, 0]] / rc[:, 2:3]  # (row, col) -> (x, y)
+        ours = cal.to_ground(px)
+        ok = np.isfinite(ours).all(1) & (np.abs(ours) < 1e4).all(1)
+        # pairs of people annotated at the same instant
+        frame = obs[:, 0]
+        order = np.argsort(frame, kind="stable")
+        f_sorted = frame[order]
+        starts = np.flatnonzero(np.r_[True, f_sorted[1:] != f_sorted[:-1]])
+        sizes = np.diff(np.r_[starts, len(order)])
+        ii, jj = [], []
+        for s0, n in zip(starts[sizes > 1], sizes[sizes > 1]):  # per annotated instant (a few hundred)
+            a, b = np.triu_indices(n, 1)
+            ii.append(order[s0 + a])
+            jj.append(order[s0 + b])
+        i, j = np.concatenate(ii), np.concatenate(jj)
+        keep = ok[i] & ok[j]
+        i, j = i[keep], j[keep]
+        if len(i) > max_pairs:
+            pick = np.random.default_rng(0).choice(len(i), max_pairs, replace=False)
+            i, j = i[pick], j[pick]
+        true_d = np.linalg.norm(world[i] - world[j], axis=1)
+        if ok.sum() < 3:
+            rows.append({"sequence": seq, "method": "topview metric (auto)", "pairs": 0,
+                         "points_on_ground": f"{ok.mean():.0%}"})
+            summary.append(f"  {seq}: our horizon {np.round(g.horizon, 3).tolist()} crosses the annotated area: "
+                           f"{ok.mean():.0%} of the truth points map to the ground")
+            continue
+        for name, est in (("topview metric (auto)", ours),
+                          ("topview geometry, scale fitted to truth", None)):
+            if est is None:
+                est = np.full_like(ours, np.nan)
+                est[ok] = _rigid_fit(ours[ok], world[ok], scale=True)
+                aligned = est
+            else:
+                aligned = np.full_like(ours, np.nan)
+                aligned[ok] = _rigid_fit(ours[ok], world[ok], scale=False)
+            d = np.linalg.norm(est[i] - est[j], axis=1)
+            pos_err = np.linalg.norm(aligned[ok] - world[ok], axis=1)
+            rel = np.abs(d - true_d) / np.maximum(true_d, 0.5)
+            rows.append({"sequence": seq, "method": name, "pairs": len(i), "pair_median_rel_err": np.median(rel),
+                         "pair_mean_rel_err": rel.mean(), "position_median_m": np.median(pos_err),
+                         "position_p95_m": np.percentile(pos_err, 95), "points_on_ground": f"{ok.mean():.0%}"})
+        summary.append(f"  {seq}: {len(people)} road users detected ({', '.join(sorted(set(people['class'])))}), "
+                       f"f={cal.camera.focal_px:.0f}px ({cal.evidence['focal_source']}), tilt "
+                       f"{cal.camera.tilt_deg:.1f} deg, h={cal.camera.height_m:.2f} m ({cal.evidence['scale_source']})")
+    print("\n".join(summary))
+    return pd.DataFrame(rows).set_index(["sequence", "method"])
 
 
 def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
@@ -174,6 +262,9 @@ def main() -> None:
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
         print(brno().to_string())
+    if "eth" in args.only:
+        print("\n== ETH/BIWI: ground positions from our calibration of reference.png vs the H.txt / obsmat truth ==")
+        print(eth().to_string())
 
 
 if __name__ == "__main__":

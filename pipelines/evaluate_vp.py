@@ -70,7 +70,8 @@ def york(methods, cnn) -> pd.DataFrame:
         for method in methods:
             if method == "tracks":
                 continue
-            g = estimate(img, method, cnn=cnn)
+            # handheld photographs at eye level, often tilted up: no looking-down prior
+            g = estimate(img, method, cnn=cnn, looks_down=False)
             rows.append({"method": method, "image": i, "horizon_err": horizon_error(g.horizon, horizons[i], w, h),
                          "vp_angle_deg": angle3d(g.vp, vps, K), "confidence": g.confidence})
     df = pd.DataFrame(rows)

@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import DATA, needs_data
 from topview.camera.calibrate import Calibration, calibrate_metric
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.pinhole import PinholeCamera
@@ -123,3 +124,35 @@ def test_observations_on_a_known_camera_track():
     assert not obs["stationary"].iloc[15:35].any()
     assert obs["heading_deg"].iloc[15:35].abs().max() < 2
     assert set(obs["orientation"]) <= {"turning left", "turning right", "moving straight", "side view"}
+
+
+@needs_data
+@pytest.mark.parametrize("seq, max_err", [("seq_eth", 0.03), ("seq_hotel", 0.10)])
+def test_steep_real_views_keep_their_ground_shape(seq, max_err):
+    """ETH/BIWI look almost straight down: the walkway's lines run up the image and meet above it, where a
+    camera that looks down can have no zenith. Read as ground lines, they give a camera whose ground map keeps
+    the truth's shape: pairwise distances of annotated people (obsmat / H.txt) within ``max_err`` once one scale
+    is fitted (the single frame has too few people for the scale itself). Measured 1.2% / 5.9%."""
+    import cv2
+
+    from topview.camera.calibrate import unit_camera
+    from topview.camera.select import pick_vp2
+    from topview.vp.lines import estimate_lines
+
+    root = DATA / "opentraj_eth" / seq
+    img = cv2.imread(str(root / "reference.png"))
+    h, w = img.shape[:2]
+    g = estimate_lines(img)
+    cam, _ = unit_camera(g.vp, g.horizon, w, h, vp2=pick_vp2(g, w, h), zenith=g.extra.get("zenith"))
+    obs = np.loadtxt(root / "obsmat.txt")
+    obs = obs[np.isin(obs[:, 0], np.unique(obs[:, 0])[::10])]  # every 10th annotated instant
+    world = obs[:, [2, 4]]
+    rc = np.column_stack([world, np.ones(len(world))]) @ np.linalg.inv(np.loadtxt(root / "H.txt")).T
+    ground = cam.ground_from_image(rc[:, [1, 0]] / rc[:, 2:3])
+    assert np.isfinite(ground).all(), "annotated people mapped above our horizon"
+    i, j = np.nonzero((obs[:, None, 0] == obs[None, :, 0]) & np.triu(np.ones((len(obs),) * 2, bool), 1))
+    true = np.linalg.norm(world[i] - world[j], axis=1)
+    ours = np.linalg.norm(ground[i] - ground[j], axis=1)
+    ours *= np.median(true / ours)
+    err = np.median(np.abs(ours - true) / np.maximum(true, 0.5))
+    assert err < max_err, err

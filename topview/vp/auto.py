@@ -11,21 +11,13 @@ import pandas as pd
 
 from topview.vp.lines import estimate_lines, with_road_vp
 from topview.vp.tracks import estimate_tracks
-from topview.vp.types import SceneGeometry, normalise_line
+from topview.vp.types import SceneGeometry, normalise_line, ray_angle_deg  # noqa: F401 (re-exported)
 
 AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
 
 
 #: a road VP this many image sizes from the centre is treated as a direction (see estimate_auto)
 FAR_VP_SIZES = 4.0
-
-
-def ray_angle_deg(a, b, width: int, height: int) -> float:
-    """Angle at the image's bottom centre between the rays to two image points (the field's VP error)."""
-    base = np.array([width / 2, height])
-    u, v = np.asarray(a, float) - base, np.asarray(b, float) - base
-    cos = u @ v / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-12)
-    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
 
 
 def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -50,14 +42,14 @@ def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) ->
 
 
 def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
-                  mask: np.ndarray | None = None) -> SceneGeometry:
+                  mask: np.ndarray | None = None, looks_down: bool = True) -> SceneGeometry:
     """``cnn`` is a CnnVP or a callable returning one; it is only run when tracks give no VP (it is the weakest
-    evidence and the slowest to load)."""
+    evidence and the slowest to load). ``looks_down``: see :func:`~topview.vp.lines.estimate_lines`."""
     h, w = image_bgr.shape[:2]
     from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
     from_cnn = None
     hint = None
-    from_lines = estimate_lines(image_bgr, mask=mask)
+    from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down)
     if from_tracks is not None and from_tracks.confidence > 0.15:
         hint = from_tracks.vp
     elif cnn is not None and from_lines.confidence < 0.3:

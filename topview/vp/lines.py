@@ -10,7 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from topview.vp.types import SceneGeometry, no_evidence, normalise_line
+from topview.vp.types import SceneGeometry, no_evidence, normalise_line, ray_angle_deg
 
 MIN_SEGMENT_FRACTION = 0.025  # segments shorter than this share of the image diagonal are noise
 
@@ -104,6 +104,11 @@ def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, 
     return best, inliers, float(length[inliers].sum())
 
 
+def _above_centre(v: np.ndarray, centre: np.ndarray) -> bool:
+    """A finite VP above the image centre (a VP at infinity is neither)."""
+    return abs(v[2]) > 1e-12 and v[1] / v[2] < centre[1]
+
+
 def _euclid(v: np.ndarray) -> np.ndarray:
     w = v[2] if abs(v[2]) > 1e-12 else 1e-12
     return v[:2] / w
@@ -113,13 +118,18 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                    focal_guess: float | None = None, road_vp_hint: np.ndarray | None = None,
                    threshold_deg: float = 1.5, max_vps: int = 4, iterations: int = 1500,
                    vertical_deg: float = 75.0, distance_scale: float = 1.0,
-                   distance_power: float = 2.0) -> SceneGeometry:
+                   distance_power: float = 2.0, looks_down: bool = True) -> SceneGeometry:
     """Road VP and horizon from line segments.
 
     Args:
         mask: optional region of interest (non-zero pixels), e.g. BrnoCompSpeed's ``video_mask.png``.
         focal_guess: focal length (px) for the zenith-only horizon fallback (default: the image width).
         road_vp_hint: a rough road VP (e.g. from tracks); the line VP nearest to it in angle is chosen.
+        looks_down: the camera looks down at the ground (every street camera does): world verticals then meet
+            below the image centre, so near-vertical segments meeting above it are ground lines seen steeply from
+            above (a road or a walkway running up the image), and the zenith is
+            searched again among the remaining near-vertical segments; a horizontal VP in the same direction
+            is the same road, refitted with both line sets. False for handheld photographs (York Urban).
     """
     h, w = image_bgr.shape[:2]
     seg = detect_segments(image_bgr, mask)
@@ -133,9 +143,19 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
     vertical = angle > vertical_deg
     zen, zen_in, zen_len = (ransac_vp(seg[vertical], rng, iterations, threshold_deg) if vertical.sum() >= 2
                             else (None, None, 0.0))
-    # horizontal VPs, one after another on what is left
-    free = ~vertical
     vps = []
+    free = ~vertical
+    steep_ground = None  # near-vertical ground lines (their mask over all segments)
+    if looks_down and zen is not None and zen_in.sum() >= 3 and _above_centre(zen, centre):
+        steep_ground = np.zeros(len(seg), bool)
+        steep_ground[np.flatnonzero(vertical)[zen_in]] = True
+        vps.append((zen, zen_len, int(zen_in.sum())))
+        rest = vertical & ~steep_ground
+        zen, zen_in, zen_len = ((ransac_vp(seg[rest], rng, iterations, threshold_deg) if rest.sum() >= 2
+                                 else (None, None, 0.0)))
+        if zen is not None and (zen_in.sum() < 3 or _above_centre(zen, centre)):
+            zen, zen_in, zen_len = None, None, 0.0
+    # horizontal VPs, one after another on what is left
     for _ in range(max_vps):
         if free.sum() < 3:
             break
@@ -143,7 +163,15 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         if inl.sum() < 3:
             break
         idx = np.flatnonzero(free)
-        vps.append((v, support, int(inl.sum())))
+        if steep_ground is not None and vps and ray_angle_deg(_euclid(vps[0][0]), _euclid(v), w, h) < 2 * threshold_deg:
+            # the same road seen in its steep and its shallow lines: one VP refitted on both
+            both = steep_ground.copy()
+            both[idx[inl]] = True
+            vz = refine_vp(segment_lines(seg[both]), length[both])
+            vps[0] = (vz, float(length[both].sum()), int(both.sum()))
+            steep_ground = both
+        else:
+            vps.append((v, support, int(inl.sum())))
         free[idx[inl]] = False
     if not vps:
         return no_evidence(w, h, "lines", "no vanishing point with support")
@@ -163,6 +191,9 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         plausible = [(v, s) for v, s in finite
                      if (0.3 * w) ** 2 < -((_euclid(v) - centre) @ zc) < (4.0 * w) ** 2]
         finite = plausible or finite
+    if looks_down:
+        # a camera looking down has its horizon above the principal point
+        finite = [(v, s) for v, s in finite if (_euclid(v) - centre) @ zdir < 0] or finite
     if finite:
         pts = np.array([_euclid(v) - centre for v, _ in finite])
         dist = np.linalg.norm(pts, axis=1)

@@ -44,3 +44,11 @@ def no_evidence(width: int, height: int, method: str, reason: str) -> SceneGeome
     """A geometry that says "nothing found": image-centre VP, mid-row horizon, zero confidence."""
     return SceneGeometry(np.array([width / 2, height / 2]), np.array([0.0, 1.0, -height / 2]), method, 0.0,
                          {"reason": reason})
+
+
+def ray_angle_deg(a, b, width: int, height: int) -> float:
+    """Angle at the image's bottom centre between the rays to two image points (the field's VP error)."""
+    base = np.array([width / 2, height])
+    u, v = np.asarray(a, float) - base, np.asarray(b, float) - base
+    cos = u @ v / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-12)
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
