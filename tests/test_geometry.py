@@ -156,3 +156,22 @@ def test_steep_real_views_keep_their_ground_shape(seq, max_err):
     ours *= np.median(true / ours)
     err = np.median(np.abs(ours - true) / np.maximum(true, 0.5))
     assert err < max_err, err
+
+
+@pytest.mark.parametrize("offsets, width", [
+    ([0.0, 3.5, 7.0, 10.5], 3.5),                # every marking seen
+    ([0.0, 3.5, 10.5, 11.0], 3.5),               # a worn line (a 7 m gap) and a hard-shoulder line 0.5 m out
+    ([-0.3, 0.0, 3.6, 7.2, 8.6], 3.6),           # a double line and a kerb
+    ([0.0, 7.0, 10.5], 3.5),                     # the widest gap is two lanes, not one
+])
+def test_lane_period_finds_the_lane_width_among_shoulders_and_missing_lines(offsets, width):
+    from topview.camera.calibrate import lane_period
+
+    period, explained = lane_period(np.array(offsets) * 0.37)  # any unit (a unit-height camera's)
+    assert period == pytest.approx(width * 0.37, rel=0.02) and explained >= 2
+
+
+def test_lane_period_gives_up_on_one_marking():
+    from topview.camera.calibrate import lane_period
+
+    assert lane_period(np.array([2.0])) == (None, 0)

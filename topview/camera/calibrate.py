@@ -97,6 +97,32 @@ def unit_camera(vp, horizon, width, height, focal_px: float | None = None, vp2=N
     return PinholeCamera(width, height, float(f), 1.0, tilt, 0.0, roll), {"focal_source": source, "road_yaw_deg": yaw}
 
 
+def lane_period(offsets: np.ndarray, tolerance: float = 0.15) -> tuple[float | None, int]:
+    """The lane width (in the offsets' units) of painted lines across a road, and how many neighbour gaps it
+    explains.
+
+    Neighbouring markings are one lane apart, or two where a line is worn or hidden; the narrow gaps of hard
+    shoulders, double lines and kerbs are not lanes. Each gap is tried as the width: it scores the gaps that are
+    one (weight 1) or two (0.5) widths within ``tolerance`` and loses one for every other gap of half a width or
+    more (no lane count fits it); narrower gaps are ignored. The best width is refined as the mean of the gaps it
+    explains, each divided by its lane count.
+    """
+    gaps = np.diff(np.sort(np.asarray(offsets, float)))
+    gaps = gaps[gaps > 1e-9]
+    if not len(gaps):
+        return None, 0
+    ratio = gaps[None, :] / gaps[:, None]  # (candidate width, gap)
+    count = np.round(ratio)
+    fits = (np.abs(ratio - count) < tolerance * count) & (count >= 1) & (count <= 2)
+    misfit = ~fits & (ratio >= 0.5)
+    score = (fits * np.where(count == 1, 1.0, 0.5)).sum(1) - misfit.sum(1)
+    best = int(np.lexsort((-gaps, -score))[0])  # best score, then the widest
+    if score[best] <= 0:
+        return None, 0
+    ok = fits[best]
+    return float(np.mean(gaps[ok] / count[best][ok])), int(ok.sum())
+
+
 def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float,
                           border_px: float = 2.0, classes=("car", "bus", "truck")) -> np.ndarray:
     """Camera height implied by each whole box of ``classes``: a class-sized 3D box (a person is 0.3 x 0.5 x 1.7 m)
@@ -139,11 +165,10 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
             estimates.append(np.median(cars))
             sources.append(f"vehicle sizes ({len(cars)} boxes)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
-        gaps = np.diff(np.sort(lane_offsets_unit))
-        gaps = gaps[gaps > 0.05 * gaps.max()]
-        if len(gaps):
-            estimates.append(LANE_WIDTH_M / np.median(gaps))
-            sources.append(f"lane width ({len(gaps)} gaps)")
+        period, explained = lane_period(lane_offsets_unit)
+        if period:
+            estimates.append(LANE_WIDTH_M / period)
+            sources.append(f"lane width ({explained} of {len(lane_offsets_unit) - 1} gaps)")
     estimates = [e for e in estimates if MIN_HEIGHT_M <= e <= MAX_HEIGHT_M]  # street cameras: 2-30 m up
     if estimates:
         h = float(np.median(estimates))
