@@ -18,6 +18,7 @@ from topview.camera.pinhole import PinholeCamera
 LANE_WIDTH_M = 3.5
 DEFAULT_HFOV_DEG = 60.0
 MIN_HEIGHT_M, MAX_HEIGHT_M, DEFAULT_HEIGHT_M = 2.0, 30.0, 8.0
+MIN_SIZED_TRACKS = 3  # road users of a class whose sizes may set the scale
 
 
 @dataclass
@@ -123,30 +124,82 @@ def lane_period(offsets: np.ndarray, tolerance: float = 0.15) -> tuple[float | N
     return float(np.mean(gaps[ok] / count[best][ok])), int(ok.sum())
 
 
-def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float,
-                          border_px: float = 2.0, classes=("car", "bus", "truck")) -> np.ndarray:
-    """Camera height implied by each whole box of ``classes``: a class-sized 3D box (a person is 0.3 x 0.5 x 1.7 m)
-    heading along the road is fitted inside it with a free scale (see :mod:`topview.geometry.box3d`). Fitting a
-    solid, rather than taking the box's bottom and top as foot and head, removes the ~6% bias of a body's depth."""
+def unoccluded(tracks: pd.DataFrame, max_overlap: float = 0.05) -> np.ndarray:
+    """Mask of the boxes that no nearer box (one reaching lower in the image, so standing in front on the
+    ground) covers by more than ``max_overlap`` of their area. A queued car's box shows only what is not hidden,
+    so it looks smaller, i.e. farther, and would inflate the camera height. One self-merge per frame."""
+    t = tracks.reset_index(drop=True)
+    if t.empty:
+        return np.zeros(0, bool)
+    a = t[["frame", "x1", "y1", "x2", "y2"]].reset_index(names="i")
+    pairs = a.merge(a, on="frame", suffixes=("", "_o"))
+    pairs = pairs[(pairs["i"] != pairs["i_o"]) & (pairs["y2_o"] > pairs["y2"])]
+    iw = (np.minimum(pairs["x2"], pairs["x2_o"]) - np.maximum(pairs["x1"], pairs["x1_o"])).clip(lower=0)
+    ih = (np.minimum(pairs["y2"], pairs["y2_o"]) - np.maximum(pairs["y1"], pairs["y1_o"])).clip(lower=0)
+    area = ((pairs["x2"] - pairs["x1"]) * (pairs["y2"] - pairs["y1"])).clip(lower=1e-9)
+    hidden = np.zeros(len(t), bool)
+    hidden[pairs.loc[iw * ih > max_overlap * area, "i"].to_numpy()] = True
+    return ~hidden
+
+
+def track_headings(track_id: np.ndarray, xy: np.ndarray, default_rad: float, min_travel: float = 0.25,
+                   max_curvature: float = 0.3) -> np.ndarray:
+    """Heading (rad, 0 = +Y, toward +X) of each observation's track: the principal axis of the track's ground
+    points; ``default_rad`` for tracks that travel less than ``min_travel`` (ground units; 0.25 of a unit-height
+    camera is 2.5 m seen from 10 m) or wander more than ``max_curvature`` (minor / major axis). Vehicles crossing
+    at a junction are boxed across the road, not along it."""
+    df = pd.DataFrame({"id": track_id, "x": xy[:, 0], "y": xy[:, 1]})
+    g = df.groupby("id")
+    dx, dy = df["x"] - g["x"].transform("mean"), df["y"] - g["y"].transform("mean")
+    sxx = (dx * dx).groupby(df["id"]).transform("sum")
+    syy = (dy * dy).groupby(df["id"]).transform("sum")
+    sxy = (dx * dy).groupby(df["id"]).transform("sum")
+    n = g["x"].transform("count")
+    tr, det = sxx + syy, sxx * syy - sxy ** 2
+    lam1 = tr / 2 + np.sqrt(np.maximum(tr ** 2 / 4 - det, 0))
+    lam2 = tr - lam1
+    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # from +X toward +Y
+    travel = 2 * np.sqrt(3 * lam1 / n)
+    moving = (n >= 5) & (travel >= min_travel) & (np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-12))
+                                                   <= max_curvature)
+    return np.where(moving.to_numpy(), (np.pi / 2 - theta).to_numpy(), default_rad)
+
+
+def box_heights(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float, border_px: float = 2.0,
+                classes=("car", "bus", "truck")) -> tuple[np.ndarray, np.ndarray]:
+    """Camera height implied by each whole, unhidden box of ``classes``, and its track id: a class-sized 3D box
+    (a person is 0.3 x 0.5 x 1.7 m) heading along its own track (along the road when it barely moves) is fitted
+    inside it with a free scale (see :mod:`topview.geometry.box3d`). Fitting a solid, rather than taking the box's
+    bottom and top as foot and head, removes the ~6% bias of a body's depth."""
     from topview.geometry.box3d import CLASS_SIZE_M, fit_boxes
 
-    v = tracks[tracks["class"].isin(classes)]
+    none = (np.zeros(0), np.zeros(0, dtype=np.int64))
+    v = tracks[tracks["class"].isin(classes) & unoccluded(tracks)]
     # boxes cut by the frame edge do not show the whole vehicle
     v = v[(v["x1"] > border_px) & (v["y1"] > border_px) & (v["x2"] < cam.width - border_px)
           & (v["y2"] < cam.height - border_px)]
     if v.empty:
-        return np.zeros(0)
+        return none
     xy0 = cam.ground_from_image(np.column_stack([((v["x1"] + v["x2"]) / 2).to_numpy(), v["y2"].to_numpy()]))
     ok = np.isfinite(xy0).all(1)
     v, xy0 = v[ok], xy0[ok]
     if v.empty:
-        return np.zeros(0)
+        return none
+    ids = v["track_id"].to_numpy() if "track_id" in v else np.arange(len(v))
     size = np.array([CLASS_SIZE_M[c] for c in v["class"]])
-    heading = np.full(len(v), np.radians(road_yaw_deg))
+    heading = track_headings(ids, xy0, np.radians(road_yaw_deg))
     _, k, rms = fit_boxes(cam.P, v[["x1", "y1", "x2", "y2"]].to_numpy(), heading, size, xy0, fit_scale=True)
     box_h = (v["y2"] - v["y1"]).to_numpy()
     good = rms < 0.15 * np.maximum(box_h, 1)
-    return 1.0 / k[good]
+    return 1.0 / k[good], ids[good]
+
+
+def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float,
+                       classes=("car", "bus", "truck")) -> np.ndarray:
+    """One camera height per track of ``classes`` (the median over its boxes, see :func:`box_heights`): one vote
+    per road user, so a bus in view for the whole clip does not outvote four cars seen briefly."""
+    h, ids = box_heights(cam, tracks, road_yaw_deg, classes=classes)
+    return pd.Series(h).groupby(ids).median().to_numpy()
 
 
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
@@ -158,12 +211,12 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
     if tracks is not None and len(tracks):
         people = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=("person",))
         cars = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"])
-        if len(people) >= 5:
+        if len(people) >= MIN_SIZED_TRACKS:
             estimates.append(np.median(people))
-            sources.append(f"pedestrian height ({len(people)} boxes)")
-        if len(cars) >= 5:
+            sources.append(f"pedestrian height ({len(people)} people)")
+        if len(cars) >= MIN_SIZED_TRACKS:
             estimates.append(np.median(cars))
-            sources.append(f"vehicle sizes ({len(cars)} boxes)")
+            sources.append(f"vehicle sizes ({len(cars)} vehicles)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         period, explained = lane_period(lane_offsets_unit)
         if period:
