@@ -175,3 +175,36 @@ def test_lane_period_gives_up_on_one_marking():
     from topview.camera.calibrate import lane_period
 
     assert lane_period(np.array([2.0])) == (None, 0)
+
+
+def test_height_from_crossing_and_queued_traffic():
+    """Cars crossing the road at a junction (boxed across it, not along it) and cars queued behind a nearer
+    car (their visible boxes are cut, so they look farther) must not bias the camera height."""
+    road = np.radians(12.0)
+    rows = []
+    for t in range(8):  # 8 crossing cars, one per frame range, each driving 6 m across the road
+        for f in range(10):
+            xy = np.array([[-8.0 + 0.6 * f, 14.0 + 4 * t]]) @ np.array([[np.cos(road), -np.sin(road)],
+                                                                       [np.sin(road), np.cos(road)]])
+            px = project_corners(CAM.P, box_corners_world(xy, np.array([road + np.pi / 2]),
+                                                          np.array([CLASS_SIZE_M["car"]])))[0]
+            rows.append((100 * t + f, t, "car", *px.min(0), *px.max(0)))
+    for q in range(6):  # queues of 4: each car behind is hidden up to the roof by the one in front
+        xy = np.column_stack([np.full(4, 1.5), 12.0 + 6 * q + 5.0 * np.arange(4)])
+        px = project_corners(CAM.P, box_corners_world(xy, np.full(4, road), np.array([CLASS_SIZE_M["car"]] * 4)))
+        boxes = np.column_stack([px.min(1), px.max(1)])
+        boxes[1:, 3] = np.minimum(boxes[1:, 3], boxes[:-1, 1] + 0.2 * (boxes[:-1, 3] - boxes[:-1, 1]))
+        rows += [(5000 + q, 50 + 4 * q + i, "car", *b) for i, b in enumerate(boxes)]
+    tracks = pd.DataFrame(rows, columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+    cal = calibrate_metric(CAM.vanishing_point([np.sin(road), np.cos(road), 0]), CAM.horizon(), 352, 288, tracks,
+                           vp2=CAM.vanishing_point([np.cos(road), -np.sin(road), 0]))
+    assert cal.camera.height_m == pytest.approx(8.0, rel=0.02), cal.evidence
+
+
+def test_unoccluded_drops_only_boxes_behind_a_nearer_one():
+    from topview.camera.calibrate import unoccluded
+
+    t = pd.DataFrame({"frame": [0, 0, 0, 1], "x1": [10, 20, 200, 20], "y1": [50, 40, 50, 40],
+                      "x2": [60, 70, 250, 70], "y2": [100, 80, 100, 80]})
+    # box 1 overlaps box 0, which reaches lower (nearer): hidden; box 2 is apart; box 3 is alone in its frame
+    assert unoccluded(t).tolist() == [True, False, True, True]
