@@ -112,7 +112,7 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.io.video import ClipReader
     from topview.pipeline import detect_and_track
     from topview.track import make_tracker
-    from topview.vp.tracks import estimate_tracks
+    from topview.vp.tracks import estimate_tracks, pool_tracks
 
     root = DATA / "jamcam_labelled"
     rows = []
@@ -130,6 +130,18 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
         for method in methods:
             g = estimate(frame, method, tracks=tracks, cnn=cnn)
             rows.append({"method": method, "clip": video.stem[-11:], "angle_deg": ray_angle_deg(g.vp, ref, w, h),
+                         "vp": np.round(g.vp, 1).tolist(), "reference": np.round(ref, 1).tolist(),
+                         "confidence": round(g.confidence, 2)})
+        # pooling over clips of one camera: the clip cut into two 5-second clips (a track crossing the cut becomes
+        # two), each alone and both pooled (topview vp CLIP --pool CLIP2)
+        cut = tracks["frame"].max() / 2
+        halves = [tracks[tracks["frame"] <= cut], tracks[tracks["frame"] > cut]]
+        for name, t in (("auto, first 5 s", halves[0]), ("auto, last 5 s", halves[1]),
+                        ("auto, both pooled", pool_tracks(halves))):
+            if "auto" not in methods:
+                break
+            g = estimate(frame, "auto", tracks=t, cnn=cnn)
+            rows.append({"method": name, "clip": video.stem[-11:], "angle_deg": ray_angle_deg(g.vp, ref, w, h),
                          "vp": np.round(g.vp, 1).tolist(), "reference": np.round(ref, 1).tolist(),
                          "confidence": round(g.confidence, 2)})
     return pd.DataFrame(rows)

@@ -86,3 +86,47 @@ def test_save_refuses_a_value_the_schema_rejects(setup, capsys):
     code = main(["calibrate", POSE.camera_id, "--manifest", str(path), "--z", "-2", "--save"])
     assert code == 2 and "not saved" in capsys.readouterr().err  # ... but z must be > 0
     assert load_manifest(path).camera_table()[POSE.camera_id].calibration.z == 1.0
+
+
+@pytest.fixture(scope="module")
+def views(tmp_path_factory):
+    """Two clips of one view (another hour: new overlay text) and one clip of another view, one camera id."""
+    from datetime import datetime, timezone
+
+    root = tmp_path_factory.mktemp("pool")
+    scene = make_scene(11, frames=100)
+    a = render_clip(scene, root / "a", POSE, start_utc=datetime(2026, 6, 1, 8, tzinfo=timezone.utc))
+    b = render_clip(scene, root / "b", POSE, start_utc=datetime(2026, 6, 1, 17, tzinfo=timezone.utc))
+    other = render_clip(make_scene(12, frames=100), root / "c", POSE,
+                        start_utc=datetime(2026, 6, 2, 9, tzinfo=timezone.utc))
+    (root / "m.yaml").write_text(MANIFEST)
+    return root, a, b, other
+
+
+def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
+    root, a, b, other = views
+    manifest = str(root / "m.yaml")
+    assert main(["camera", str(a.video), "--pool", str(b.video), "--manifest", manifest, "--json", "--save"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    cal = load_manifest(root / "m.yaml").camera_table()[POSE.camera_id].calibration
+    truth = json.loads(a.truth_json.read_text())["camera"]
+    assert cal.mode == "metric" and cal.pooled_clips == 2 and list(cal.image_size) == [352, 288]
+    assert cal.camera_height_m == pytest.approx(out["camera_height_m"]) == pytest.approx(truth["height_m"], rel=0.1)
+    assert cal.focal_px == pytest.approx(truth["focal_px"], rel=0.1)
+    assert (root / cal.view_signature).is_file()
+    assert "# another camera, untouched by the save" in (root / "m.yaml").read_text()
+    # a later run of the camera's view uses the saved camera; a clip of another view calibrates alone, and says so
+    for clip, saved in ((a, True), (other, False)):
+        assert main(["run", str(clip.video), "--manifest", manifest, "--out", str(root / "out"), "--max-frames", "40",
+                     "--no-rerun"]) == 0
+        run_dir = next((root / "out" / POSE.camera_id).glob(f"{clip.video.stem}*"))
+        record = json.loads((run_dir / "calibration.json").read_text())
+        assert ("saved in the manifest (pooled over 2 clips)" in record["scale_source"]) is saved, record
+        warnings = json.loads((run_dir / "run.json").read_text())["warnings"]
+        assert any("the view differs" in w for w in warnings) is not saved, warnings
+
+
+def test_pooling_refuses_a_clip_of_another_view(views, capsys):
+    root, a, _, other = views
+    code = main(["camera", str(a.video), "--pool", str(other.video), "--manifest", str(root / "m.yaml"), "--json"])
+    assert code == 1 and "does not show the view" in capsys.readouterr().err

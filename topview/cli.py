@@ -107,6 +107,32 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
     return frame, tracks
 
 
+def _frame_and_pooled_tracks(args, manifest, with_tracks: bool):
+    """The first input's frame and the tracks of it and of every ``--pool`` clip (one camera), ids kept apart."""
+    from topview.vp.tracks import pool_tracks
+
+    frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks)
+    pool = getattr(args, "pool", None) or []
+    if not pool or not with_tracks:
+        return frame, tracks
+    from topview.camera.view import SAME_VIEW_MIN, clip_signature, view_similarity
+
+    tables = [] if tracks is None else [tracks]
+    reference = clip_signature(args.input)
+    for clip in pool:
+        other, more = _frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True)
+        if other.shape != frame.shape:
+            raise ValueError(f"{clip}: {other.shape[1]}x{other.shape[0]} frames, but {args.input} is "
+                             f"{frame.shape[1]}x{frame.shape[0]}: pooled clips must share one view")
+        similarity = view_similarity(reference, clip_signature(clip))
+        if similarity < SAME_VIEW_MIN:
+            raise ValueError(f"{clip} does not show the view of {args.input} (view similarity {similarity:.2f} < "
+                             f"{SAME_VIEW_MIN}: the camera was turned or zoomed); pool only clips of one view")
+        if more is not None:
+            tables.append(more)
+    return frame, pool_tracks(tables)
+
+
 def _cmd_vp(args: argparse.Namespace) -> int:
     import json
 
@@ -121,10 +147,9 @@ def _cmd_vp(args: argparse.Namespace) -> int:
         return 2
     try:
         manifest = _load_manifest_or_default(args.manifest) if args.method in ("tracks", "auto") else None
-        image, tracks = _frame_and_tracks(args.input, manifest, args.max_frames,
-                                          with_tracks=args.method in ("tracks", "auto"))
+        image, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=args.method in ("tracks", "auto"))
         geometry = estimate(image, args.method, tracks=tracks)
-    except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError) as err:
+    except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
     if args.json:
@@ -151,10 +176,14 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     try:
         manifest = _load_manifest_or_default(args.manifest)
         camera = manifest.camera_table().get(args.camera or camera_id_from_name(args.input) or "")
-        frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=True)
+        frame, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=True)
         if tracks is None:  # a still: no trajectories, the scale comes from lane markings
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
-        calibration, geometry = calibrate_clip(frame, tracks, camera.calibration if camera else None, args.mode)
+        override = camera.calibration if camera else None
+        if args.pool or args.save:  # estimate afresh, not from a camera saved earlier
+            override = override.model_copy(update={"focal_px": None, "camera_height_m": None, "tilt_deg": None,
+                                                   "roll_deg": None, "image_size": None}) if override else None
+        calibration, geometry = calibrate_clip(frame, tracks, override, args.mode)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -167,8 +196,51 @@ def _cmd_camera(args: argparse.Namespace) -> int:
             print(f"error: --to-ground takes X,Y pixel pairs, got {args.to_ground}", file=sys.stderr)
             return 2
         out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in calibration.to_ground(pts)]
+    if args.save:
+        error = _save_pooled_camera(args, manifest, camera, calibration, frame.shape, out)
+        if error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
     print(json.dumps(out, default=float) if args.json else json.dumps(out, indent=2, default=float))
     return 0
+
+
+def _save_pooled_camera(args, manifest, camera, calibration, shape, out: dict) -> str | None:
+    """Write the estimated metric camera into the camera's manifest entry (and the view it belongs to beside
+    the manifest, so that clips of another view are not forced into it); an error message, or None."""
+    from topview.io.manifest import ManifestError
+    from topview.io.video import STILL_SUFFIXES
+    from topview.io.manifest_edit import save_camera_overrides
+
+    cam_id = args.camera or (camera.id if camera else None)
+    if getattr(calibration, "mode", None) != "metric":
+        return "--save keeps a metric camera; this calibration is " + str(getattr(calibration, "mode", "?"))
+    if not cam_id:
+        return "--save needs --camera ID (no camera id in the file name)"
+    if not args.manifest.is_file():
+        return f"--save: manifest {args.manifest} not found"
+    c = calibration.camera
+    values = {"mode": "metric", "focal_px": c.focal_px, "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg,
+              "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
+              "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or [])}
+    defaults = {"name": camera.name, "lat": camera.lat, "lon": camera.lon} if camera else None
+    if defaults is None:
+        return f"--save: camera {cam_id} has no entry (lat/lon) in {args.manifest}"
+    if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
+        import numpy as np
+
+        from topview.camera.view import clip_signature
+
+        rel = Path("calibration_views") / f"{cam_id}.npy"
+        (args.manifest.parent / rel.parent).mkdir(exist_ok=True)
+        np.save(args.manifest.parent / rel, clip_signature(args.input).astype(np.float16))
+        values["view_signature"] = rel.as_posix()
+    try:
+        save_camera_overrides(args.manifest, cam_id, values, defaults=defaults)
+    except ManifestError as err:
+        return f"--save: {err}"
+    out["saved_to"] = f"{args.manifest} cameras[id={cam_id}].calibration"
+    return None
 
 
 def _analytics_config(args, manifest):
@@ -406,6 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "auto: all evidence combined (default)")
     vp.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
     vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/auto")
+    vp.add_argument("--pool", nargs="+", metavar="CLIP", default=None,
+                    help="more clips of the same camera (same view): their trajectories are pooled with the input's")
     vp.add_argument("--json", action="store_true", help='print {"vp": [x, y], "horizon": [a, b, c], ...}')
     vp.set_defaults(func=_cmd_vp)
 
@@ -419,6 +493,11 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("--camera", default=None, help="camera id (default: parsed from the file name)")
     cam.add_argument("--max-frames", type=int, default=None)
     cam.add_argument("--to-ground", nargs="+", metavar="X,Y", help="image points to map to ground metres")
+    cam.add_argument("--pool", nargs="+", metavar="CLIP", default=None,
+                     help="more clips of the same camera (same view): trajectories and road-user sizes pooled")
+    cam.add_argument("--save", action="store_true",
+                     help="write the metric camera into the camera's manifest entry; later runs of the camera use "
+                          "it instead of calibrating each clip alone")
     cam.add_argument("--json", action="store_true", help="one line of JSON")
     cam.set_defaults(func=_cmd_camera)
 

@@ -123,6 +123,30 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     return obs, record, warnings
 
 
+def _camera_for_view(camera, manifest: Manifest, clip: Path):
+    """The camera entry, without its saved metric camera when this clip shows another view than the one it was
+    saved for (PTZ cameras are turned and zoomed); a warning says so."""
+    cal = camera.calibration if camera is not None else None
+    if cal is None or not cal.has_metric_camera or not cal.view_signature:
+        return camera, []
+    from topview.camera.view import SAME_VIEW_MIN, clip_signature, view_similarity
+
+    path = manifest.resolve(cal.view_signature)
+    try:
+        saved = np.load(path).astype(np.float32)
+        similarity = view_similarity(saved, clip_signature(clip))
+    except (OSError, ValueError) as err:
+        return camera, [f"{clip.name}: saved camera's view {path} unreadable ({err}); used without the check"]
+    if similarity >= SAME_VIEW_MIN:
+        return camera, []
+    plain = cal.model_copy(update={"focal_px": None, "camera_height_m": None, "tilt_deg": None, "roll_deg": None,
+                                   "image_size": None, "view_signature": None})
+    msg = (f"{clip.name}: the view differs from the one camera {camera.id}'s saved camera belongs to (similarity "
+           f"{similarity:.2f} < {SAME_VIEW_MIN}); calibrated from this clip alone")
+    log.warning(msg)
+    return camera.model_copy(update={"calibration": plain}), [msg]
+
+
 def clip_contacts(tracks: pd.DataFrame, threshold_m: float) -> pd.DataFrame:
     """Per-frame pairs of people closer than ``threshold_m`` in the BEV (for the recording's contact view)."""
     from topview.analytics.proximity import proximity_pairs
@@ -191,6 +215,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     calibration = None
     if geometry and len(tracks):
         t0 = time.perf_counter()
+        camera, view_warnings = _camera_for_view(camera, manifest, info.path)
+        warnings += view_warnings
         try:
             tracks, calibration, geo_warnings = geometry_stage(info.path, tracks, info.fps, camera)
             warnings += geo_warnings

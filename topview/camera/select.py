@@ -27,6 +27,29 @@ def pick_vp2(geometry: SceneGeometry, width: int, height: int):
     return None if best is None else best[0]
 
 
+def saved_camera(override, width: int, height: int):
+    """The metric camera saved in the manifest (e.g. pooled over several clips), at this frame's size."""
+    from topview.camera.calibrate import Calibration
+    from topview.camera.pinhole import PinholeCamera
+    from topview.vp.types import SceneGeometry
+
+    w0, h0 = override.image_size
+    if abs(width / height - w0 / h0) > 0.01:
+        raise ValueError(f"the saved camera was estimated on {w0}x{h0} frames, this clip is {width}x{height} "
+                         f"(another aspect ratio: the view has changed; re-run `topview camera ... --save`)")
+    k = width / w0
+    cam = PinholeCamera(width, height, override.focal_px * k, override.camera_height_m, override.tilt_deg, 0.0,
+                        override.roll_deg)
+    yaw = np.radians(override.road_yaw_deg or 0.0)
+    vp = cam.vanishing_point([np.sin(yaw), np.cos(yaw), 0.0])
+    source = f"saved in the manifest (pooled over {override.pooled_clips} clips)" if override.pooled_clips \
+        else "saved in the manifest"
+    cal = Calibration(cam, "metric", 1.0, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
+                                            "scale_source": source, "vp": vp.tolist(),
+                                            "horizon": cam.horizon().tolist()})
+    return cal, SceneGeometry(vp, cam.horizon(), "saved camera", 1.0, {})
+
+
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
                    vp_method: str = "auto"):
     """The clip's camera and the scene geometry it came from.
@@ -38,6 +61,8 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     if mode is None and override is not None and (override.homography or override.image_points):
         mode = "explicit"
     mode = mode or "metric"
+    if mode == "metric" and override is not None and override.has_metric_camera:
+        return saved_camera(override, w, h)
     geometry = estimate(frame_bgr, vp_method, tracks=tracks)
     if mode == "explicit":
         if override is None or not (override.homography or override.image_points):

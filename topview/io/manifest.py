@@ -37,6 +37,17 @@ class CalibrationOverride(_Strict):
     image_points: list[tuple[float, float]] | None = None
     ground_points: list[tuple[float, float]] | None = None
     road_bearing_deg: float | None = Field(None, ge=0, lt=360)
+    # a metric camera saved by `topview camera CLIP --pool ... --save` (pooled over several clips of the camera)
+    focal_px: float | None = Field(None, gt=0, description="metric mode: focal length in pixels")
+    camera_height_m: float | None = Field(None, gt=0, le=200, description="metric mode: height above the road")
+    tilt_deg: float | None = Field(None, gt=-90, lt=90, description="metric mode: downward tilt")
+    roll_deg: float | None = Field(None, ge=-45, le=45)
+    road_yaw_deg: float | None = Field(None, ge=-180, le=180, description="road direction relative to the view")
+    image_size: tuple[int, int] | None = Field(None, description="metric mode: width, height the camera was "
+                                                                 "estimated at")
+    pooled_clips: int | None = Field(None, ge=1, description="clips the saved camera was pooled over")
+    view_signature: str | None = Field(None, description="the view the saved camera belongs to (.npy, relative "
+                                                         "to the manifest); clips of another view calibrate alone")
 
     @model_validator(mode="after")
     def _check_pairs(self) -> "CalibrationOverride":
@@ -49,7 +60,15 @@ class CalibrationOverride(_Strict):
                 raise ValueError(f"{len(self.image_points)} image_points but {len(self.ground_points)} ground_points")
             if len(self.image_points) < 4:
                 raise ValueError(f"need at least 4 image/ground point pairs, got {len(self.image_points)}")
+        camera = [self.focal_px, self.camera_height_m, self.tilt_deg, self.roll_deg, self.image_size]
+        if any(v is not None for v in camera) and any(v is None for v in camera):
+            raise ValueError("a saved metric camera needs focal_px, camera_height_m, tilt_deg, roll_deg and "
+                             "image_size together")
         return self
+
+    @property
+    def has_metric_camera(self) -> bool:
+        return self.focal_px is not None
 
 
 class Camera(_Strict):

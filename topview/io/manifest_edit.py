@@ -22,6 +22,8 @@ def save_camera_overrides(path: Path | str, camera_id: str, calibration: dict | 
     path = Path(path)
     yaml = YAML()  # round-trip: comments, key order, quoting kept
     yaml.preserve_quotes = True
+    yaml.indent(mapping=2, sequence=4, offset=2)  # the manifest's own style: "cameras:\n  - id: ..."
+    yaml.width = 4096  # never re-wrap long flow mappings
     doc = yaml.load(path.read_text()) or {}
     cameras = doc.setdefault("cameras", [])
     entry = next((c for c in cameras if str(c.get("id")) == camera_id), None)
