@@ -1,4 +1,5 @@
-"""Milliseconds per frame of each VP method on 2 cores (JamCam-sized frames; the CNN target is <= 10 ms).
+"""Milliseconds per frame of each VP method on 2 cores (JamCam-sized frames; the CNN target is <= 10 ms), with
+both CNN backends measured in the same run.
 
     python benchmarks/bench_vp.py [--frames 30]
 """
@@ -26,27 +27,30 @@ def main() -> None:
     args = ap.parse_args()
     with ClipReader(CLIP) as reader:
         frames = [f.image_bgr for f in reader.frames(max_frames=args.frames)]
-    cnn = CnnVP(threads=2)
-    cnn.estimate(frames[0])  # warm-up
-    rows = []
-    t0 = time.perf_counter()
     edges = [edges_300(f) for f in frames]
-    pre = (time.perf_counter() - t0) / len(frames)
-    t0 = time.perf_counter()
-    for e in edges:
-        cnn.predict_normalised(e[None])
-    net = (time.perf_counter() - t0) / len(frames)
-    t0 = time.perf_counter()
-    cnn.predict_normalised(np.stack(edges))
-    batched = (time.perf_counter() - t0) / len(frames)
-    rows.append({"method": "cnn (edges + network, batch 1)", "ms_per_frame": 1e3 * (pre + net)})
-    rows.append({"method": "cnn network only, batch 1", "ms_per_frame": 1e3 * net})
-    rows.append({"method": f"cnn network only, batch {len(frames)}", "ms_per_frame": 1e3 * batched})
+    rows = []
+    for backend in ("onnx", "torch"):
+        cnn = CnnVP(threads=2, backend=backend)
+        cnn.estimate(frames[0])  # warm-up
+        t0 = time.perf_counter()
+        for f in frames:
+            edges_300(f)
+        pre = (time.perf_counter() - t0) / len(frames)
+        t0 = time.perf_counter()
+        for e in edges:
+            cnn.predict_normalised(e[None])
+        net = (time.perf_counter() - t0) / len(frames)
+        t0 = time.perf_counter()
+        cnn.predict_normalised(np.stack(edges))
+        batched = (time.perf_counter() - t0) / len(frames)
+        rows.append({"method": f"cnn {backend} (edges + network, batch 1)", "ms_per_frame": 1e3 * (pre + net)})
+        rows.append({"method": f"cnn {backend} network only, batch 1", "ms_per_frame": 1e3 * net})
+        rows.append({"method": f"cnn {backend} network only, batch {len(frames)}", "ms_per_frame": 1e3 * batched})
     t0 = time.perf_counter()
     for f in frames[:10]:
         estimate_lines(f)
     rows.append({"method": "lines", "ms_per_frame": 1e3 * (time.perf_counter() - t0) / 10})
-    print(f"trunk blocks: {cnn.model.num_blocks}, input 300x300 edges")
+    print("input 300x300 edges; onnx = onnxruntime on the exported network (the default), torch = eager PyTorch")
     print(pd.DataFrame(rows).to_string(index=False, float_format="{:.1f}".format))
 
 

@@ -73,7 +73,7 @@ def main() -> None:
     from topview.io.manifest import load_manifest
     from topview.io.models import resolve_model
     from topview.nn.mobilenet_v2 import load_imagenet_features
-    from topview.vp.cnn import build_model, log_cosh
+    from topview.vp.cnn import build_model, export_onnx, log_cosh
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--manifest", type=Path, default=ROOT / "data_manifest.yaml")
@@ -89,9 +89,14 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "topview" / "vp" / "weights")
     ap.add_argument("--evaluate-only", action="store_true",
                     help="no training: score the saved weights on the test split and (re)write the model card")
+    ap.add_argument("--export-onnx", action="store_true",
+                    help="no training: export the saved weights for onnxruntime (vp_mobilenet_v2.onnx beside them)")
     ap.add_argument("--history-log", type=Path, default=None,
                     help="with --evaluate-only: a training log whose JSON lines give the loss history")
     args = ap.parse_args()
+    if args.export_onnx:
+        print(f"exported {export_onnx(args.out / 'vp_mobilenet_v2.pt', args.out / 'vp_mobilenet_v2.onnx')}")
+        return
     torch.manual_seed(0)
     torch.set_num_threads(2)
     manifest = load_manifest(args.manifest)
@@ -171,6 +176,7 @@ def main() -> None:
     _, pred = evaluate("test")
     metrics = test_metrics(pred, data["vp"][idx["test"]], data["weather"][idx["test"]])
     save(best_state)
+    export_onnx(args.out / "vp_mobilenet_v2.pt", args.out / "vp_mobilenet_v2.onnx")
     card = {"data": f"{len(data['vp'])} synthetic frames from {len(scenes)} scenes (topview.synth), "
                     f"day/night/rain; split 80/10/10 by scene",
             "input": "grey 300x300 Canny edges", "trunk_blocks": args.blocks, "frozen_blocks": args.freeze_blocks,
@@ -191,9 +197,10 @@ def test_metrics(pred: np.ndarray, truth: np.ndarray, weather: np.ndarray) -> di
 
 
 def evaluate_saved(args, data: dict, idx: dict, n_scenes: int) -> None:
-    from topview.vp.cnn import CnnVP
+    from topview.vp.cnn import CnnVP, load_model
 
     model = CnnVP(args.out / "vp_mobilenet_v2.pt", threads=2)
+    num_blocks = int(load_model(args.out / "vp_mobilenet_v2.pt").num_blocks)
     test = idx["test"]
     pred = np.concatenate([model.predict_normalised(data["edges"][test[s:s + 64]]) for s in range(0, len(test), 64)])
     history = []
@@ -201,7 +208,7 @@ def evaluate_saved(args, data: dict, idx: dict, n_scenes: int) -> None:
         history = [json.loads(line) for line in args.history_log.read_text().splitlines() if line.startswith("{")]
     card = {"data": f"{len(data['vp'])} synthetic frames from {n_scenes} scenes (topview.synth), day/night/rain; "
                     f"split 80/10/10 by scene", "input": "grey 300x300 Canny edges",
-            "trunk_blocks": int(model.model.num_blocks), "frozen_blocks": args.freeze_blocks,
+            "trunk_blocks": num_blocks, "frozen_blocks": args.freeze_blocks,
             "epochs_run": len(history), "stopped": "by hand at the session's time limit, not by early stopping"
             if history else None,
             "best_val_logcosh": min((h["val_logcosh"] for h in history), default=None),

@@ -129,3 +129,25 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
     a, b, c = g.horizon
     ta, tb, tc = truth["horizon"]
     assert abs(-(a * w / 2 + c) / b - (-(ta * w / 2 + tc) / tb)) < 0.05 * h
+
+
+@pytest.mark.skipif(not WEIGHTS.exists(), reason="VP CNN weights not trained yet")
+def test_onnx_export_matches_torch_and_a_stale_export_is_not_used(tmp_path):
+    """The shipped ONNX network (the default backend) gives the torch network's VP; an export of other weights
+    is refused by its recorded sha256 and auto falls back to torch."""
+    import shutil
+
+    from topview.vp.cnn import CnnVP, edges_300
+
+    edges = np.stack([edges_300(rendered(s)[0]) for s in SEEDS[:3]])
+    fast, slow = CnnVP(backend="auto"), CnnVP(backend="torch")
+    assert fast.backend == "onnx"
+    np.testing.assert_allclose(fast.predict_normalised(edges), slow.predict_normalised(edges), atol=1e-4)
+    other = tmp_path / "vp_mobilenet_v2.pt"
+    shutil.copy(WEIGHTS, other)
+    shutil.copy(WEIGHTS.with_suffix(".onnx"), tmp_path / "vp_mobilenet_v2.onnx")
+    with open(other, "ab") as f:  # same tensors, other bytes: the export no longer matches
+        f.write(b"\0")
+    assert CnnVP(other, backend="auto").backend == "torch"
+    with pytest.raises(FileNotFoundError, match="stale"):
+        CnnVP(other, backend="onnx")

@@ -14,6 +14,8 @@ from topview.vp.types import SceneGeometry, horizontal_line_through, no_evidence
 
 INPUT_SIZE = 300
 WEIGHTS = Path(__file__).with_name("weights") / "vp_mobilenet_v2.pt"
+#: the same network exported for onnxruntime (4x faster than torch on 2 cores; see benchmarks/bench_vp.py)
+ONNX_WEIGHTS = WEIGHTS.with_suffix(".onnx")
 
 
 def edges_300(image_bgr: np.ndarray) -> np.ndarray:
@@ -70,28 +72,89 @@ def log_cosh(pred, target):
     return (d + torch.nn.functional.softplus(-2 * d) - np.log(2.0)).mean()
 
 
+def load_model(weights: Path | str = WEIGHTS):
+    """The trained torch network in eval mode."""
+    import torch
+
+    if not Path(weights).exists():
+        raise FileNotFoundError(f"{weights}: VP model weights not found; train them with "
+                                f"`python pipelines/train_vp.py` or reinstall topview")
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    model = build_model(int(state.pop("_num_blocks").item()))
+    model.load_state_dict({k: v.float() for k, v in state.items()})
+    return model.eval()
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def export_onnx(weights: Path | str = WEIGHTS, out: Path | str = ONNX_WEIGHTS) -> Path:
+    """Export uint8 edges (B, 300, 300) -> normalised VP (B, 2), input normalisation included; the .pt's sha256
+    is kept in the file's metadata so a stale export is never used."""
+    import onnx
+    import torch
+
+    model = load_model(weights)
+
+    class EdgesToVP(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.model = model
+
+        def forward(self, edges):
+            return self.model(self.model.normalise(edges))
+
+    out = Path(out)
+    torch.onnx.export(EdgesToVP().eval(), (torch.zeros(1, INPUT_SIZE, INPUT_SIZE, dtype=torch.uint8),), str(out),
+                      input_names=["edges"], output_names=["vp"], dynamic_axes={"edges": {0: "b"}, "vp": {0: "b"}},
+                      opset_version=17, dynamo=False)
+    proto = onnx.load(str(out))
+    onnx.helper.set_model_props(proto, {"source_sha256": _sha256(Path(weights))})
+    onnx.save(proto, str(out))
+    return out
+
+
 class CnnVP:
-    """Inference wrapper: image -> SceneGeometry (the horizon is taken level through the VP)."""
+    """Inference wrapper: image -> SceneGeometry (the horizon is taken level through the VP).
 
-    def __init__(self, weights: Path | str = WEIGHTS, threads: int | None = None):
-        import torch
+    ``backend``: "onnx" (onnxruntime on the exported network), "torch", or "auto": onnx when an export of these
+    very weights sits beside them, else torch.
+    """
 
-        if not Path(weights).exists():
+    def __init__(self, weights: Path | str = WEIGHTS, threads: int | None = None, backend: str = "auto"):
+        weights = Path(weights)
+        if not weights.exists():
             raise FileNotFoundError(f"{weights}: VP model weights not found; train them with "
                                     f"`python pipelines/train_vp.py` or reinstall topview")
-        state = torch.load(weights, map_location="cpu", weights_only=True)
-        self.model = build_model(int(state.pop("_num_blocks").item()))
-        self.model.load_state_dict({k: v.float() for k, v in state.items()})
-        self.model.eval()
-        if threads:
-            torch.set_num_threads(threads)
-        self._torch = torch
+        onnx_path = weights.with_suffix(".onnx")
+        if backend not in ("auto", "onnx", "torch"):
+            raise ValueError(f"unknown CNN backend {backend!r}; choose auto, onnx or torch")
+        self.backend = "torch"
+        if backend in ("auto", "onnx"):
+            session = _onnx_session(onnx_path, weights, threads)
+            if session is not None:
+                self._session, self.backend = session, "onnx"
+            elif backend == "onnx":
+                raise FileNotFoundError(f"{onnx_path}: no ONNX export of {weights.name} (or a stale one); run "
+                                        f"`python pipelines/train_vp.py --export-onnx`")
+        if self.backend == "torch":
+            import torch
+
+            self.model = load_model(weights)
+            if threads:
+                torch.set_num_threads(threads)
+            self._torch = torch
 
     def predict_normalised(self, edges: np.ndarray) -> np.ndarray:
         """(B, 300, 300) uint8 edges -> (B, 2) VP / image size."""
+        edges = np.ascontiguousarray(edges, dtype=np.uint8)
+        if self.backend == "onnx":
+            return self._session.run(None, {"edges": edges})[0]
         with self._torch.inference_mode():
-            x = self.model.normalise(self._torch.from_numpy(np.ascontiguousarray(edges)))
-            return self.model(x).numpy()
+            return self.model(self.model.normalise(self._torch.from_numpy(edges))).numpy()
 
     def estimate(self, image_bgr: np.ndarray) -> SceneGeometry:
         h, w = image_bgr.shape[:2]
@@ -103,3 +166,17 @@ class CnnVP:
         # The regressor has no notion of its own error: a fixed, modest confidence, lower for sparse edges.
         confidence = float(np.clip(density / 0.03, 0, 1) * 0.4)
         return SceneGeometry(xy, horizontal_line_through(xy), "cnn", confidence, {"edge_density": density})
+
+
+def _onnx_session(path: Path, weights: Path, threads: int | None):
+    """An onnxruntime session of ``path`` if it exists and was exported from ``weights``, else None."""
+    if not path.exists():
+        return None
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    if threads:
+        options.intra_op_num_threads = threads
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    meta = session.get_modelmeta().custom_metadata_map
+    return session if meta.get("source_sha256") == _sha256(weights) else None
