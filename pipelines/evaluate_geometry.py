@@ -25,7 +25,8 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, unit_camera
+from topview.camera.calibrate import calibrate_metric, focal_from_vps, unit_camera
+from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.select import pick_vp2
 from topview.vp.lines import estimate_lines
@@ -76,7 +77,22 @@ def brno() -> pd.DataFrame:
         ours = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
         theirs = np.array([dub["scale"] * np.linalg.norm(dproj(a) - dproj(b)) for a, b in zip(p1, p2)])
         along = np.array([bool(p["toVP1"]) for p in pairs])
-        for name, est in (("topview metric (auto)", ours), ("dubska_bmvc14 (published)", theirs)):
+        # the paper's manual mode has no metric scale: give it the one scale that fits the truth best (its best case)
+        paper = paper_homography(g.vp, w, h)
+        d_paper = np.linalg.norm(paper.to_ground(p1) - paper.to_ground(p2), axis=1)
+        d_paper *= np.median(true / d_paper)
+        # diagnostic, not a method: our VP, horizon and lane scale with the focal length of the calibration fitted
+        # to the ground truth (dubska_optimal_calib), to show how much of our error is the focal length
+        opt = published[session]["dubska_optimal_calib"]
+        f_opt = focal_from_vps(opt["vp1"], opt["vp2"], w, h)
+        cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=f_opt)
+        cal_f = calibrate_metric(g.vp, g.horizon, w, h, focal_px=f_opt,
+                                 lane_offsets_unit=lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"],
+                                                                        mask=mask))
+        d_f = np.linalg.norm(cal_f.to_ground(p1) - cal_f.to_ground(p2), axis=1)
+        for name, est in (("topview metric (auto)", ours), ("dubska_bmvc14 (published)", theirs),
+                          ("paper z=1 x=0, scale fitted to truth", d_paper),
+                          ("diagnostic: ours with the truth-fitted focal length", d_f)):
             err = np.abs(est - true) / true
             for a, e in zip(along, err):
                 rows.append({"method": name, "session": session, "along_road": a, "rel_err": e})
