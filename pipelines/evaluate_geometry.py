@@ -265,7 +265,7 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--only", nargs="+", default=["synth", "brno"])
+    ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth"])
     ap.add_argument("--seeds", type=int, default=6)
     args = ap.parse_args()
     pd.set_option("display.width", 200)
