@@ -130,3 +130,14 @@ def test_pooling_refuses_a_clip_of_another_view(views, capsys):
     root, a, _, other = views
     code = main(["camera", str(a.video), "--pool", str(other.video), "--manifest", str(root / "m.yaml"), "--json"])
     assert code == 1 and "does not show the view" in capsys.readouterr().err
+
+
+def test_vp_pools_the_trajectories_of_several_clips(views, capsys):
+    from topview.vp.auto import ray_angle_deg
+
+    root, a, b, _ = views
+    truth = json.loads(a.truth_json.read_text())["vp_road_px"]
+    assert main(["vp", str(a.video), "--pool", str(b.video), "--method", "tracks", "--manifest",
+                 str(root / "m.yaml"), "--json"]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["method"] == "tracks" and ray_angle_deg(record["vp"], truth, 352, 288) < 3.0, record
