@@ -113,7 +113,7 @@ def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
     assert cal.mode == "metric" and cal.pooled_clips == 2 and list(cal.image_size) == [352, 288]
     assert cal.camera_height_m == pytest.approx(out["camera_height_m"]) == pytest.approx(truth["height_m"], rel=0.1)
     assert cal.focal_px == pytest.approx(truth["focal_px"], rel=0.1)
-    assert (root / cal.view_signature).is_file()
+    assert (root / cal.view_signature).is_file() and cal.confidence == pytest.approx(out["confidence"], abs=1e-4)
     assert "# another camera, untouched by the save" in (root / "m.yaml").read_text()
     # a later run of the camera's view uses the saved camera; a clip of another view calibrates alone, and says so
     for clip, saved in ((a, True), (other, False)):
@@ -122,6 +122,7 @@ def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
         run_dir = next((root / "out" / POSE.camera_id).glob(f"{clip.video.stem}*"))
         record = json.loads((run_dir / "calibration.json").read_text())
         assert ("saved in the manifest (pooled over 2 clips)" in record["scale_source"]) is saved, record
+        assert (record["confidence"] == pytest.approx(cal.confidence)) is saved  # not promoted to 1
         warnings = json.loads((run_dir / "run.json").read_text())["warnings"]
         assert any("the view differs" in w for w in warnings) is not saved, warnings
 
@@ -141,3 +142,13 @@ def test_vp_pools_the_trajectories_of_several_clips(views, capsys):
                  str(root / "m.yaml"), "--json"]) == 0
     record = json.loads(capsys.readouterr().out)
     assert record["method"] == "tracks" and ray_angle_deg(record["vp"], truth, 352, 288) < 3.0, record
+
+
+def test_pooled_tracks_keep_clips_apart():
+    import pandas as pd
+
+    from topview.vp.tracks import pool_tracks
+
+    one = pd.DataFrame({"frame": [0, 1, 1], "track_id": [0, 0, 1], "x1": 0.0})
+    pooled = pool_tracks([one, one])
+    assert pooled["track_id"].tolist() == [0, 0, 1, 2, 2, 3] and pooled["frame"].tolist() == [0, 1, 1, 2, 3, 3]

@@ -109,10 +109,13 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
 
 def _frame_and_pooled_tracks(args, manifest, with_tracks: bool):
     """The first input's frame and the tracks of it and of every ``--pool`` clip (one camera), ids kept apart."""
+    from topview.io.video import STILL_SUFFIXES
     from topview.vp.tracks import pool_tracks
 
-    frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks)
     pool = getattr(args, "pool", None) or []
+    if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
+        raise ValueError(f"--pool pools the trajectories of clips; {args.input} is a still")
+    frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks)
     if not pool or not with_tracks:
         return frame, tracks
     from topview.camera.view import SAME_VIEW_MIN, clip_signature, view_similarity
@@ -182,7 +185,8 @@ def _cmd_camera(args: argparse.Namespace) -> int:
         override = camera.calibration if camera else None
         if args.pool or args.save:  # estimate afresh, not from a camera saved earlier
             override = override.model_copy(update={"focal_px": None, "camera_height_m": None, "tilt_deg": None,
-                                                   "roll_deg": None, "image_size": None}) if override else None
+                                                   "roll_deg": None, "image_size": None, "confidence": None}
+                                           ) if override else None
         calibration, geometry = calibrate_clip(frame, tracks, override, args.mode)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -197,7 +201,7 @@ def _cmd_camera(args: argparse.Namespace) -> int:
             return 2
         out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in calibration.to_ground(pts)]
     if args.save:
-        error = _save_pooled_camera(args, manifest, camera, calibration, frame.shape, out)
+        error = _save_pooled_camera(args, camera, calibration, frame.shape, out)
         if error:
             print(f"error: {error}", file=sys.stderr)
             return 1
@@ -205,12 +209,12 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     return 0
 
 
-def _save_pooled_camera(args, manifest, camera, calibration, shape, out: dict) -> str | None:
+def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | None:
     """Write the estimated metric camera into the camera's manifest entry (and the view it belongs to beside
     the manifest, so that clips of another view are not forced into it); an error message, or None."""
     from topview.io.manifest import ManifestError
-    from topview.io.video import STILL_SUFFIXES
     from topview.io.manifest_edit import save_camera_overrides
+    from topview.io.video import STILL_SUFFIXES
 
     cam_id = args.camera or (camera.id if camera else None)
     if getattr(calibration, "mode", None) != "metric":
@@ -222,7 +226,8 @@ def _save_pooled_camera(args, manifest, camera, calibration, shape, out: dict) -
     c = calibration.camera
     values = {"mode": "metric", "focal_px": c.focal_px, "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg,
               "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
-              "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or [])}
+              "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
+              "confidence": float(calibration.confidence)}
     defaults = {"name": camera.name, "lat": camera.lat, "lon": camera.lon} if camera else None
     if defaults is None:
         return f"--save: camera {cam_id} has no entry (lat/lon) in {args.manifest}"

@@ -140,7 +140,7 @@ def _camera_for_view(camera, manifest: Manifest, clip: Path):
     if similarity >= SAME_VIEW_MIN:
         return camera, []
     plain = cal.model_copy(update={"focal_px": None, "camera_height_m": None, "tilt_deg": None, "roll_deg": None,
-                                   "image_size": None, "view_signature": None})
+                                   "image_size": None, "view_signature": None, "confidence": None})
     msg = (f"{clip.name}: the view differs from the one camera {camera.id}'s saved camera belongs to (similarity "
            f"{similarity:.2f} < {SAME_VIEW_MIN}); calibrated from this clip alone")
     log.warning(msg)

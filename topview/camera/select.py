@@ -44,10 +44,11 @@ def saved_camera(override, width: int, height: int):
     vp = cam.vanishing_point([np.sin(yaw), np.cos(yaw), 0.0])
     source = f"saved in the manifest (pooled over {override.pooled_clips} clips)" if override.pooled_clips \
         else "saved in the manifest"
-    cal = Calibration(cam, "metric", 1.0, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
+    confidence = override.confidence if override.confidence is not None else 1.0  # 1.0: set by hand
+    cal = Calibration(cam, "metric", confidence, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
                                             "scale_source": source, "vp": vp.tolist(),
                                             "horizon": cam.horizon().tolist()})
-    return cal, SceneGeometry(vp, cam.horizon(), "saved camera", 1.0, {})
+    return cal, SceneGeometry(vp, cam.horizon(), "saved camera", confidence, {})
 
 
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,

@@ -46,6 +46,7 @@ class CalibrationOverride(_Strict):
     image_size: tuple[int, int] | None = Field(None, description="metric mode: width, height the camera was "
                                                                  "estimated at")
     pooled_clips: int | None = Field(None, ge=1, description="clips the saved camera was pooled over")
+    confidence: float | None = Field(None, ge=0, le=1, description="the saved camera's confidence when estimated")
     view_signature: str | None = Field(None, description="the view the saved camera belongs to (.npy, relative "
                                                          "to the manifest); clips of another view calibrate alone")
 

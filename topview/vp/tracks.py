@@ -66,11 +66,13 @@ def estimate_tracks(tracks: pd.DataFrame, width: int, height: int, seed: int = 0
 
 
 def pool_tracks(tables: list[pd.DataFrame]) -> pd.DataFrame:
-    """Concatenate several clips' tracks of one camera with track ids kept apart."""
-    out, offset = [], 0
+    """Concatenate several clips' tracks of one camera with track ids and frame numbers kept apart (frame k of
+    one clip and frame k of another are different instants: their boxes must never meet, e.g. as occluders)."""
+    out, id_offset, frame_offset = [], 0, 0
     for t in tables:
         if t.empty:
             continue
-        out.append(t.assign(track_id=t["track_id"] + offset))
-        offset += int(t["track_id"].max()) + 1
+        out.append(t.assign(track_id=t["track_id"] + id_offset, frame=t["frame"] + frame_offset))
+        id_offset += int(t["track_id"].max()) + 1
+        frame_offset += int(t["frame"].max()) + 1
     return pd.concat(out, ignore_index=True) if out else tables[0].iloc[:0] if tables else pd.DataFrame()
