@@ -126,10 +126,11 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         focal_guess: focal length (px) for the zenith-only horizon fallback (default: the image width).
         road_vp_hint: a rough road VP (e.g. from tracks); the line VP nearest to it in angle is chosen.
         looks_down: the camera looks down at the ground (every street camera does): world verticals then meet
-            below the image centre, so near-vertical segments meeting above it are ground lines seen steeply from
-            above (a road or a walkway running up the image), and the zenith is
-            searched again among the remaining near-vertical segments; a horizontal VP in the same direction
-            is the same road, refitted with both line sets. False for handheld photographs (York Urban).
+            below the image centre, so near-vertical segments meeting above it are ground lines seen steeply
+            from above (a road or a walkway running up the image). Their VP joins the horizontal ones (refitted
+            with a horizontal VP in the same direction: the same road), the zenith is searched again among the
+            other near-vertical segments, and the horizon is kept above the principal point. False for handheld
+            photographs (York Urban).
     """
     h, w = image_bgr.shape[:2]
     seg = detect_segments(image_bgr, mask)
@@ -163,7 +164,8 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         if inl.sum() < 3:
             break
         idx = np.flatnonzero(free)
-        if steep_ground is not None and vps and ray_angle_deg(_euclid(vps[0][0]), _euclid(v), w, h) < 2 * threshold_deg:
+        same_road = steep_ground is not None and ray_angle_deg(_euclid(vps[0][0]), _euclid(v), w, h) < 2 * threshold_deg
+        if same_road:
             # the same road seen in its steep and its shallow lines: one VP refitted on both
             both = steep_ground.copy()
             both[idx[inl]] = True
