@@ -106,6 +106,23 @@ def brno(methods, cnn) -> pd.DataFrame:
                                     views=("session", "count"))
 
 
+def reference_spread(gt: pd.DataFrame, ref, w: int, h: int, n: int = 200) -> tuple[float, float]:
+    """How far the track-fitted reference VP moves when its annotated tracks are resampled with replacement
+    (bootstrap): the precision any estimate can be judged to against it. (median, 75th percentile) in degrees."""
+    from topview.vp.tracks import estimate_tracks
+
+    groups = [g for _, g in gt.groupby("track_id")]
+    rng = np.random.default_rng(0)
+    angles = []
+    for _ in range(n):
+        pick = rng.integers(0, len(groups), len(groups))
+        sample = pd.concat([groups[i].assign(track_id=j) for j, i in enumerate(pick)], ignore_index=True)
+        g = estimate_tracks(sample, w, h, margin_frac=0.0)
+        if g.confidence > 0:
+            angles.append(ray_angle_deg(g.vp, ref, w, h))
+    return float(np.median(angles)), float(np.percentile(angles, 75))
+
+
 def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.detect import make_detector
     from topview.io.mot import read_mot
@@ -125,6 +142,10 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
             frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
         # human boxes are tight, so no margin below the trajectories' top is needed for the reference
         ref = estimate_tracks(gt.assign(**{"class": "car"}), w, h, margin_frac=0.0).vp
+        spread = reference_spread(gt.assign(**{"class": "car"}), ref, w, h)
+        print(f"  {video.stem[-11:]}: reference VP {np.round(ref, 1).tolist()} from {gt['track_id'].nunique()} annotated "
+              f"tracks; resampling the tracks moves it by {spread[0]:.1f} deg (median), {spread[1]:.1f} deg (75th "
+              f"percentile)")
         with ClipReader(video) as reader:
             tracks, _, _ = detect_and_track(reader, make_detector(detector), make_tracker("bytetrack"))
         for method in methods:
