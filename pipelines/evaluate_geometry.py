@@ -10,7 +10,7 @@ error after the best rigid fit of our BEV frame to the world frame (our origin a
 are arbitrary); the same again with the scale fitted to the truth, which isolates the VP / focal / tilt geometry.
 
 (ii) BrnoCompSpeed sessions 0-3: our automatic calibration from the session's own screen.png alone (its line
-segments and lane markings; never the ground-truth lines) against every ``distanceMeasurement`` pair, beside the
+segments, lane markings and the vehicles our detector finds in it; never the ground-truth lines) against every ``distanceMeasurement`` pair, beside the
 published Dubska BMVC14 calibration on the same pairs (their projector: the road plane normal to VP3 at distance
 10, times their scale) and the paper's manual mode with its scale fitted to the truth (its best case).
 """
@@ -53,6 +53,10 @@ def dubska_projector(vp1, vp2, pp):
 
 
 def brno() -> pd.DataFrame:
+    from topview.detect.still import road_users_in_still
+    from topview.io.manifest import load_manifest
+
+    manifest = load_manifest(ROOT / "data_manifest.yaml")
     root = DATA / "brnocompspeed"
     published = json.loads((root / "results_camera_calibrations.json").read_text())
     rows = []
@@ -67,7 +71,9 @@ def brno() -> pd.DataFrame:
         zen = g.extra.get("zenith")
         cam1, ev = unit_camera(g.vp, g.horizon, w, h, vp2=vp2, zenith=zen)
         offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask)
-        cal = calibrate_metric(g.vp, g.horizon, w, h, vp2=vp2, lane_offsets_unit=offsets, zenith=zen)
+        vehicles = road_users_in_still(img, manifest)
+        cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2, lane_offsets_unit=offsets,
+                               zenith=zen)
         dub = published[session]["dubska_bmvc14"]
         dproj = dubska_projector(dub["vp1"], dub["vp2"], dub["pp"])
         pairs = gt["distanceMeasurement"]
@@ -86,7 +92,7 @@ def brno() -> pd.DataFrame:
         opt = published[session]["dubska_optimal_calib"]
         f_opt = focal_from_vps(opt["vp1"], opt["vp2"], w, h)
         cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=f_opt)
-        cal_f = calibrate_metric(g.vp, g.horizon, w, h, focal_px=f_opt,
+        cal_f = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, focal_px=f_opt,
                                  lane_offsets_unit=lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"],
                                                                         mask=mask))
         d_f = np.linalg.norm(cal_f.to_ground(p1) - cal_f.to_ground(p2), axis=1)
@@ -117,21 +123,16 @@ def _rigid_fit(src: np.ndarray, dst: np.ndarray, scale: bool) -> np.ndarray:
 
 
 def eth(max_pairs: int = 20000) -> pd.DataFrame:
-    from topview.classes import ROAD_USER_CLASSES
-    from topview.detect import make_detector
+    from topview.detect.still import road_users_in_still
     from topview.io.manifest import load_manifest
 
     manifest = load_manifest(ROOT / "data_manifest.yaml")
-    detector = make_detector(manifest.detector.model, manifest)
     rows, summary = [], []
     for seq in ("seq_eth", "seq_hotel"):
         root = DATA / "opentraj_eth" / seq
         img = cv2.imread(str(root / "reference.png"))
         h, w = img.shape[:2]
-        det = detector.detect([img], [0])
-        det = det[det.score >= manifest.tracker.high_score]
-        people = pd.DataFrame(det.xyxy_px, columns=["x1", "y1", "x2", "y2"]).assign(
-            frame=0, track_id=np.arange(len(det)), **{"class": np.asarray(ROAD_USER_CLASSES)[det.class_id]})
+        people = road_users_in_still(img, manifest)
         g = estimate_lines(img)
         vp2, zen = pick_vp2(g, w, h), g.extra.get("zenith")
         cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=people, vp2=vp2, zenith=zen)

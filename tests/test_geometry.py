@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import DATA, needs_data
+from conftest import DATA, ROOT, needs_data, needs_models
 from topview.camera.calibrate import Calibration, calibrate_metric
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.pinhole import PinholeCamera
@@ -208,3 +208,25 @@ def test_unoccluded_drops_only_boxes_behind_a_nearer_one():
                       "x2": [60, 70, 250, 70], "y2": [100, 80, 100, 80]})
     # box 1 overlaps box 0, which reaches lower (nearer): hidden; box 2 is apart; box 3 is alone in its frame
     assert unoccluded(t).tolist() == [True, False, True, True]
+
+
+@needs_data
+@needs_models
+def test_camera_cli_on_a_real_still_measures_the_surveyed_distances(capsys):
+    """`topview camera STILL --to-ground` on BrnoCompSpeed session0_center's frame: the scale from its lane
+    markings and the vehicles in it; the surveyed pairs of gt_data.json (used only to check) within 15%
+    (measured: 6% mean on this view, 18% over sessions 0-3; see pipelines/evaluate_geometry.py)."""
+    import json
+
+    from topview.cli import main
+
+    session = DATA / "brnocompspeed" / "dataset" / "session0_center"
+    pairs = json.loads((session / "gt_data.json").read_text())["distanceMeasurement"]
+    pts = [[p[k][0] / p[k][2], p[k][1] / p[k][2]] for p in pairs for k in ("p1", "p2")]
+    assert main(["camera", str(session / "screen.png"), "--json", "--manifest", str(ROOT / "data_manifest.yaml"),
+                 "--to-ground", *[f"{x},{y}" for x, y in pts]]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mode"] == "metric" and "lane width" in out["scale_source"] and "vehicle" in out["scale_source"]
+    ground = np.array(out["ground"], float).reshape(-1, 2, 2)
+    err = np.abs(np.linalg.norm(ground[:, 0] - ground[:, 1], axis=1) / [p["distance"] for p in pairs] - 1)
+    assert err.mean() < 0.15, err

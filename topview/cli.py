@@ -83,14 +83,19 @@ def _load_manifest_or_default(path: Path):
     return load_manifest(path)
 
 
-def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool):
-    """A still or a clip's first frame, and (for clips, when asked) its ByteTrack tracks; tracks is None for stills
-    or when not asked."""
+def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False):
+    """A still or a clip's first frame, and (for clips, when asked) its ByteTrack tracks; for a still, None, or
+    with ``detect_still`` its detected road users as one-frame tracks (their sizes help set a camera's scale)."""
     from topview.io.images import read_image
     from topview.io.video import STILL_SUFFIXES, ClipReader
 
     if Path(path).suffix.lower() in STILL_SUFFIXES:
-        return read_image(path, allow_greyscale=True), None
+        image = read_image(path, allow_greyscale=True)
+        if not (with_tracks and detect_still):
+            return image, None
+        from topview.detect.still import road_users_in_still
+
+        return image, road_users_in_still(image, manifest)
     with ClipReader(path) as reader:
         frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
     if not with_tracks:
@@ -107,7 +112,7 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
     return frame, tracks
 
 
-def _frame_and_pooled_tracks(args, manifest, with_tracks: bool):
+def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False):
     """The first input's frame and the tracks of it and of every ``--pool`` clip (one camera), ids kept apart."""
     from topview.io.video import STILL_SUFFIXES
     from topview.vp.tracks import pool_tracks
@@ -115,7 +120,8 @@ def _frame_and_pooled_tracks(args, manifest, with_tracks: bool):
     pool = getattr(args, "pool", None) or []
     if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
         raise ValueError(f"--pool pools the trajectories of clips; {args.input} is a still")
-    frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks)
+    frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
+                                      detect_still=detect_still)
     if not pool or not with_tracks:
         return frame, tracks
     from topview.camera.view import SAME_VIEW_MIN, clip_signature, view_similarity
@@ -179,8 +185,8 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     try:
         manifest = _load_manifest_or_default(args.manifest)
         camera = manifest.camera_table().get(args.camera or camera_id_from_name(args.input) or "")
-        frame, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=True)
-        if tracks is None:  # a still: no trajectories, the scale comes from lane markings
+        frame, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True)
+        if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
         if args.pool or args.save:  # estimate afresh, not from a camera saved earlier

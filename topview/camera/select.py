@@ -85,8 +85,11 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
 
     cam1, ev = unit_camera(geometry.vp, geometry.horizon, w, h, vp2=vp2, zenith=zenith)
     offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"])
+    # lane markings set the scale of a still (no trajectories; its detected road users add theirs); on clips the
+    # tracked road users do, seen at many depths
+    still = len(tracks) == 0 or tracks["frame"].nunique() == 1
     cal = calibrate_metric(geometry.vp, geometry.horizon, w, h, tracks=tracks, vp2=vp2, zenith=zenith,
-                           lane_offsets_unit=offsets if len(tracks) == 0 else None)
+                           lane_offsets_unit=offsets if still else None)
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method
     cal.evidence["vp_confidence"] = geometry.confidence
