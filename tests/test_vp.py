@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import DATA, needs_data
+from conftest import DATA, needs_data, needs_models
 from topview.cli import main
 from topview.synth import make_scene
 from topview.synth.clip import camera_look
@@ -151,3 +151,21 @@ def test_onnx_export_matches_torch_and_a_stale_export_is_not_used(tmp_path):
     assert CnnVP(other, backend="auto").backend == "torch"
     with pytest.raises(FileNotFoundError, match="stale"):
         CnnVP(other, backend="onnx")
+
+
+@needs_data
+@needs_models
+def test_auto_never_puts_the_horizon_below_a_street_camera(tmp_path):
+    """The 08926 JamCam clip (a junction): over its first 5 s the traffic used to vote for a line VP below the
+    image centre, and the horizon went through it, i.e. a camera tilted 15 degrees up. A street camera looks
+    down: the horizon stays above the principal point."""
+    from conftest import ROOT
+    from topview.cli import _frame_and_tracks
+    from topview.io.manifest import load_manifest
+
+    clip = DATA / "jamcam_labelled" / "videos" / "2019-06-28_13-03-14.659770_00001.08926.mp4"
+    frame, tracks = _frame_and_tracks(str(clip), load_manifest(ROOT / "data_manifest.yaml"), 125, with_tracks=True)
+    g = estimate(frame, "auto", tracks=tracks)
+    h, w = frame.shape[:2]
+    a, b, c = g.horizon
+    assert a * w / 2 + b * h / 2 + c > 0, g.horizon  # the centre lies below the horizon

@@ -67,6 +67,11 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     if from_tracks is not None and from_lines.confidence > 0:
         # the traffic votes among the line VPs: lines are precise, trajectories say which one is the road
         candidates = from_lines.extra.get("vps", [])
+        if looks_down:
+            # a camera looking down has its horizon above the principal point: a candidate whose horizon (the
+            # lines' direction through it) passes below the centre is not a ground direction
+            a, b, _ = from_lines.horizon
+            candidates = [v for v in candidates if a * (v[0] - w / 2) + b * (v[1] - h / 2) < 0]
         best, share = _track_vote(candidates, tracks)
         evidence["track_vote_share"] = share
         if best is not None and share >= 0.4:
