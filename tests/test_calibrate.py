@@ -111,7 +111,8 @@ def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
     cal = load_manifest(root / "m.yaml").camera_table()[POSE.camera_id].calibration
     truth = json.loads(a.truth_json.read_text())["camera"]
     assert cal.mode == "metric" and cal.pooled_clips == 2 and list(cal.image_size) == [352, 288]
-    assert cal.camera_height_m == pytest.approx(out["camera_height_m"]) == pytest.approx(truth["height_m"], rel=0.1)
+    assert cal.camera_height_m == pytest.approx(out["camera_height_m"], abs=1e-4)  # saved to 4 decimals
+    assert cal.camera_height_m == pytest.approx(truth["height_m"], rel=0.1)
     assert cal.focal_px == pytest.approx(truth["focal_px"], rel=0.1)
     assert (root / cal.view_signature).is_file() and cal.confidence == pytest.approx(out["confidence"], abs=1e-4)
     assert "# another camera, untouched by the save" in (root / "m.yaml").read_text()
