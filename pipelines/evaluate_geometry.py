@@ -1,6 +1,6 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
-    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 8]
+    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import argparse
 import json
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import cv2
@@ -205,9 +207,14 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
 
     rows, pair_rows = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for k in range(seeds):
-            weather = ("day", "night", "rain")[k % 3]
-            clip = synth(Path(tmp) / str(k), seed=500 + k, frames=frames, weather=weather)
+        # each clip rendered in a fresh process: x264 through PyAV encodes the same frames to slightly different
+        # bytes on later calls in one process (seen here: frames 5-7 of a clip differ by up to 67 grey levels),
+        # which moved this table by 0.1 m between runs; a first encode in a process is reproducible
+        weathers = [("day", "night", "rain")[k % 3] for k in range(seeds)]
+        with ProcessPoolExecutor(2, mp_context=get_context("spawn"), max_tasks_per_child=1) as pool:
+            clips = list(pool.map(synth, [Path(tmp) / str(k) for k in range(seeds)], [500 + k for k in range(seeds)],
+                                  [frames] * seeds, [(352, 288)] * seeds, weathers))
+        for k, (clip, weather) in enumerate(zip(clips, weathers)):
             truth = json.loads(clip.truth_json.read_text())
             objects = pd.read_parquet(clip.objects)
             rng = np.random.default_rng(k)
@@ -267,7 +274,7 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth"])
-    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--seeds", type=int, default=12)
     args = ap.parse_args()
     pd.set_option("display.width", 200)
     pd.set_option("display.float_format", "{:.3f}".format)

@@ -89,15 +89,19 @@ def render_clip(scene: Scene, out_dir: Path | str, pose: GeoPose, start_utc: dat
         stream.width, stream.height, stream.pix_fmt = cam.width, cam.height, "yuv420p"
         stream.options = {"crf": str(crf), "preset": "veryfast"}
         stream.thread_count = 1  # fewer sources of run-to-run difference in the encoded bytes
+        planes = []
         for f in range(scene.frames):
             frame = renderer.render(states[f])
             vis_box[f], vis_px[f] = visible_boxes(frame.ids, n_agents)
             small = cv2.resize(frame.image_bgr, (cam.width, cam.height), interpolation=cv2.INTER_AREA)
             when = start_utc + timedelta(seconds=f / scene.fps)
             small = camera_look(small, scene.weather, rng, (f"{when:%a %d %b %H:%M}", pose.name))
-            # reformat copies into a frame that owns its pixels: x264 keeps frames for look-ahead, and a frame
-            # that only borrows ``small`` would read memory the next iteration has already reused
-            frame_yuv = av.VideoFrame.from_ndarray(small, format="bgr24").reformat(format="yuv420p")
+            # BGR -> I420 by OpenCV, not swscale (whose output varied from run to run, so the same scene encoded to
+            # different videos), each frame's planes kept alive until the encoder is flushed: x264 keeps frames for
+            # look-ahead and must not read memory a later iteration has reused
+            i420 = cv2.cvtColor(small, cv2.COLOR_BGR2YUV_I420)
+            planes.append(i420)
+            frame_yuv = av.VideoFrame.from_ndarray(i420, format="yuv420p")
             frame_yuv.pts = f
             for packet in stream.encode(frame_yuv):
                 container.mux(packet)
