@@ -10,9 +10,10 @@ error after the best rigid fit of our BEV frame to the world frame (our origin a
 are arbitrary); the same again with the scale fitted to the truth, which isolates the VP / focal / tilt geometry.
 
 (ii) BrnoCompSpeed sessions 0-3: our automatic calibration from the session's own screen.png alone (its line
-segments, lane markings and the vehicles our detector finds in it; never the ground-truth lines) against every ``distanceMeasurement`` pair, beside the
-published Dubska BMVC14 calibration on the same pairs (their projector: the road plane normal to VP3 at distance
-10, times their scale) and the paper's manual mode with its scale fitted to the truth (its best case).
+segments, lane markings and the vehicles our detector finds in it; never the ground-truth lines) against every
+``distanceMeasurement`` pair, beside the published Dubska BMVC14 calibration on the same pairs (their projector:
+the road plane normal to VP3 at distance 10, times their scale), the paper's manual mode with its scale fitted to
+the truth (its best case), and a diagnostic: ours with the focal length of the truth-fitted calibration.
 """
 
 from __future__ import annotations
@@ -135,6 +136,8 @@ def eth(max_pairs: int = 20000) -> pd.DataFrame:
         img = cv2.imread(str(root / "reference.png"))
         h, w = img.shape[:2]
         people = road_users_in_still(img, manifest)
+        if people is None:
+            people = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         g = estimate_lines(img)
         vp2, zen = pick_vp2(g, w, h), g.extra.get("zenith")
         cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=people, vp2=vp2, zenith=zen)
