@@ -116,13 +116,13 @@ def brno() -> pd.DataFrame:
     return out
 
 
-def _rigid_fit(src: np.ndarray, dst: np.ndarray, scale: bool) -> np.ndarray:
-    """``src`` moved onto ``dst`` by the least-squares rotation (reflection allowed: the world frame's handedness
-    is a convention), translation and, when asked, scale."""
+def _align(src: np.ndarray, dst: np.ndarray, scale: bool):
+    """The least-squares rotation (reflection allowed: a world frame's handedness is a convention), translation
+    and, when asked, scale taking ``src`` onto ``dst``, as a function of points."""
     ms, md = src.mean(0), dst.mean(0)
     u, sv, vt = np.linalg.svd((src - ms).T @ (dst - md))
     k = sv.sum() / ((src - ms) ** 2).sum() if scale else 1.0
-    return (src - ms) @ (u @ vt) * k + md
+    return lambda p: (p - ms) @ (u @ vt) * k + md
 
 
 def eth(max_pairs: int = 20000) -> pd.DataFrame:
@@ -148,18 +148,11 @@ def eth(max_pairs: int = 20000) -> pd.DataFrame:
         px = rc[:, [1, 0]] / rc[:, 2:3]  # (row, col) -> (x, y)
         ours = cal.to_ground(px)
         ok = np.isfinite(ours).all(1) & (np.abs(ours) < 1e4).all(1)
-        # pairs of people annotated at the same instant
-        frame = obs[:, 0]
-        order = np.argsort(frame, kind="stable")
-        f_sorted = frame[order]
-        starts = np.flatnonzero(np.r_[True, f_sorted[1:] != f_sorted[:-1]])
-        sizes = np.diff(np.r_[starts, len(order)])
-        ii, jj = [], []
-        for s0, n in zip(starts[sizes > 1], sizes[sizes > 1]):  # per annotated instant (a few hundred)
-            a, b = np.triu_indices(n, 1)
-            ii.append(order[s0 + a])
-            jj.append(order[s0 + b])
-        i, j = np.concatenate(ii), np.concatenate(jj)
+        # pairs of people annotated at the same instant: one self-merge on the frame number
+        rows_f = pd.DataFrame({"frame": obs[:, 0], "i": np.arange(len(obs))})
+        pairs = rows_f.merge(rows_f, on="frame", suffixes=("", "_b"))
+        pairs = pairs[pairs["i"] < pairs["i_b"]]
+        i, j = pairs["i"].to_numpy(), pairs["i_b"].to_numpy()
         keep = ok[i] & ok[j]
         i, j = i[keep], j[keep]
         if len(i) > max_pairs:
@@ -176,11 +169,11 @@ def eth(max_pairs: int = 20000) -> pd.DataFrame:
                           ("topview geometry, scale fitted to truth", None)):
             if est is None:
                 est = np.full_like(ours, np.nan)
-                est[ok] = _rigid_fit(ours[ok], world[ok], scale=True)
+                est[ok] = _align(ours[ok], world[ok], scale=True)(ours[ok])
                 aligned = est
             else:
                 aligned = np.full_like(ours, np.nan)
-                aligned[ok] = _rigid_fit(ours[ok], world[ok], scale=False)
+                aligned[ok] = _align(ours[ok], world[ok], scale=False)(ours[ok])
             d = np.linalg.norm(est[i] - est[j], axis=1)
             pos_err = np.linalg.norm(aligned[ok] - world[ok], axis=1)
             rel = np.abs(d - true_d) / np.maximum(true_d, 0.5)
@@ -242,11 +235,7 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
                 if name.startswith("paper"):
                     # the paper's BEV has no metric scale: give it the best similarity fit to the truth
                     ok = np.isfinite(est).all(1) & (dist < 40)
-                    A, B = est[ok] - est[ok].mean(0), t_xy[ok] - t_xy[ok].mean(0)
-                    u, sv, vt = np.linalg.svd(A.T @ B)
-                    rot = u @ vt
-                    scale = sv.sum() / (A ** 2).sum()
-                    est = (est - est[ok].mean(0)) @ rot * scale + t_xy[ok].mean(0)
+                    est = _align(est[ok], t_xy[ok], scale=True)(est)
                 err = np.hypot(*(est - t_xy).T)
                 for e, d, f, oid in zip(err, dist, objects["frame"], objects["object_id"]):
                     rows.append({"mode": name, "seed": 500 + k, "distance_m": d, "error_m": e})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from functools import lru_cache
 from pathlib import Path
 
 from topview import __version__
@@ -112,6 +113,14 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
     return frame, tracks
 
 
+@lru_cache(maxsize=16)
+def _clip_signature(path: str):
+    """A clip's view signature, decoded once per command (pooling checks it, --save stores it)."""
+    from topview.camera.view import clip_signature
+
+    return clip_signature(path)
+
+
 def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False):
     """The first input's frame and the tracks of it and of every ``--pool`` clip (one camera), ids kept apart."""
     from topview.io.video import STILL_SUFFIXES
@@ -124,16 +133,16 @@ def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bo
                                       detect_still=detect_still)
     if not pool or not with_tracks:
         return frame, tracks
-    from topview.camera.view import SAME_VIEW_MIN, clip_signature, view_similarity
+    from topview.camera.view import SAME_VIEW_MIN, view_similarity
 
     tables = [] if tracks is None else [tracks]
-    reference = clip_signature(args.input)
+    reference = _clip_signature(str(args.input))
     for clip in pool:
         other, more = _frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True)
         if other.shape != frame.shape:
             raise ValueError(f"{clip}: {other.shape[1]}x{other.shape[0]} frames, but {args.input} is "
                              f"{frame.shape[1]}x{frame.shape[0]}: pooled clips must share one view")
-        similarity = view_similarity(reference, clip_signature(clip))
+        similarity = view_similarity(reference, _clip_signature(str(clip)))
         if similarity < SAME_VIEW_MIN:
             raise ValueError(f"{clip} does not show the view of {args.input} (view similarity {similarity:.2f} < "
                              f"{SAME_VIEW_MIN}: the camera was turned or zoomed); pool only clips of one view")
@@ -189,10 +198,8 @@ def _cmd_camera(args: argparse.Namespace) -> int:
         if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
-        if args.pool or args.save:  # estimate afresh, not from a camera saved earlier
-            override = override.model_copy(update={"focal_px": None, "camera_height_m": None, "tilt_deg": None,
-                                                   "roll_deg": None, "image_size": None, "confidence": None}
-                                           ) if override else None
+        if (args.pool or args.save) and override is not None:  # estimate afresh, not from a camera saved earlier
+            override = override.without_saved_camera()
         calibration, geometry = calibrate_clip(frame, tracks, override, args.mode)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -240,11 +247,9 @@ def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | No
     if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
         import numpy as np
 
-        from topview.camera.view import clip_signature
-
         rel = Path("calibration_views") / f"{cam_id}.npy"
         (args.manifest.parent / rel.parent).mkdir(exist_ok=True)
-        np.save(args.manifest.parent / rel, clip_signature(args.input).astype(np.float16))
+        np.save(args.manifest.parent / rel, _clip_signature(str(args.input)).astype(np.float16))
         values["view_signature"] = rel.as_posix()
     try:
         save_camera_overrides(args.manifest, cam_id, values, defaults=defaults)
@@ -370,6 +375,7 @@ def _cmd_nightly(args: argparse.Namespace) -> int:
     for f in result.failures:
         print(f"  failed: {f['clip']} [{f['stage']}] {f['error']}", file=sys.stderr)
     return result.exit_code
+
 
 def _cmd_archive(args: argparse.Namespace) -> int:
     import json

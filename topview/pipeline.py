@@ -139,8 +139,7 @@ def _camera_for_view(camera, manifest: Manifest, clip: Path):
         return camera, [f"{clip.name}: saved camera's view {path} unreadable ({err}); used without the check"]
     if similarity >= SAME_VIEW_MIN:
         return camera, []
-    plain = cal.model_copy(update={"focal_px": None, "camera_height_m": None, "tilt_deg": None, "roll_deg": None,
-                                   "image_size": None, "view_signature": None, "confidence": None})
+    plain = cal.without_saved_camera()
     msg = (f"{clip.name}: the view differs from the one camera {camera.id}'s saved camera belongs to (similarity "
            f"{similarity:.2f} < {SAME_VIEW_MIN}); calibrated from this clip alone")
     log.warning(msg)

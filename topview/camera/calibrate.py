@@ -148,58 +148,38 @@ def track_headings(track_id: np.ndarray, xy: np.ndarray, default_rad: float, min
     points; ``default_rad`` for tracks that travel less than ``min_travel`` (ground units; 0.25 of a unit-height
     camera is 2.5 m seen from 10 m) or wander more than ``max_curvature`` (minor / major axis). Vehicles crossing
     at a junction are boxed across the road, not along it."""
-    df = pd.DataFrame({"id": track_id, "x": xy[:, 0], "y": xy[:, 1]})
-    g = df.groupby("id")
-    dx, dy = df["x"] - g["x"].transform("mean"), df["y"] - g["y"].transform("mean")
-    sxx = (dx * dx).groupby(df["id"]).transform("sum")
-    syy = (dy * dy).groupby(df["id"]).transform("sum")
-    sxy = (dx * dy).groupby(df["id"]).transform("sum")
-    n = g["x"].transform("count")
-    tr, det = sxx + syy, sxx * syy - sxy ** 2
-    lam1 = tr / 2 + np.sqrt(np.maximum(tr ** 2 / 4 - det, 0))
-    lam2 = tr - lam1
-    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)  # from +X toward +Y
-    travel = 2 * np.sqrt(3 * lam1 / n)
-    moving = (n >= 5) & (travel >= min_travel) & (np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-12))
-                                                   <= max_curvature)
-    return np.where(moving.to_numpy(), (np.pi / 2 - theta).to_numpy(), default_rad)
+    from topview.vp.tracks import track_axes
+
+    a = track_axes(track_id, xy[:, 0], xy[:, 1])
+    moving = (a["n"] >= 5) & (a["travel"] >= min_travel) & (a["curvature"] <= max_curvature)
+    heading = pd.Series(np.where(moving, np.pi / 2 - a["theta"], default_rad), index=a.index)
+    return heading.reindex(track_id).to_numpy()
 
 
-def box_heights(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float, border_px: float = 2.0,
-                classes=("car", "bus", "truck")) -> tuple[np.ndarray, np.ndarray]:
-    """Camera height implied by each whole, unhidden box of ``classes``, and its track id: a class-sized 3D box
-    (a person is 0.3 x 0.5 x 1.7 m) heading along its own track (along the road when it barely moves) is fitted
-    inside it with a free scale (see :mod:`topview.geometry.box3d`). Fitting a solid, rather than taking the box's
-    bottom and top as foot and head, removes the ~6% bias of a body's depth."""
+def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float, border_px: float = 2.0,
+                       classes=("car", "bus", "truck")) -> np.ndarray:
+    """One camera height per track of ``classes``: in each whole, unhidden box a class-sized 3D box (a person is
+    0.3 x 0.5 x 1.7 m) heading along its own track (along the road when it barely moves) is fitted with a free
+    scale (see :mod:`topview.geometry.box3d`), and the track's median counts. Fitting a solid, rather than taking
+    the box's bottom and top as foot and head, removes the ~6% bias of a body's depth; one vote per road user, so a
+    bus in view for the whole clip does not outvote four cars seen briefly."""
     from topview.geometry.box3d import CLASS_SIZE_M, fit_boxes
 
-    none = (np.zeros(0), np.zeros(0, dtype=np.int64))
     v = tracks[tracks["class"].isin(classes) & unoccluded(tracks)]
     # boxes cut by the frame edge do not show the whole vehicle
     v = v[(v["x1"] > border_px) & (v["y1"] > border_px) & (v["x2"] < cam.width - border_px)
           & (v["y2"] < cam.height - border_px)]
-    if v.empty:
-        return none
     xy0 = cam.ground_from_image(np.column_stack([((v["x1"] + v["x2"]) / 2).to_numpy(), v["y2"].to_numpy()]))
     ok = np.isfinite(xy0).all(1)
     v, xy0 = v[ok], xy0[ok]
     if v.empty:
-        return none
+        return np.zeros(0)
     ids = v["track_id"].to_numpy() if "track_id" in v else np.arange(len(v))
     size = np.array([CLASS_SIZE_M[c] for c in v["class"]])
     heading = track_headings(ids, xy0, np.radians(road_yaw_deg))
     _, k, rms = fit_boxes(cam.P, v[["x1", "y1", "x2", "y2"]].to_numpy(), heading, size, xy0, fit_scale=True)
-    box_h = (v["y2"] - v["y1"]).to_numpy()
-    good = rms < 0.15 * np.maximum(box_h, 1)
-    return 1.0 / k[good], ids[good]
-
-
-def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float,
-                       classes=("car", "bus", "truck")) -> np.ndarray:
-    """One camera height per track of ``classes`` (the median over its boxes, see :func:`box_heights`): one vote
-    per road user, so a bus in view for the whole clip does not outvote four cars seen briefly."""
-    h, ids = box_heights(cam, tracks, road_yaw_deg, classes=classes)
-    return pd.Series(h).groupby(ids).median().to_numpy()
+    good = rms < 0.15 * np.maximum((v["y2"] - v["y1"]).to_numpy(), 1)
+    return pd.Series(1.0 / k[good]).groupby(ids[good]).median().to_numpy()
 
 
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,

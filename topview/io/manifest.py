@@ -27,6 +27,11 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+#: the fields of a metric camera saved by `topview camera ... --save`
+SAVED_CAMERA_FIELDS = ("focal_px", "camera_height_m", "tilt_deg", "roll_deg", "road_yaw_deg", "image_size",
+                       "pooled_clips", "confidence", "view_signature")
+
+
 class CalibrationOverride(_Strict):
     """Per-camera calibration values set by hand (the paper's z / x values) or surveyed (homography)."""
 
@@ -70,6 +75,10 @@ class CalibrationOverride(_Strict):
     @property
     def has_metric_camera(self) -> bool:
         return self.focal_px is not None
+
+    def without_saved_camera(self) -> "CalibrationOverride":
+        """The same override with the saved metric camera left out (the clip is calibrated afresh)."""
+        return self.model_copy(update=dict.fromkeys(SAVED_CAMERA_FIELDS))
 
 
 class Camera(_Strict):

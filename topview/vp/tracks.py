@@ -12,18 +12,11 @@ from topview.vp.types import SceneGeometry, horizontal_line_through, no_evidence
 VEHICLES = ("car", "bus", "truck", "motorcycle")
 
 
-def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_curvature: float = 0.08
-                        ) -> np.ndarray:
-    """One segment (x1, y1, x2, y2) per moving, roughly straight vehicle track: the total-least-squares line
-    through its box bottom-centres, spanning the distance it travelled. Vectorised with groupby sums."""
-    t = tracks
-    if "class" in t:
-        t = t[t["class"].isin(VEHICLES)]
-    if t.empty:
-        return np.zeros((0, 4))
-    # the box bottom-centre is what moves along the lane
-    df = pd.DataFrame({"id": t["track_id"].to_numpy(), "x": ((t["x1"] + t["x2"]) / 2).to_numpy(),
-                       "y": t["y2"].to_numpy()})
+def track_axes(track_id, x, y) -> pd.DataFrame:
+    """Per track (index: id) the total-least-squares line through its points: ``n``, centre ``mx, my``, direction
+    ``theta`` (rad, from +x toward +y), ``travel`` (the span of evenly spread points along it) and ``curvature``
+    (minor / major axis). Vectorised with groupby sums."""
+    df = pd.DataFrame({"id": np.asarray(track_id), "x": np.asarray(x, float), "y": np.asarray(y, float)})
     g = df.groupby("id")
     n = g["x"].count()
     mx, my = g["x"].mean(), g["y"].mean()
@@ -35,13 +28,24 @@ def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_c
     tr, det = sxx + syy, sxx * syy - sxy ** 2
     lam1 = tr / 2 + np.sqrt(np.maximum(tr ** 2 / 4 - det, 0))
     lam2 = tr - lam1
-    theta = 0.5 * np.arctan2(2 * sxy, sxx - syy)
-    travel = 2 * np.sqrt(3 * lam1 / n)  # span of evenly spread points
-    straight = np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-9))
-    keep = (n >= 5) & (travel >= min_travel_px) & (straight <= max_curvature)
-    half = (travel / 2)[keep]
-    ux, uy = np.cos(theta[keep]) * half, np.sin(theta[keep]) * half
-    return np.column_stack([mx[keep] - ux, my[keep] - uy, mx[keep] + ux, my[keep] + uy]).astype(float)
+    return pd.DataFrame({"n": n, "mx": mx, "my": my, "theta": 0.5 * np.arctan2(2 * sxy, sxx - syy),
+                         "travel": 2 * np.sqrt(3 * lam1 / n),
+                         "curvature": np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-12))})
+
+
+def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_curvature: float = 0.08
+                        ) -> np.ndarray:
+    """One segment (x1, y1, x2, y2) per moving, roughly straight vehicle track: the total-least-squares line
+    through its box bottom-centres (the bottom-centre is what moves along the lane), spanning its travel."""
+    t = tracks
+    if "class" in t:
+        t = t[t["class"].isin(VEHICLES)]
+    if t.empty:
+        return np.zeros((0, 4))
+    a = track_axes(t["track_id"], (t["x1"] + t["x2"]) / 2, t["y2"])
+    a = a[(a["n"] >= 5) & (a["travel"] >= min_travel_px) & (a["curvature"] <= max_curvature)]
+    ux, uy = np.cos(a["theta"]) * a["travel"] / 2, np.sin(a["theta"]) * a["travel"] / 2
+    return np.column_stack([a["mx"] - ux, a["my"] - uy, a["mx"] + ux, a["my"] + uy]).astype(float)
 
 
 def estimate_tracks(tracks: pd.DataFrame, width: int, height: int, seed: int = 0,
