@@ -198,7 +198,7 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
     from topview.camera.pinhole import PinholeCamera
     from topview.camera.select import calibrate_clip
     from topview.geometry.observations import build_observations
-    from topview.io.video import ClipReader
+    from topview.camera.view import clip_background
     from topview.synth import synth
 
     rows, pair_rows = [], []
@@ -218,8 +218,7 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
             wh = np.tile(boxes[:, 2:] - boxes[:, :2], 2)
             tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
             tracks[["x1", "y1", "x2", "y2"]] = boxes + rng.normal(0, 0.02, boxes.shape) * wh
-            with ClipReader(clip.video) as reader:
-                frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+            frame = clip_background(clip.video)  # as the pipeline calibrates
             metric, geometry = calibrate_clip(frame, tracks, mode="metric")
             c = truth["camera"]
             oracle = Calibration(PinholeCamera(c["width"], c["height"], c["focal_px"], c["height_m"], c["tilt_deg"],
@@ -251,8 +250,12 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
                                   grp["ey"].to_numpy()[i] - grp["ey"].to_numpy()[j])
                     pair_rows += [{"mode": name, "abs_err_m": a, "rel_err": a / max(t, 0.5)}
                                   for a, t in zip(np.abs(ed - td), td)]
+            seed_err = pd.DataFrame(rows[-3 * len(objects):len(rows) - 2 * len(objects)])
             print(f"  seed {500 + k} ({weather}): f {metric.camera.focal_px:.0f} px (true {c['focal_px']:.0f}), "
-                  f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), {metric.evidence['focal_source']}")
+                  f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), tilt "
+                  f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
+                  f"median within 40 m {seed_err.loc[seed_err['distance_m'] < 40, 'error_m'].median():.2f} m; "
+                  f"{metric.evidence['focal_source']}; {metric.evidence['scale_source']}")
     df = pd.DataFrame(rows)
     df["range"] = pd.cut(df["distance_m"], [0, 20, 40, 80, 1000], labels=["0-20 m", "20-40 m", "40-80 m", ">80 m"])
     table = df.groupby(["mode", "range"], observed=True)["error_m"].agg(

@@ -125,6 +125,7 @@ def reference_spread(gt: pd.DataFrame, ref, w: int, h: int, n: int = 200) -> tup
 
 def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.detect import make_detector
+    from topview.camera.view import clip_background
     from topview.io.mot import read_mot
     from topview.io.video import ClipReader
     from topview.pipeline import detect_and_track
@@ -137,9 +138,8 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
         gt = read_mot(root / "mot_gt" / f"{video.stem}.txt")
         if gt.empty:
             continue
-        with ClipReader(video) as reader:
-            w, h = reader.info.width, reader.info.height
-            frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+        frame = clip_background(video)  # as the pipeline calibrates
+        h, w = frame.shape[:2]
         # human boxes are tight, so no margin below the trajectories' top is needed for the reference
         ref = estimate_tracks(gt.assign(**{"class": "car"}), w, h, margin_frac=0.0).vp
         spread = reference_spread(gt.assign(**{"class": "car"}), ref, w, h)

@@ -97,8 +97,9 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
         from topview.detect.still import road_users_in_still
 
         return image, road_users_in_still(image, manifest)
-    with ClipReader(path) as reader:
-        frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+    from topview.camera.view import clip_background
+
+    frame = clip_background(path)  # the scene without its traffic and noise, as the pipeline calibrates on
     if not with_tracks:
         return frame, None
     from topview.detect import make_detector

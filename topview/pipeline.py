@@ -91,12 +91,12 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
     from topview.camera.select import calibrate_clip
+    from topview.camera.view import clip_background
     from topview.geometry.observations import (add_map_coordinates, build_observations, traffic_moves_away,
                                                view_heading_from_road)
 
     warnings: list[str] = []
-    with ClipReader(clip) as reader:
-        frame = next(reader.frames(max_frames=1, strict=False)).image_bgr
+    frame = clip_background(clip)  # the scene without its traffic and noise: see topview.camera.view
     override = camera.calibration if camera is not None else None
     calibration, geometry = calibrate_clip(frame, tracks, override, mode)
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]))

@@ -19,6 +19,9 @@ LANE_WIDTH_M = 3.5
 DEFAULT_HFOV_DEG = 60.0
 MIN_HEIGHT_M, MAX_HEIGHT_M, DEFAULT_HEIGHT_M = 2.0, 30.0, 8.0
 MIN_SIZED_TRACKS = 3  # road users of a class whose sizes may set the scale
+#: relative error a size prior keeps however many road users agree: the class's mean size differs from the
+#: prior's by about this much from place to place (fleet mix, lane-width standards)
+PRIOR_BIAS = {"objects": 0.02, "lanes": 0.07}
 
 
 @dataclass
@@ -182,29 +185,41 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     return pd.Series(1.0 / k[good]).groupby(ids[good]).median().to_numpy()
 
 
+def median_and_error(values: np.ndarray) -> tuple[float, float]:
+    """The median and its standard error (1.25 x the robust sigma / sqrt(n))."""
+    med = float(np.median(values))
+    sigma = 1.4826 * float(np.median(np.abs(values - med)))
+    return med, 1.2533 * sigma / np.sqrt(len(values))
+
+
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
                      focal_px: float | None = None, lane_offsets_unit: np.ndarray | None = None,
                      zenith=None) -> Calibration:
     """A metric camera with no manual input; ``confidence`` reflects how much size evidence agreed."""
     cam1, ev = unit_camera(vp, horizon, width, height, focal_px, vp2, zenith)
-    estimates, sources = [], []
+    estimates, errors, sources = [], [], []  # camera heights (m) and their standard errors
     if tracks is not None and len(tracks):
-        people = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=("person",))
-        cars = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"])
-        if len(people) >= MIN_SIZED_TRACKS:
-            estimates.append(np.median(people))
-            sources.append(f"pedestrian height ({len(people)} people)")
-        if len(cars) >= MIN_SIZED_TRACKS:
-            estimates.append(np.median(cars))
-            sources.append(f"vehicle sizes ({len(cars)} vehicles)")
+        for name, classes in (("pedestrian height", ("person",)), ("vehicle sizes", ("car", "bus", "truck"))):
+            votes = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=classes)
+            votes = votes[(votes >= MIN_HEIGHT_M) & (votes <= MAX_HEIGHT_M)]
+            if len(votes) >= MIN_SIZED_TRACKS:
+                est, se = median_and_error(votes)
+                estimates.append(est)
+                errors.append(max(se, PRIOR_BIAS["objects"] * est))
+                sources.append(f"{name} ({len(votes)} {'people' if classes == ('person',) else 'vehicles'}: "
+                               f"{est:.2f} +- {errors[-1]:.2f} m)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         period, explained = lane_period(lane_offsets_unit)
-        if period:
+        if period and MIN_HEIGHT_M <= LANE_WIDTH_M / period <= MAX_HEIGHT_M:
             estimates.append(LANE_WIDTH_M / period)
-            sources.append(f"lane width ({explained} of {len(lane_offsets_unit) - 1} gaps)")
-    estimates = [e for e in estimates if MIN_HEIGHT_M <= e <= MAX_HEIGHT_M]  # street cameras: 2-30 m up
+            errors.append(PRIOR_BIAS["lanes"] * estimates[-1])
+            sources.append(f"lane width ({explained} of {len(lane_offsets_unit) - 1} gaps: "
+                           f"{estimates[-1]:.2f} +- {errors[-1]:.2f} m)")
     if estimates:
-        h = float(np.median(estimates))
+        # independent estimates, each weighted by its precision: a class seen on many road users who agree
+        # outweighs one seen on a few who do not (e.g. a van among five "cars")
+        est, w = np.array(estimates), 1 / np.array(errors) ** 2
+        h = float((est * w).sum() / w.sum())
         spread = float(np.std(estimates) / h) if len(estimates) > 1 else 0.15
         confidence = float(np.clip(1 - spread, 0.1, 1) * (0.6 if "prior" in ev["focal_source"] else 0.9))
     else:
@@ -212,6 +227,7 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
         sources.append(f"no plausible size evidence: {DEFAULT_HEIGHT_M:.0f} m default height")
     cam = PinholeCamera(width, height, cam1.focal_px, h, cam1.tilt_deg, 0.0, cam1.roll_deg)
     ev.update({"scale_source": "; ".join(sources), "height_estimates_m": [float(e) for e in estimates],
+               "height_errors_m": [float(e) for e in errors],
                "vp": [float(v) for v in vp], "horizon": [float(v) for v in horizon],
                "vp2": None if vp2 is None else [float(v) for v in vp2]})
     return Calibration(cam, "metric", confidence, ev)

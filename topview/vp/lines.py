@@ -64,12 +64,13 @@ def refine_vp(lines: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, threshold_deg: float = 1.5,
-              candidate: np.ndarray | None = None, max_y: float | None = None
+              candidate: np.ndarray | None = None, max_y: float | None = None, min_y: float | None = None
               ) -> tuple[np.ndarray, np.ndarray, float]:
     """Best-supported VP of the segments: (homogeneous VP, inlier mask, supporting length).
 
     ``max_y``: only VPs above this image row (or at infinity) are considered, e.g. a road VP must lie above
-    every point of the road seen by a camera looking down.
+    every point of the road seen by a camera looking down; ``min_y``: only VPs below it (or at infinity), e.g.
+    that camera's zenith.
     """
     n = len(seg)
     if n < 2:
@@ -85,10 +86,12 @@ def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, 
     hyp = hyp / np.linalg.norm(hyp, axis=1, keepdims=True)
     if candidate is not None:
         hyp = np.vstack([hyp, candidate[None]])
-    if max_y is not None:
+    if max_y is not None or min_y is not None:
         w = hyp[:, 2]
-        above = (np.abs(w) < 1e-12) | (hyp[:, 1] / np.where(np.abs(w) < 1e-12, 1, w) < max_y)
-        hyp = hyp[above]
+        at_infinity = np.abs(w) < 1e-12
+        y = hyp[:, 1] / np.where(at_infinity, 1, w)
+        keep = at_infinity | ((y < max_y if max_y is not None else True) & (y > min_y if min_y is not None else True))
+        hyp = hyp[keep]
         if not len(hyp):
             return np.array([0.0, 0.0, 0.0]), np.zeros(n, bool), 0.0
     thr = np.radians(threshold_deg)
@@ -147,13 +150,14 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
     vps = []
     free = ~vertical
     steep_ground = None  # near-vertical ground lines (their mask over all segments)
+    zenith_pool = vertical  # the segments the zenith is drawn from
     if looks_down and zen is not None and zen_in.sum() >= 3 and _above_centre(zen, centre):
         steep_ground = np.zeros(len(seg), bool)
         steep_ground[np.flatnonzero(vertical)[zen_in]] = True
         vps.append((zen, zen_len, int(zen_in.sum())))
-        rest = vertical & ~steep_ground
-        zen, zen_in, zen_len = ((ransac_vp(seg[rest], rng, iterations, threshold_deg) if rest.sum() >= 2
-                                 else (None, None, 0.0)))
+        zenith_pool = vertical & ~steep_ground
+        zen, zen_in, zen_len = ((ransac_vp(seg[zenith_pool], rng, iterations, threshold_deg)
+                                 if zenith_pool.sum() >= 2 else (None, None, 0.0)))
         if zen is not None and (zen_in.sum() < 3 or _above_centre(zen, centre)):
             zen, zen_in, zen_len = None, None, 0.0
     # horizontal VPs, one after another on what is left
@@ -177,6 +181,10 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         free[idx[inl]] = False
     if not vps:
         return no_evidence(w, h, "lines", "no vanishing point with support")
+    if looks_down and zen is not None:
+        zen, zen_in, zen_len = _zenith_without_ground_lines(seg[zenith_pool], zen, zen_in, zen_len,
+                                                            [(v, s) for v, s, _ in vps], centre, rng, iterations,
+                                                            threshold_deg)
     # zenith direction (from the principal point); vertical when no zenith was found
     if zen is not None and zen_in.sum() >= 3:
         zdir = zen[:2] - centre * zen[2]
@@ -225,6 +233,31 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                               "segments": int(len(seg))})
     geometry.confidence = _confidence(geometry, road)
     return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
+
+
+def _zenith_without_ground_lines(vseg, zen, zen_in, zen_len, horizontal_vps, centre, rng, iterations,
+                                 threshold_deg):
+    """The zenith again without the near-vertical segments that run to the road VP (the best-supported
+    horizontal VP above the image centre); ``horizontal_vps`` are (homogeneous VP, support) pairs.
+
+    A kerb or lane line running up the image is nearly vertical, long, and lies on the ground: in the zenith's
+    RANSAC it outweighs the short edges of poles and buildings and drags the zenith toward itself (seen on a
+    synthetic junction: the zenith 580 px from the truth, the focal length from it 17% short).
+    """
+    ground = [(v, s) for v, s in horizontal_vps if _above_centre(v, centre)]
+    if not ground or len(vseg) < 2:
+        return zen, zen_in, zen_len
+    road = max(ground, key=lambda vs: vs[1])[0]
+    to_ground = angular_residual(vseg, road[None])[0]
+    # clearly on a line to the road VP (half the inlier threshold) and closer to it than to the zenith: a post
+    # standing just below the road VP fits both and stays
+    steep = (to_ground < np.radians(threshold_deg) / 2) & (to_ground < angular_residual(vseg, zen[None])[0])
+    if not steep.any() or (~steep).sum() < 3:
+        return zen, zen_in, zen_len
+    z, inl, support = ransac_vp(vseg[~steep], rng, iterations, threshold_deg, min_y=centre[1])
+    if inl.sum() < 3 or _above_centre(z, centre):
+        return zen, zen_in, zen_len
+    return z, inl, support
 
 
 def _confidence(geometry: SceneGeometry, index: int) -> float:
