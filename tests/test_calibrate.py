@@ -153,3 +153,36 @@ def test_pooled_tracks_keep_clips_apart():
     one = pd.DataFrame({"frame": [0, 1, 1], "track_id": [0, 0, 1], "x1": 0.0})
     pooled = pool_tracks([one, one])
     assert pooled["track_id"].tolist() == [0, 0, 1, 2, 2, 3] and pooled["frame"].tolist() == [0, 1, 1, 2, 3, 3]
+
+
+def test_the_clip_background_is_the_scene_without_its_traffic(tmp_path):
+    """A bright "vehicle" crossing a textured scene: the camera is calibrated on the median of frames spread over
+    the clip, in which the vehicle is gone (it is in each place for fewer than half the samples)."""
+    import av
+
+    from topview.camera.view import clip_background
+    from topview.io.video import ClipReader
+
+    h, w, n = 120, 160, 40
+    yy, xx = np.mgrid[0:h, 0:w]
+    scene = np.dstack([(xx * 1.5) % 256, (yy * 2.0) % 256, np.full((h, w), 90)]).astype(np.uint8)
+    path = tmp_path / "crossing.mp4"
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=25)
+        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+        stream.options = {"crf": "10"}
+        for f in range(n):
+            img = scene.copy()
+            x = 4 * f
+            img[50:80, x:x + 24] = 255
+            for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                out.mux(packet)
+        for packet in stream.encode():
+            out.mux(packet)
+    background = clip_background(path, samples=10)
+    assert background.shape == (h, w, 3)
+    err = np.abs(background.astype(int) - scene.astype(int))
+    assert np.percentile(err, 99) < 12, np.percentile(err, 99)  # compression noise only: no vehicle anywhere
+    with ClipReader(path) as reader:
+        first = next(reader.frames(max_frames=1)).image_bgr
+    assert np.abs(first[50:80, 0:24].astype(int) - scene[50:80, 0:24].astype(int)).mean() > 50  # it was there

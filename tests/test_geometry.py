@@ -230,3 +230,31 @@ def test_camera_cli_on_a_real_still_measures_the_surveyed_distances(capsys):
     ground = np.array(out["ground"], float).reshape(-1, 2, 2)
     err = np.abs(np.linalg.norm(ground[:, 0] - ground[:, 1], axis=1) / [p["distance"] for p in pairs] - 1)
     assert err.mean() < 0.15, err
+
+
+def test_camera_height_weights_each_class_by_how_well_its_road_users_agree():
+    """Twelve people of the prior's size agree on the height; five vehicles of mixed sizes (0.8-1.3 x a car, as
+    a detector's "cars" are: minis to vans) do not, and their median is off. Weighted by its precision each class
+    counts as much as its road users agree, so the people nearly set the height (the vehicles keep the weight of
+    the 2% prior-bias floor the people's error is held to); the plain median of the two was off by twice as much."""
+    from topview.camera.calibrate import combine_heights
+
+    road = np.radians(12.0)
+    people = np.column_stack([np.linspace(-6, 6, 12), np.linspace(12, 40, 12)])
+    cars = np.array([[-2.0, 15.0], [2.0, 21.0], [-2.0, 27.0], [2.0, 33.0], [-2.0, 39.0]])
+    xy = np.vstack([people, cars])
+    scale = np.array([0.8, 1.05, 1.15, 1.2, 1.3])
+    size = np.vstack([np.tile(CLASS_SIZE_M["person"], (12, 1)), np.outer(scale, CLASS_SIZE_M["car"])])
+    px = project_corners(CAM.P, box_corners_world(xy, np.full(len(xy), road), size))
+    n = len(xy)
+    tracks = pd.DataFrame({"frame": np.arange(n), "track_id": np.arange(n), "class": ["person"] * 12 + ["car"] * 5,
+                           "x1": px.min(1)[:, 0], "y1": px.min(1)[:, 1], "x2": px.max(1)[:, 0],
+                           "y2": px.max(1)[:, 1]})
+    vp = CAM.vanishing_point([np.sin(road), np.cos(road), 0])
+    cal = calibrate_metric(vp, CAM.horizon(), 352, 288, tracks, focal_px=CAM.focal_px)
+    people_h, vehicles_h = cal.evidence["height_estimates_m"]
+    assert people_h == pytest.approx(8.0, rel=1e-3) and abs(vehicles_h / 8.0 - 1) > 0.08, cal.evidence
+    plain = abs(np.median([people_h, vehicles_h]) / 8.0 - 1)  # what the plain median of the two gave
+    assert plain > 0.05
+    assert abs(cal.camera.height_m / 8.0 - 1) < min(0.03, plain / 2), cal.evidence
+    assert combine_heights([10.0, 7.0], [0.1, 1.0]) == pytest.approx(10.0 - 3.0 / 101, rel=1e-9)

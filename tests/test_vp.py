@@ -169,3 +169,27 @@ def test_auto_never_puts_the_horizon_below_a_street_camera(tmp_path):
     h, w = frame.shape[:2]
     a, b, c = g.horizon
     assert a * w / 2 + b * h / 2 + c > 0, g.horizon  # the centre lies below the horizon
+
+
+def test_the_zenith_is_refitted_without_a_kerb_running_to_the_road_vp():
+    """A long kerb running up the image under the road VP is nearly vertical: in the zenith's RANSAC it outweighs
+    six short poles and drags the zenith 240 px off (the focal length from it 6% short). Refitted without the
+    segments through the road VP, the zenith is the poles' own."""
+    from topview.camera.pinhole import PinholeCamera
+    from topview.vp.lines import _zenith_without_ground_lines, ransac_vp
+
+    cam = PinholeCamera(352, 288, 383.0, 10.0, 11.7, -16.0, 1.6)
+    zenith, road = cam.vanishing_point([0, 0, 1]), cam.vanishing_point([0, 1, 0])
+    poles = []
+    for x in (40, 80, 120, 160, 200, 320):
+        p = np.array([x, 175.0])
+        poles.append([*p, *(p - 25 * (zenith - p) / np.linalg.norm(zenith - p))])
+    foot = np.array([275.0, 286.0])
+    kerb = [*foot, *(foot + 200 * (road - foot) / np.linalg.norm(road - foot))]
+    seg = np.array(poles + [kerb])
+    rng = np.random.default_rng(0)
+    z, inl, support = ransac_vp(seg, rng, 1500, 1.5)
+    assert np.linalg.norm(z[:2] / z[2] - zenith) > 100  # the kerb wins the plain RANSAC
+    z, inl, _ = _zenith_without_ground_lines(seg, z, inl, support, [(np.append(road, 1.0), 100.0)],
+                                            np.array([176.0, 144.0]), rng, 1500, 1.5)
+    assert np.linalg.norm(z[:2] / z[2] - zenith) < 5, z

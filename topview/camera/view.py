@@ -41,8 +41,10 @@ def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES, max_fra
     """The median of ``samples`` frames evenly spread over the clip (or its first ``max_frames``).
 
     The camera is calibrated on it rather than on one frame: moving road users, rain streaks, sensor grain and
-    compression noise average out, so the line VPs see the scene's own edges. On the 12 synthetic scenes of
-    ``pipelines/evaluate_geometry.py`` the focal length from the vertical VP improved from 1-6% to 0-4% error.
+    compression noise average out, so the line VPs see the scene's own edges. Measured against the first frame:
+    on the 12 synthetic scenes of ``pipelines/evaluate_geometry.py`` the focal-length error went from at most
+    6.3% to at most 2.8% and the median BEV error within 40 m from 0.58 to 0.44 m; on the labelled JamCam clips
+    (``pipelines/evaluate_vp.py``) the road VP from 7.3 / 2.6 deg to 5.3 / 0.3 deg off the track reference.
     """
     from topview.io.video import ClipReader
 

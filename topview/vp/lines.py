@@ -248,10 +248,9 @@ def _zenith_without_ground_lines(vseg, zen, zen_in, zen_len, horizontal_vps, cen
     if not ground or len(vseg) < 2:
         return zen, zen_in, zen_len
     road = max(ground, key=lambda vs: vs[1])[0]
-    to_ground = angular_residual(vseg, road[None])[0]
-    # clearly on a line to the road VP (half the inlier threshold) and closer to it than to the zenith: a post
-    # standing just below the road VP fits both and stays
-    steep = (to_ground < np.radians(threshold_deg) / 2) & (to_ground < angular_residual(vseg, zen[None])[0])
+    # clearly on a line to the road VP (half the inlier threshold); a post standing right below the road VP is
+    # lost with them, but it cannot tell the two apart anyway
+    steep = angular_residual(vseg, road[None])[0] < np.radians(threshold_deg) / 2
     if not steep.any() or (~steep).sum() < 3:
         return zen, zen_in, zen_len
     z, inl, support = ransac_vp(vseg[~steep], rng, iterations, threshold_deg, min_y=centre[1])
