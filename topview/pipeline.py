@@ -84,10 +84,11 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
     return tracks, Detections.concatenate(found), times
 
 
-def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mode: str | None = None
-                   ) -> tuple[pd.DataFrame, dict, list[str]]:
+def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mode: str | None = None,
+                   background: np.ndarray | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
     """VP -> camera model -> Observations (3D boxes, BEV metres, speed, map coordinates) for one clip.
 
+    ``background``: the clip's :func:`~topview.camera.view.clip_background` when the caller has it already.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
     from topview.camera.select import calibrate_clip
@@ -96,7 +97,8 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                                                view_heading_from_road)
 
     warnings: list[str] = []
-    frame = clip_background(clip)  # the scene without its traffic and noise: see topview.camera.view
+    # the scene without its traffic and noise: see topview.camera.view
+    frame = background if background is not None else clip_background(clip)
     override = camera.calibration if camera is not None else None
     calibration, geometry = calibrate_clip(frame, tracks, override, mode)
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]))
@@ -123,18 +125,19 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     return obs, record, warnings
 
 
-def _camera_for_view(camera, manifest: Manifest, clip: Path):
-    """The camera entry, without its saved metric camera when this clip shows another view than the one it was
-    saved for (PTZ cameras are turned and zoomed); a warning says so."""
+def _camera_for_view(camera, manifest: Manifest, clip: Path, background: np.ndarray):
+    """The camera entry, without its saved metric camera when this clip (``background``: its
+    :func:`~topview.camera.view.clip_background`) shows another view than the one it was saved for (PTZ cameras
+    are turned and zoomed); a warning says so."""
     cal = camera.calibration if camera is not None else None
     if cal is None or not cal.has_metric_camera or not cal.view_signature:
         return camera, []
-    from topview.camera.view import SAME_VIEW_MIN, clip_signature, view_similarity
+    from topview.camera.view import SAME_VIEW_MIN, background_signature, view_similarity
 
     path = manifest.resolve(cal.view_signature)
     try:
         saved = np.load(path).astype(np.float32)
-        similarity = view_similarity(saved, clip_signature(clip))
+        similarity = view_similarity(saved, background_signature(background))
     except (OSError, ValueError) as err:
         return camera, [f"{clip.name}: saved camera's view {path} unreadable ({err}); used without the check"]
     if similarity >= SAME_VIEW_MIN:
@@ -214,12 +217,16 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     calibration = None
     if geometry and len(tracks):
         t0 = time.perf_counter()
-        camera, view_warnings = _camera_for_view(camera, manifest, info.path)
-        warnings += view_warnings
+        from topview.camera.view import clip_background
+
         try:
-            tracks, calibration, geo_warnings = geometry_stage(info.path, tracks, info.fps, camera)
+            background = clip_background(info.path)  # decoded once: the view check and the calibration share it
+            camera, view_warnings = _camera_for_view(camera, manifest, info.path, background)
+            warnings += view_warnings
+            tracks, calibration, geo_warnings = geometry_stage(info.path, tracks, info.fps, camera,
+                                                               background=background)
             warnings += geo_warnings
-        except (ValueError, np.linalg.LinAlgError) as err:
+        except (ValueError, np.linalg.LinAlgError) as err:  # ClipError is a ValueError
             msg = f"{info.path.name}: geometry stage failed, tracks kept without BEV columns: {err}"
             log.warning(msg)
             warnings.append(msg)
