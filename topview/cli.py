@@ -85,7 +85,8 @@ def _load_manifest_or_default(path: Path):
 
 
 def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False):
-    """A still or a clip's first frame, and (for clips, when asked) its ByteTrack tracks; for a still, None, or
+    """A still or a clip's median background (the scene without its traffic and noise, as the pipeline
+    calibrates on), and (for clips, when asked) its ByteTrack tracks; for a still, None, or
     with ``detect_still`` its detected road users as one-frame tracks (their sizes help set a camera's scale)."""
     from topview.io.images import read_image
     from topview.io.video import STILL_SUFFIXES, ClipReader
@@ -97,9 +98,7 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
         from topview.detect.still import road_users_in_still
 
         return image, road_users_in_still(image, manifest)
-    from topview.camera.view import clip_background
-
-    frame = clip_background(path)  # the scene without its traffic and noise, as the pipeline calibrates on
+    frame = _clip_background(path).copy()
     if not with_tracks:
         return frame, None
     from topview.detect import make_detector
@@ -115,15 +114,23 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
 
 
 @lru_cache(maxsize=16)
-def _clip_signature(path: str):
-    """A clip's view signature, decoded once per command (pooling checks it, --save stores it)."""
-    from topview.camera.view import clip_signature
+def _clip_background(path: str):
+    """A clip's median background, decoded once per command: it is calibrated on, and its signature is what
+    pooling checks and --save stores."""
+    from topview.camera.view import clip_background
 
-    return clip_signature(path)
+    return clip_background(path)
+
+
+def _clip_signature(path: str):
+    from topview.camera.view import background_signature
+
+    return background_signature(_clip_background(path))
 
 
 def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False):
-    """The first input's frame and the tracks of it and of every ``--pool`` clip (one camera), ids kept apart."""
+    """The first input's frame (a clip's median background) and the tracks of it and of every ``--pool`` clip
+    (one camera), ids kept apart."""
     from topview.io.video import STILL_SUFFIXES
     from topview.vp.tracks import pool_tracks
 

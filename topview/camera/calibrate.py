@@ -208,15 +208,15 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
     cam1, ev = unit_camera(vp, horizon, width, height, focal_px, vp2, zenith)
     estimates, errors, sources = [], [], []  # camera heights (m) and their standard errors
     if tracks is not None and len(tracks):
-        for name, classes in (("pedestrian height", ("person",)), ("vehicle sizes", ("car", "bus", "truck"))):
+        for name, classes, noun in (("pedestrian height", ("person",), "people"),
+                                    ("vehicle sizes", ("car", "bus", "truck"), "vehicles")):
             votes = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=classes)
             votes = votes[(votes >= MIN_HEIGHT_M) & (votes <= MAX_HEIGHT_M)]
             if len(votes) >= MIN_SIZED_TRACKS:
                 est, se = median_and_error(votes)
                 estimates.append(est)
                 errors.append(max(se, PRIOR_BIAS["objects"] * est))
-                sources.append(f"{name} ({len(votes)} {'people' if classes == ('person',) else 'vehicles'}: "
-                               f"{est:.2f} +- {errors[-1]:.2f} m)")
+                sources.append(f"{name} ({len(votes)} {noun}: {est:.2f} +- {errors[-1]:.2f} m)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         period, explained = lane_period(lane_offsets_unit)
         if period and MIN_HEIGHT_M <= LANE_WIDTH_M / period <= MAX_HEIGHT_M:

@@ -18,16 +18,8 @@ BACKGROUND_SAMPLES = 10
 _SIZE = (176, 144)
 
 
-def view_signature(frames_bgr: list[np.ndarray]) -> np.ndarray:
-    """Unit-norm, zero-mean signature of a view from a few frames spread over a clip."""
-    return background_signature(median_background(frames_bgr))
-
-
-def median_background(frames_bgr: list[np.ndarray]) -> np.ndarray:
-    return np.median(np.stack(frames_bgr), axis=0).astype(np.uint8)
-
-
 def background_signature(background: np.ndarray) -> np.ndarray:
+    """Unit-norm, zero-mean signature of a view from its :func:`clip_background`."""
     gray = cv2.cvtColor(background, cv2.COLOR_BGR2GRAY) if background.ndim == 3 else background
     g = cv2.resize(gray.astype(np.float32), _SIZE, interpolation=cv2.INTER_AREA)
     mag = np.log1p(np.hypot(cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1)))
@@ -36,9 +28,8 @@ def background_signature(background: np.ndarray) -> np.ndarray:
     return mag / max(float(np.linalg.norm(mag)), 1e-9)
 
 
-def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES, max_frames: int | None = None
-                    ) -> np.ndarray:
-    """The median of ``samples`` frames evenly spread over the clip (or its first ``max_frames``).
+def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES) -> np.ndarray:
+    """The median of ``samples`` frames evenly spread over the clip.
 
     The camera is calibrated on it rather than on one frame: moving road users, rain streaks, sensor grain and
     compression noise average out, so the line VPs see the scene's own edges. Measured against the first frame:
@@ -49,15 +40,9 @@ def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES, max_fra
     from topview.io.video import ClipReader
 
     with ClipReader(path) as reader:
-        n = reader.info.frame_count if max_frames is None else min(max_frames, reader.info.frame_count)
-        step = max(1, n // samples)
-        frames = [f.image_bgr for f in reader.frames(max_frames=n, strict=False) if f.index % step == 0]
-    return median_background(frames)
-
-
-def clip_signature(path: Path | str, samples: int = BACKGROUND_SAMPLES) -> np.ndarray:
-    """:func:`view_signature` of ``samples`` frames evenly spread over the clip."""
-    return background_signature(clip_background(path, samples))
+        step = max(1, reader.info.frame_count // samples)
+        frames = [f.image_bgr for f in reader.frames(strict=False) if f.index % step == 0]
+    return np.median(np.stack(frames), axis=0).astype(np.uint8)
 
 
 def view_similarity(a: np.ndarray, b: np.ndarray) -> float:

@@ -90,8 +90,8 @@ def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, 
         w = hyp[:, 2]
         at_infinity = np.abs(w) < 1e-12
         y = hyp[:, 1] / np.where(at_infinity, 1, w)
-        keep = at_infinity | ((y < max_y if max_y is not None else True) & (y > min_y if min_y is not None else True))
-        hyp = hyp[keep]
+        lo, hi = -np.inf if min_y is None else min_y, np.inf if max_y is None else max_y
+        hyp = hyp[at_infinity | ((y > lo) & (y < hi))]
         if not len(hyp):
             return np.array([0.0, 0.0, 0.0]), np.zeros(n, bool), 0.0
     thr = np.radians(threshold_deg)
@@ -254,7 +254,7 @@ def _zenith_without_ground_lines(vseg, zen, zen_in, zen_len, horizontal_vps, cen
     if not steep.any() or (~steep).sum() < 3:
         return zen, zen_in, zen_len
     z, inl, support = ransac_vp(vseg[~steep], rng, iterations, threshold_deg, min_y=centre[1])
-    if inl.sum() < 3 or _above_centre(z, centre):
+    if inl.sum() < 3:
         return zen, zen_in, zen_len
     return z, inl, support
 
