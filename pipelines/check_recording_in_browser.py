@@ -3,9 +3,9 @@
     python pipelines/check_recording_in_browser.py RECORDING.rrd [--out screenshot.png] [--wait 25]
 
 Serves the file with ``rerun --web-viewer`` on loopback, loads it with Playwright driving Debian's chromium
-(``--no-sandbox``, ``renderer=webgl``: the software WebGPU path crashes here), waits for the first frame, saves a
-screenshot and prints pixel statistics of the whole page and of the camera view (where the blueprint puts the
-video: the upper-left three fifths). Exit code 0 when the views are drawn and the camera view shows a decoded
+(``--no-sandbox``, ``renderer=webgl``: the software WebGPU path crashes here), screenshots it every 2 s until the
+camera view shows a decoded video frame or ``--wait`` seconds pass, and prints pixel statistics of the whole page and
+of the camera view (where the blueprint puts the video: the upper-left three fifths). Exit code 0 when the views are drawn and the camera view shows a decoded
 video frame. (The recordings' blueprint opens paused on the first frame: while playing, Chromium's software
 rasteriser here never caught up and the video panel stayed on its loading indicator.)
 """
@@ -75,8 +75,8 @@ def check(rrd: Path, out: Path, wait_s: float = 25.0) -> dict:
             page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url[:120]} {r.failure}"))
             page.goto(url, wait_until="commit")  # "load" waits out the fonts it cannot fetch offline
             page.wait_for_selector("canvas", timeout=90_000)
-            time.sleep(wait_s)
-            page.screenshot(path=str(out))
+            # poll rather than sleep a fixed time: on a loaded machine the first video frame can take far longer
+            result = _poll_screenshots(page, out, wait_s)
             browser.close()
     finally:
         os.killpg(server.pid, signal.SIGTERM)  # the wrapper and the binary it started
@@ -84,6 +84,12 @@ def check(rrd: Path, out: Path, wait_s: float = 25.0) -> dict:
             server.wait(10)
         except subprocess.TimeoutExpired:
             os.killpg(server.pid, signal.SIGKILL)
+    result["page_errors"] = [e for e in errors if "READ-usage buffer" not in e]
+    return result
+
+
+def screenshot_result(out: Path) -> dict:
+    """Pixel statistics of a screenshot: the whole page and the camera view (upper-left three fifths)."""
     import matplotlib.image as mpimg
 
     img = (mpimg.imread(out)[..., :3] * 255).astype(np.uint8)
@@ -94,8 +100,19 @@ def check(rrd: Path, out: Path, wait_s: float = 25.0) -> dict:
     # viewer's flat background a few hundred
     return {"screenshot": str(out), "page": region_stats(img), "camera_view": stats,
             "views_drawn": stats["std"] > 10 and stats["distinct_colours"] > 50,
-            "video_decoded": stats["distinct_colours"] > 1500,
-            "page_errors": [e for e in errors if "READ-usage buffer" not in e]}
+            "video_decoded": stats["distinct_colours"] > 1500}
+
+
+def _poll_screenshots(page, out: Path, wait_s: float, every_s: float = 2.0) -> dict:
+    """Screenshot every ``every_s`` until the views are drawn and a video frame is decoded, or ``wait_s`` passes."""
+    start = time.time()
+    while True:
+        time.sleep(every_s)
+        page.screenshot(path=str(out))
+        result = screenshot_result(out)
+        result["waited_s"] = round(time.time() - start, 1)
+        if (result["views_drawn"] and result["video_decoded"]) or result["waited_s"] >= wait_s:
+            return result
 
 
 def main(argv: list[str] | None = None) -> int:

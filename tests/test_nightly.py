@@ -215,8 +215,8 @@ def test_recording_opens_in_the_real_web_viewer(baseline, tmp_path):
     artifacts = Path(os.environ.get("TOPVIEW_ARTIFACTS", Path(__file__).resolve().parent.parent / "artifacts"))
     artifacts.mkdir(parents=True, exist_ok=True)
     shot = artifacts / "recording_in_web_viewer.png"  # kept for a person to look at
-    result = check(rrd, shot, wait_s=8)
+    result = check(rrd, shot, wait_s=90)  # an upper bound: it returns as soon as the video frame is drawn
     assert shot.stat().st_size > 20_000
     assert result["page"]["distinct_colours"] > 200 and result["views_drawn"], result
-    assert result["video_decoded"], f"the camera view shows no video frame: {result['camera_view']}"
+    assert result["video_decoded"], f"no video frame after {result['waited_s']} s: {result['camera_view']}"
     assert not [e for e in result["page_errors"] if "panicked" in e or "RuntimeError" in e], result["page_errors"]
