@@ -193,3 +193,23 @@ def test_the_zenith_is_refitted_without_a_kerb_running_to_the_road_vp():
     z, inl, _ = _zenith_without_ground_lines(seg, z, inl, support, [(np.append(road, 1.0), 100.0)],
                                             np.array([176.0, 144.0]), rng, 1500, 1.5)
     assert np.linalg.norm(z[:2] / z[2] - zenith) < 5, z
+
+
+def test_each_trajectory_gets_one_vote_for_the_road_vp():
+    """Three cars driving along the road outvote one bus crossing near the camera, however far the bus travels
+    in the image (weighted by pixel travel, the bus's 350 px beat the cars' 3 x 40 px)."""
+    from topview.vp.auto import _track_vote
+
+    road_vp, cross_vp = np.array([200.0, 50.0]), np.array([5000.0, 60.0])
+    rows = []
+    for track_id, x0 in ((1, 60.0), (2, 180.0), (3, 330.0)):  # cars: 40 px each toward the road VP
+        start = np.array([x0, 300.0])
+        step = (road_vp - start) / np.linalg.norm(road_vp - start) * 4
+        rows += [(f, track_id, "car", *(start + f * step)) for f in range(11)]
+    start = np.array([0.0, 250.0])  # the bus: 350 px toward the cross VP
+    step = (cross_vp - start) / np.linalg.norm(cross_vp - start) * 35
+    rows += [(f, 4, "bus", *(start + f * step)) for f in range(11)]
+    t = pd.DataFrame(rows, columns=["frame", "track_id", "class", "x", "y"])
+    tracks = t.assign(x1=t["x"] - 10, x2=t["x"] + 10, y1=t["y"] - 15, y2=t["y"])
+    best, share = _track_vote([cross_vp, road_vp], tracks)
+    assert best == 1 and share == pytest.approx(0.75)

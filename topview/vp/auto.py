@@ -27,18 +27,24 @@ def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
 
 
 def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) -> tuple[int | None, float]:
-    """The line VP the vehicle trajectories agree with most: (index, share of travel supporting it)."""
+    """The line VP the vehicle trajectories agree with most: (index, share of the trajectories supporting it).
+
+    One vote per trajectory; a tie goes to the candidate with the most line support (the lines find them in that
+    order): two candidates a few degrees apart both take the votes of the trajectories between them.
+    Weighting the votes by pixel travel let one bus crossing near the camera outvote the cars driving along the
+    road (synthetic seed 507: the cross VP had 71% of the travel and half of the tracks; its median BEV error
+    fell from 1.34 to 0.70 m with one vote per track)."""
     from topview.vp.lines import angular_residual
     from topview.vp.tracks import trajectory_segments
 
     seg = trajectory_segments(tracks)
     if len(seg) < 2 or not candidates:
         return None, 0.0
-    travel = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
     vps = np.array([[v[0], v[1], 1.0] for v in candidates])
-    support = (travel[None] * (angular_residual(seg, vps) < np.radians(threshold_deg))).sum(1) / travel.sum()
-    best = int(support.argmax())
-    return best, float(support[best])
+    agree = angular_residual(seg, vps) < np.radians(threshold_deg)  # (candidate, trajectory)
+    share = agree.mean(1)
+    best = int(share.argmax())
+    return best, float(share[best])
 
 
 def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
