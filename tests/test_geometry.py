@@ -258,3 +258,45 @@ def test_camera_height_weights_each_class_by_how_well_its_road_users_agree():
     assert plain > 0.05
     assert abs(cal.camera.height_m / 8.0 - 1) < min(0.03, plain / 2), cal.evidence
     assert combine_heights([10.0, 7.0], [0.1, 1.0]) == pytest.approx(10.0 - 3.0 / 101, rel=1e-9)
+
+
+def test_one_person_and_one_car_in_a_still_set_the_scale():
+    """A still with one person and one car (BrnoCompSpeed's and ETH's frames show one or two): each sets the
+    height with the error of a single road user (10% and 12%), instead of the 8 m default height."""
+    from topview.camera.calibrate import ONE_ROAD_USER_ERROR
+
+    cam = PinholeCamera(352, 288, 320.0, 11.0, 15.0, 0.0, 1.0)  # 11 m: not the default height
+    road = np.radians(12.0)
+    xy = np.array([[-4.0, 18.0], [2.0, 21.0]])
+    size = np.array([CLASS_SIZE_M["person"], CLASS_SIZE_M["car"]])
+    px = project_corners(cam.P, box_corners_world(xy, np.full(2, road), size))
+    tracks = pd.DataFrame({"frame": 0, "track_id": [0, 1], "class": ["person", "car"], "x1": px.min(1)[:, 0],
+                           "y1": px.min(1)[:, 1], "x2": px.max(1)[:, 0], "y2": px.max(1)[:, 1]})
+    vp = cam.vanishing_point([np.sin(road), np.cos(road), 0])
+    cal = calibrate_metric(vp, cam.horizon(), 352, 288, tracks, focal_px=cam.focal_px)
+    assert cal.camera.height_m == pytest.approx(11.0, rel=0.01), cal.evidence
+    assert "1 people" in cal.evidence["scale_source"] and "1 vehicles" in cal.evidence["scale_source"]
+    errors = np.array(cal.evidence["height_errors_m"]) / cal.evidence["height_estimates_m"]
+    np.testing.assert_allclose(errors, [ONE_ROAD_USER_ERROR["people"], ONE_ROAD_USER_ERROR["vehicles"]])
+    # with no road user and no lanes, the default height, and a confidence that says so
+    empty = calibrate_metric(vp, cam.horizon(), 352, 288, tracks.iloc[:0], focal_px=cam.focal_px)
+    assert empty.camera.height_m == 8.0 and empty.confidence < 0.1 and "default" in empty.evidence["scale_source"]
+
+
+def test_a_box_fit_that_reaches_the_camera_plane_does_not_break_the_batch():
+    """Seen on synthetic seed 509: one car's box, started at the unit-height camera's scale, passes through the
+    camera's plane; its normal equations reach 1e23 and numpy called the batch singular, losing every box's fit.
+    That box is left to the rms check and its neighbour in the batch is still fitted exactly."""
+    P = np.array([[396.02593050408149, 172.90334843106788, -32.901608103662298, 32.901608103662298],
+                  [1.4435077007907835, 64.016861152360178, -416.50255595833141, 416.50255595833141],
+                  [0.0, 0.98080616862035397, -0.19498528046050501, 0.19498528046050501]])
+    bad = np.array([176.38325163447706, 174.2196885978687, 247.72409279159172, 252.3301944016477])
+    size = np.array([CLASS_SIZE_M["car"]] * 2)
+    heading = np.array([0.28809310315044856, 0.288])
+    good_xy = np.array([[0.5, 3.0]])
+    px = project_corners(P, box_corners_world(good_xy, heading[1:], size[1:] * 0.1))[0]  # a car seen from 10 m
+    boxes = np.vstack([bad, np.r_[px.min(0), px.max(0)]])
+    start = np.array([[0.19880047988936195, 2.003534919254458], [0.45, 2.9]])
+    xy, k, rms = fit_boxes(P, boxes, heading, size, start, fit_scale=True)
+    assert k[1] == pytest.approx(0.1, rel=1e-3) and rms[1] < 0.01
+    assert not rms[0] < 0.15 * (bad[3] - bad[1])  # the diverged box does not pass as a fit

@@ -18,7 +18,12 @@ from topview.camera.pinhole import PinholeCamera
 LANE_WIDTH_M = 3.5
 DEFAULT_HFOV_DEG = 60.0
 MIN_HEIGHT_M, MAX_HEIGHT_M, DEFAULT_HEIGHT_M = 2.0, 30.0, 8.0
-MIN_SIZED_TRACKS = 3  # road users of a class whose sizes may set the scale
+MAX_FIT_RMS = 0.15  # of the box height: a worse 3D box fit is a cut, hidden or mislabelled road user
+MIN_SIZED_TRACKS = 3  # road users of a class whose spread measures their estimate's error
+#: relative error of the camera height from one road user: people's heights and cars' sizes vary (adults
+#: 1.7 +- 0.1 m; cars 4.0-5.0 m long), and a single box's fit adds its own. For one or two road users (a
+#: still) this, divided by sqrt(n), is their estimate's error; their spread says too little.
+ONE_ROAD_USER_ERROR = {"people": 0.10, "vehicles": 0.12}
 #: relative error a size prior keeps however many road users agree: the class's mean size differs from the
 #: prior's by about this much from place to place (fleet mix, lane-width standards)
 PRIOR_BIAS = {"objects": 0.02, "lanes": 0.07}
@@ -181,7 +186,7 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     size = np.array([CLASS_SIZE_M[c] for c in v["class"]])
     heading = track_headings(ids, xy0, np.radians(road_yaw_deg))
     _, k, rms = fit_boxes(cam.P, v[["x1", "y1", "x2", "y2"]].to_numpy(), heading, size, xy0, fit_scale=True)
-    good = rms < 0.15 * np.maximum((v["y2"] - v["y1"]).to_numpy(), 1)
+    good = rms < MAX_FIT_RMS * np.maximum((v["y2"] - v["y1"]).to_numpy(), 1)
     return pd.Series(1.0 / k[good]).groupby(ids[good]).median().to_numpy()
 
 
@@ -212,11 +217,14 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
                                     ("vehicle sizes", ("car", "bus", "truck"), "vehicles")):
             votes = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=classes)
             votes = votes[(votes >= MIN_HEIGHT_M) & (votes <= MAX_HEIGHT_M)]
-            if len(votes) >= MIN_SIZED_TRACKS:
-                est, se = median_and_error(votes)
-                estimates.append(est)
-                errors.append(max(se, PRIOR_BIAS["objects"] * est))
-                sources.append(f"{name} ({len(votes)} {noun}: {est:.2f} +- {errors[-1]:.2f} m)")
+            if not len(votes):
+                continue
+            est, se = median_and_error(votes)
+            if len(votes) < MIN_SIZED_TRACKS:  # too few to measure their spread
+                se = ONE_ROAD_USER_ERROR[noun] * est / np.sqrt(len(votes))
+            estimates.append(est)
+            errors.append(max(se, PRIOR_BIAS["objects"] * est))
+            sources.append(f"{name} ({len(votes)} {noun}: {est:.2f} +- {errors[-1]:.2f} m)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         period, explained = lane_period(lane_offsets_unit)
         if period and MIN_HEIGHT_M <= LANE_WIDTH_M / period <= MAX_HEIGHT_M:

@@ -62,8 +62,16 @@ def fit_boxes(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.nda
             step = np.zeros_like(params)
             step[:, j] = 1e-4 * np.maximum(np.abs(params[:, j]), 1e-2)
             J[:, :, j] = (residual(params + step) - r) / step[:, j:j + 1]
+        # a 3D box reaching the camera's plane projects to huge (or non-finite) bounds: its normal equations are
+        # numerically singular (seen: entries of 1e23); then the batch takes a pseudo-inverse (17x slower), which
+        # leaves that box to the rms check
+        J, r = np.nan_to_num(J, nan=0.0, posinf=0.0, neginf=0.0), np.nan_to_num(r, nan=0.0, posinf=0.0, neginf=0.0)
         JtJ = np.einsum("nij,nik->njk", J, J) + 1e-6 * np.eye(m)
-        delta = np.linalg.solve(JtJ, -np.einsum("nij,ni->nj", J, r)[..., None])[..., 0]
+        g = -np.einsum("nij,ni->nj", J, r)[..., None]
+        try:
+            delta = np.linalg.solve(JtJ, g)[..., 0]
+        except np.linalg.LinAlgError:
+            delta = (np.linalg.pinv(JtJ) @ g)[..., 0]
         params[:, :m] += np.clip(delta, -5, 5)
         params[:, 2] = np.clip(params[:, 2], 0.05, 20)
     rms = np.sqrt((residual(params) ** 2).mean(1))
