@@ -171,10 +171,12 @@ def test_auto_never_puts_the_horizon_below_a_street_camera(tmp_path):
     assert a * w / 2 + b * h / 2 + c > 0, g.horizon  # the centre lies below the horizon
 
 
-def test_the_zenith_is_refitted_without_a_kerb_running_to_the_road_vp():
+@pytest.mark.parametrize("bent_deg", [0.0, 0.5])
+def test_the_zenith_is_refitted_without_a_kerb_running_to_the_road_vp(bent_deg):
     """A long kerb running up the image under the road VP is nearly vertical: in the zenith's RANSAC it outweighs
     six short poles and drags the zenith 240 px off (the focal length from it 6% short). Refitted without the
-    segments through the road VP, the zenith is the poles' own."""
+    segments through the road VP, the zenith is the poles' own. A kerb the lens bends 0.9 deg off the road VP
+    (BrnoCompSpeed session2_left's guard rail) is left out too."""
     from topview.camera.pinhole import PinholeCamera
     from topview.vp.lines import _zenith_without_ground_lines, ransac_vp
 
@@ -185,7 +187,9 @@ def test_the_zenith_is_refitted_without_a_kerb_running_to_the_road_vp():
         p = np.array([x, 175.0])
         poles.append([*p, *(p - 25 * (zenith - p) / np.linalg.norm(zenith - p))])
     foot = np.array([275.0, 286.0])
-    kerb = [*foot, *(foot + 200 * (road - foot) / np.linalg.norm(road - foot))]
+    a = np.radians(bent_deg)
+    up = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) @ ((road - foot) / np.linalg.norm(road - foot))
+    kerb = [*foot, *(foot + 200 * up)]
     seg = np.array(poles + [kerb])
     rng = np.random.default_rng(0)
     z, inl, support = ransac_vp(seg, rng, 1500, 1.5)

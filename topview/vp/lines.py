@@ -248,9 +248,10 @@ def _zenith_without_ground_lines(vseg, zen, zen_in, zen_len, horizontal_vps, cen
     if not ground or len(vseg) < 2:
         return zen, zen_in, zen_len
     road = max(ground, key=lambda vs: vs[1])[0]
-    # clearly on a line to the road VP (half the inlier threshold); a post standing right below the road VP is
-    # lost with them, but it cannot tell the two apart anyway
-    steep = angular_residual(vseg, road[None])[0] < np.radians(threshold_deg) / 2
+    # on a line to the road VP within the inlier threshold (half of it let a guard rail along the road, bent
+    # 0.8-1.3 deg off it by the lens, set the zenith of BrnoCompSpeed session2_left: focal length 36% short, now
+    # 18% long); a post standing right below the road VP is lost with them, but it cannot tell the two apart anyway
+    steep = angular_residual(vseg, road[None])[0] < np.radians(threshold_deg)
     if not steep.any() or (~steep).sum() < 3:
         return zen, zen_in, zen_len
     z, inl, support = ransac_vp(vseg[~steep], rng, iterations, threshold_deg, min_y=centre[1])
