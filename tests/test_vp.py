@@ -217,3 +217,20 @@ def test_each_trajectory_gets_one_vote_for_the_road_vp():
     tracks = t.assign(x1=t["x"] - 10, x2=t["x"] + 10, y1=t["y"] - 15, y2=t["y"])
     best, share = _track_vote([cross_vp, road_vp], tracks)
     assert best == 1 and share == pytest.approx(0.75)
+
+
+def test_short_posts_are_kept_for_the_zenith_on_a_large_frame():
+    """On a 1080p frame 2.5% of the diagonal is 55 px: a roadside post 30 px tall is kept (near-vertical, for the
+    zenith), a road marking as short is not."""
+    from topview.vp.lines import ZENITH_MIN_SEGMENT_PX, detect_segments
+
+    img = np.full((1080, 1920), 90, np.uint8)
+    cv2.rectangle(img, (400, 500), (405, 530), 230, -1)  # a post, 30 px tall
+    cv2.rectangle(img, (1000, 700), (1030, 705), 230, -1)  # a marking, 30 px long
+    cv2.rectangle(img, (200, 200), (202, 300), 230, -1)  # a pole, 100 px: kept either way
+    seg = detect_segments(img)
+    assert len(seg) and all(abs(s[3] - s[1]) > 90 for s in seg)  # only the pole's edges
+    seg = detect_segments(img, min_vertical_px=ZENITH_MIN_SEGMENT_PX)
+    mid = (seg[:, :2] + seg[:, 2:]) / 2
+    assert ((np.abs(mid[:, 0] - 402) < 5) & (np.abs(mid[:, 1] - 515) < 5)).any()  # the post
+    assert not ((np.abs(mid[:, 1] - 702) < 5) & (np.abs(mid[:, 0] - 1015) < 20)).any()  # not the marking

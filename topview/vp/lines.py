@@ -13,10 +13,18 @@ import numpy as np
 from topview.vp.types import SceneGeometry, no_evidence, normalise_line, ray_angle_deg
 
 MIN_SEGMENT_FRACTION = 0.025  # segments shorter than this share of the image diagonal are noise
+#: ... except near-vertical ones of this many pixels, kept for the zenith: a 1080p traffic camera sees its
+#: roadside posts and the legs of its street furniture 20-50 px tall (under 2.5% of its diagonal), and without
+#: them one long, lens-bent lamp post at the frame's edge set the zenith (BrnoCompSpeed session1_center: focal
+#: length 30% short)
+ZENITH_MIN_SEGMENT_PX = 20.0
 
 
-def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-    """LSD segments (N, 4) as x1, y1, x2, y2, longest first; ``mask`` (non-zero = keep) filters midpoints."""
+def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_vertical_px: float | None = None,
+                    vertical_deg: float = 75.0) -> np.ndarray:
+    """LSD segments (N, 4) as x1, y1, x2, y2, longest first; ``mask`` (non-zero = keep) filters midpoints.
+    Segments shorter than :data:`MIN_SEGMENT_FRACTION` of the diagonal are dropped, unless ``min_vertical_px``
+    is given and they are near-vertical (over ``vertical_deg``) and at least that long."""
     gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
     found = lsd.detect(gray)[0]
@@ -24,7 +32,11 @@ def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None) -> np
         return np.zeros((0, 4))
     seg = found.reshape(-1, 4).astype(float)
     length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
-    seg = seg[length >= MIN_SEGMENT_FRACTION * np.hypot(*gray.shape[:2])]
+    keep = length >= MIN_SEGMENT_FRACTION * np.hypot(*gray.shape[:2])
+    if min_vertical_px is not None:
+        angle = np.degrees(np.arctan2(np.abs(seg[:, 3] - seg[:, 1]), np.abs(seg[:, 2] - seg[:, 0])))
+        keep |= (length >= min_vertical_px) & (angle > vertical_deg)
+    seg = seg[keep]
     if mask is not None and len(seg):
         mid = ((seg[:, :2] + seg[:, 2:]) / 2).astype(int)
         mid = np.clip(mid, 0, [mask.shape[1] - 1, mask.shape[0] - 1])
@@ -136,7 +148,7 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
             photographs (York Urban).
     """
     h, w = image_bgr.shape[:2]
-    seg = detect_segments(image_bgr, mask)
+    seg = detect_segments(image_bgr, mask, ZENITH_MIN_SEGMENT_PX, vertical_deg)
     if len(seg) < 4:
         return no_evidence(w, h, "lines", f"only {len(seg)} line segments")
     rng = np.random.default_rng(seed)
