@@ -215,7 +215,7 @@ def test_unoccluded_drops_only_boxes_behind_a_nearer_one():
 def test_camera_cli_on_a_real_still_measures_the_surveyed_distances(capsys):
     """`topview camera STILL --to-ground` on BrnoCompSpeed session0_center's frame: the scale from its lane
     markings and the vehicles in it; the surveyed pairs of gt_data.json (used only to check) within 15%
-    (measured: 6% mean on this view, 18% over sessions 0-3; see pipelines/evaluate_geometry.py)."""
+    (measured: 8% mean on this view, 13% over sessions 0-3; see pipelines/evaluate_geometry.py)."""
     import json
 
     from topview.cli import main
