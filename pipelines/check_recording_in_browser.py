@@ -5,9 +5,10 @@
 Serves the file with ``rerun --web-viewer`` on loopback, loads it with Playwright driving Debian's chromium
 (``--no-sandbox``, ``renderer=webgl``: the software WebGPU path crashes here), screenshots it every 2 s until the
 camera view shows a decoded video frame or ``--wait`` seconds pass, and prints pixel statistics of the whole page and
-of the camera view (where the blueprint puts the video: the upper-left three fifths). Exit code 0 when the views are drawn and the camera view shows a decoded
-video frame. (The recordings' blueprint opens paused on the first frame: while playing, Chromium's software
-rasteriser here never caught up and the video panel stayed on its loading indicator.)
+of the camera view (where the blueprint puts the video: the upper-left three fifths). Exit code 0 when the views
+are drawn and the camera view shows a decoded video frame. (The recordings' blueprint opens paused on the first
+frame: while playing, Chromium's software rasteriser here never caught up and the video panel stayed on its loading
+indicator.)
 """
 
 from __future__ import annotations

@@ -300,3 +300,23 @@ def test_a_box_fit_that_reaches_the_camera_plane_does_not_break_the_batch():
     xy, k, rms = fit_boxes(P, boxes, heading, size, start, fit_scale=True)
     assert k[1] == pytest.approx(0.1, rel=1e-3) and rms[1] < 0.01
     assert not rms[0] < 0.15 * (bad[3] - bad[1])  # the diverged box does not pass as a fit
+
+
+def test_a_second_vp_far_outside_the_image_does_not_set_the_focal_length():
+    """A cross-road VP 27 image widths away (BrnoCompSpeed session3_right) is a direction, not a position: it is
+    not used for f^2 = -(v1 - c).(v2 - c); a nearer orthogonal VP is."""
+    from topview.camera.calibrate import focal_from_vps
+    from topview.camera.select import pick_vp2
+    from topview.vp.types import SceneGeometry
+
+    road = np.radians(20.0)
+    vp = CAM.vanishing_point([np.sin(road), np.cos(road), 0])
+    cross = CAM.vanishing_point([np.cos(road), -np.sin(road), 0])
+    far = vp + 12 * (cross - vp)  # on the horizon, 30 widths out: its lines would be nearly parallel
+    centre = np.array([176.0, 144.0])
+    assert np.hypot(*(far - centre)) > 20 * 352 and np.hypot(*(cross - centre)) < 4 * 352
+    assert focal_from_vps(vp, far, 352, 288) is not None  # a plausible focal length, so only the rule drops it
+    geometry = SceneGeometry(vp, CAM.horizon(), "lines", 1.0, {"vps": [vp.tolist(), far.tolist(), cross.tolist()]})
+    np.testing.assert_allclose(pick_vp2(geometry, 352, 288), cross)
+    geometry.extra["vps"] = [vp.tolist(), far.tolist()]
+    assert pick_vp2(geometry, 352, 288) is None
