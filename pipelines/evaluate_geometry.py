@@ -236,8 +236,9 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
                     ok = np.isfinite(est).all(1) & (dist < 40)
                     est = _align(est[ok], t_xy[ok], scale=True)(est)
                 err = np.hypot(*(est - t_xy).T)
-                for e, d, f, oid in zip(err, dist, objects["frame"], objects["object_id"]):
-                    rows.append({"mode": name, "seed": 500 + k, "distance_m": d, "error_m": e})
+                if cal is metric:
+                    seed_median = np.median(err[dist < 40])
+                rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err}))
                 # pairwise distances between objects in the same frame, both within 40 m
                 near = objects.assign(ex=est[:, 0], ey=est[:, 1])[dist < 40]
                 for f, grp in near.groupby("frame"):
@@ -248,19 +249,18 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
                                   grp["bev_y_m"].to_numpy()[i] - grp["bev_y_m"].to_numpy()[j])
                     ed = np.hypot(grp["ex"].to_numpy()[i] - grp["ex"].to_numpy()[j],
                                   grp["ey"].to_numpy()[i] - grp["ey"].to_numpy()[j])
-                    pair_rows += [{"mode": name, "abs_err_m": a, "rel_err": a / max(t, 0.5)}
-                                  for a, t in zip(np.abs(ed - td), td)]
-            seed_err = pd.DataFrame(rows[-3 * len(objects):len(rows) - 2 * len(objects)])
+                    pair_rows.append(pd.DataFrame({"mode": name, "abs_err_m": np.abs(ed - td),
+                                                   "rel_err": np.abs(ed - td) / np.maximum(td, 0.5)}))
             print(f"  seed {500 + k} ({weather}): f {metric.camera.focal_px:.0f} px (true {c['focal_px']:.0f}), "
                   f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), tilt "
                   f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
-                  f"median within 40 m {seed_err.loc[seed_err['distance_m'] < 40, 'error_m'].median():.2f} m; "
+                  f"median within 40 m {seed_median:.2f} m; "
                   f"{metric.evidence['focal_source']}; {metric.evidence['scale_source']}")
-    df = pd.DataFrame(rows)
+    df = pd.concat(rows, ignore_index=True)
     df["range"] = pd.cut(df["distance_m"], [0, 20, 40, 80, 1000], labels=["0-20 m", "20-40 m", "40-80 m", ">80 m"])
     table = df.groupby(["mode", "range"], observed=True)["error_m"].agg(
         median="median", p95=lambda e: np.nanpercentile(e, 95), n="count").unstack("range")
-    pairs = pd.DataFrame(pair_rows).groupby("mode").agg(pair_median_abs_err_m=("abs_err_m", "median"),
+    pairs = pd.concat(pair_rows, ignore_index=True).groupby("mode").agg(pair_median_abs_err_m=("abs_err_m", "median"),
                                                         pair_median_rel_err=("rel_err", "median"))
     within40 = df[df["distance_m"] < 40].groupby("mode")["error_m"].median().rename("median_error_within_40m")
     return table, pd.concat([within40, pairs], axis=1)

@@ -11,13 +11,9 @@ import pandas as pd
 
 from topview.vp.lines import estimate_lines, with_road_vp
 from topview.vp.tracks import estimate_tracks
-from topview.vp.types import SceneGeometry, normalise_line, ray_angle_deg  # noqa: F401 (re-exported)
+from topview.vp.types import SceneGeometry, is_far_vp, normalise_line, ray_angle_deg  # noqa: F401 (re-exported)
 
 AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
-
-
-#: a road VP this many image sizes from the centre is treated as a direction (see estimate_auto)
-FAR_VP_SIZES = 4.0
 
 
 def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -83,7 +79,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         if best is not None and share >= 0.4:
             vp = np.asarray(candidates[best], float)
             conf = float(np.clip(0.5 * from_lines.confidence + 0.5 * share, 0, 1))
-            if np.hypot(vp[0] - w / 2, vp[1] - h / 2) > FAR_VP_SIZES * max(w, h):
+            if is_far_vp(vp, w, h):
                 # a far VP (traffic across the view) fixes a direction, not a height: moving the horizon through
                 # it would swing the horizon by the candidate's small angular error times its distance (seen: a
                 # 50-frame clip whose turning car chose a VP 47,000 px away and put the horizon below the image);

@@ -52,3 +52,12 @@ def ray_angle_deg(a, b, width: int, height: int) -> float:
     u, v = np.asarray(a, float) - base, np.asarray(b, float) - base
     cos = u @ v / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-12)
     return float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+
+
+#: a VP this many image sizes from the centre is a direction, not a position: its lines are nearly parallel, so a
+#: small angular error moves it a long way (see estimate_auto and pick_vp2)
+FAR_VP_SIZES = 4.0
+
+
+def is_far_vp(vp, width: int, height: int) -> bool:
+    return bool(np.hypot(vp[0] - width / 2, vp[1] - height / 2) > FAR_VP_SIZES * max(width, height))
