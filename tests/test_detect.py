@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from conftest import CLIP_03601, GT_03601, needs_data, needs_models
+from conftest import CLIP_03601, DATA, GT_03601, needs_data, needs_models
 from topview.classes import CLASS_ID, VEHICLE_CLASS_IDS
 from topview.detect import make_detector
 from topview.io.models import ModelNotFoundError, resolve_model
@@ -56,6 +56,30 @@ def test_batches_equal_single_frames_and_boxes_are_in_frame():
     assert (batch.xyxy_px[:, [0, 2]] <= 352).all() and (batch.xyxy_px[:, [1, 3]] <= 288).all()
     assert (batch.xyxy_px[:, 2] > batch.xyxy_px[:, 0]).all()
     assert set(np.unique(batch.class_id)) <= set(CLASS_ID.values())
+
+
+@needs_data
+@needs_models
+def test_manifest_input_size_runs_yolox_at_that_size():
+    """``detector.input_size`` reaches the detector. On BrnoCompSpeed session0_center's 1080p frame the 416 export
+    finds 4 vehicles (score >= 0.3) and a 960 input 9: checked by eye, all 9 are vehicles (5 small far cars, a
+    car, 3 parked vans and cars). Other model kinds refuse a size their fixed reshapes cannot run at."""
+    import cv2
+
+    from topview.io.manifest import parse_manifest
+
+    image = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session0_center" / "screen.png"))
+    found = {}
+    for size in (None, 960):
+        det = make_detector("yolox_nano", parse_manifest({"detector": {"input_size": size}} if size else {}))
+        assert det.input_hw == ((size, size) if size else (416, 416))
+        dets = det.detect([image], [0])
+        vehicles = dets[(dets.score >= 0.3) & np.isin(dets.class_id, VEHICLE_CLASS_IDS)]
+        assert (vehicles.xyxy_px[:, [0, 2]] <= 1920).all() and (vehicles.xyxy_px[:, [1, 3]] <= 1080).all()
+        found[size] = len(vehicles)
+    assert found[960] >= 7 and found[960] > found[None], found
+    with pytest.raises(ValueError, match="only supported for yolox"):
+        make_detector("fastestdet", parse_manifest({"detector": {"input_size": 640}}))
 
 
 def test_missing_model_says_where_it_looked(tmp_path, monkeypatch):

@@ -23,6 +23,7 @@ GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
     ({"detecter": {}}, "detecter", "Extra inputs are not permitted"),
     ({"cameras": [{**GOOD_CAMERA, "calibration": {"lane_width_m": 35}}]}, "cameras[0].calibration.lane_width_m",
      "less than or equal to 5"),  # centimetres or feet by mistake
+    ({"detector": {"input_size": 600}}, "detector.input_size", "multiple of 32"),
 ])
 def test_errors_name_file_key_and_problem(tmp_path, data, where, what):
     path = tmp_path / "m.yaml"

@@ -51,5 +51,7 @@ def make_detector(spec: str, manifest=None, **overrides) -> Detector:
     if settings is not None:
         kwargs = dict(score_threshold=settings.score_threshold, nms_iou=settings.nms_iou,
                       batch_size=settings.batch_size)
+        if settings.input_size is not None:
+            kwargs["input_size"] = (settings.input_size, settings.input_size)
     kwargs.update(overrides)
     return OnnxDetector(path, kind=entry.kind, **kwargs)

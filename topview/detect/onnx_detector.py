@@ -94,6 +94,11 @@ class OnnxDetector:
 
         if kind not in ("yolox", "ultralytics", "fastestdet"):
             raise ValueError(f"unknown detector kind {kind!r}; expected yolox, ultralytics or fastestdet")
+        if input_size is not None and kind != "yolox":
+            # FastestDet's and the Ultralytics exports' reshapes are fixed to their grid: onnxruntime fails in
+            # the first Reshape / Concat at any other size
+            raise ValueError(f"{model_path}: input_size {input_size} is only supported for yolox models; "
+                             f"{kind} models run at their exported size")
         self.model_path = Path(model_path)
         self.kind = kind
         self.name = self.model_path.stem

@@ -128,7 +128,8 @@ class DetectorSettings(_Strict):
     score_threshold: float = Field(0.1, ge=0, le=1)
     nms_iou: float = Field(0.45, gt=0, le=1)
     batch_size: int = Field(8, ge=1, le=256)
-    input_size: int | None = Field(None, ge=32, description="override the model's square input (dynamic models)")
+    input_size: int | None = Field(None, ge=32, multiple_of=32,
+                                   description="run a YOLOX model at this square input instead of its exported size")
 
 
 class TrackerSettings(_Strict):
