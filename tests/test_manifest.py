@@ -85,3 +85,19 @@ def test_missing_metadata_file_warns_not_crashes(tmp_path, caplog):
     m = parse_manifest({"camera_metadata": {"tfl_csv": str(tmp_path / "missing.csv")}, "cameras": [GOOD_CAMERA]})
     assert list(m.camera_table()) == ["00001.03601"]
     assert "does not exist" in caplog.text
+
+
+def test_archive_layout_reads_camera_and_day_from_folders(tmp_path):
+    """``clips.naming``: ``**`` crosses folders, ``*`` does not; a camera id in the file name wins; a clip outside
+    the archive root, or off the layout, has neither."""
+    from datetime import date
+
+    m = parse_manifest({"clips": {"archive_root": str(tmp_path), "naming": "{camera_id}/{date}/**/*.mp4"}})
+    clip = tmp_path / "00001.03601" / "2026-01-02" / "a" / "b" / "x.mp4"
+    assert m.clip_camera_id(clip) == "00001.03601" and m.clip_day(clip) == date(2026, 1, 2)
+    named = tmp_path / "00001.03601" / "2026-01-02" / "2019-06-28_13-02-35.5_00001.07355.mp4"
+    assert m.clip_camera_id(named) == "00001.07355" and m.clip_day(named) == date(2019, 6, 28)
+    assert m.clip_camera_id(tmp_path.parent / "00001.03601" / "2026-01-02" / "x.mp4") is None  # outside the root
+    assert m.clip_day(tmp_path / "00001.03601" / "Jan-02" / "x.mp4") is None  # not a YYYY-MM-DD folder
+    flat = parse_manifest({"clips": {"archive_root": str(tmp_path), "naming": "{date}/{camera_id}/*.mp4"}})
+    assert flat.clip_camera_id(tmp_path / "2026-01-02" / "00001.03601" / "deeper" / "x.mp4") is None

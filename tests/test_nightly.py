@@ -220,3 +220,47 @@ def test_recording_opens_in_the_real_web_viewer(baseline, tmp_path):
     assert result["page"]["distinct_colours"] > 200 and result["views_drawn"], result
     assert result["video_decoded"], f"no video frame after {result['waited_s']} s: {result['camera_view']}"
     assert not [e for e in result["page_errors"] if "panicked" in e or "RuntimeError" in e], result["page_errors"]
+
+
+def test_archive_layout_gives_camera_and_day_to_clips_whose_names_carry_neither(archive, tmp_path):
+    """``clips.naming`` (default ``{date}/{camera_id}/*.mp4``): a third-party archive of ``<day>/<camera>/cam.mp4``
+    runs as that camera (so its tracks are georeferenced), on that day only, and the same file name on two days
+    gets two output folders instead of one overwriting the other."""
+    import shutil
+
+    root, _ = archive
+    src = next((root / "archive" / DAY / CAMERAS[0].camera_id).glob("*.mp4"))
+    days = (DAY, "2026-06-03")
+    for day in days:
+        folder = tmp_path / "archive" / day / CAMERAS[0].camera_id
+        folder.mkdir(parents=True)
+        for f in src.parent.glob(src.stem + ".*"):  # the clip and its replayed boxes
+            shutil.copy(f, folder / ("cam" + f.name[len(src.stem):]))
+    manifest = tmp_path / "data_manifest.yaml"
+    manifest.write_text(yaml.safe_dump({
+        "cameras": [{"id": CAMERAS[0].camera_id, "name": "x", "lat": CAMERAS[0].lat, "lon": CAMERAS[0].lon,
+                     "heading_deg": CAMERAS[0].heading_deg}],
+        "clips": {"archive_root": "archive", "glob": "**/*.mp4"},
+        "detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}}))
+    out = tmp_path / "out"
+    for day in days:
+        code = main(["nightly", "--manifest", str(manifest), "--date", day, "--out", str(out), "-q", "--no-rerun",
+                     "--max-frames", "30"])
+        assert code == 0
+        entries = [json.loads(line) for line in (out / "ledger" / f"{day}.jsonl").read_text().splitlines()]
+        clips = [e for e in entries if e.get("status") == "done"]
+        assert len(clips) == 1 and clips[0]["camera_id"] == CAMERAS[0].camera_id
+        assert f"/{day}/" in clips[0]["clip"]
+    folders = sorted(p.name for p in (out / "runs" / CAMERAS[0].camera_id).iterdir())
+    assert folders == [f"{d}_cam" for d in days]
+    tracks = pd.read_parquet(out / "runs" / CAMERAS[0].camera_id / f"{DAY}_cam" / "tracks.parquet")
+    assert len(tracks) and tracks["easting"].notna().mean() > 0.5
+
+
+def test_unknown_naming_field_is_a_manifest_error(tmp_path):
+    from topview.io.manifest import ManifestError, load_manifest
+
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({"clips": {"archive_root": ".", "naming": "{day}/{camera_id}/*.mp4"}}))
+    with pytest.raises(ManifestError, match=r"clips\.naming.*unknown field \{day\}"):
+        load_manifest(path)

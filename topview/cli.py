@@ -197,7 +197,7 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     from topview.io.images import ImageError
     from topview.io.manifest import LANE_WIDTH_RANGE_M, CalibrationOverride, ManifestError
     from topview.io.models import ModelNotFoundError
-    from topview.io.video import ClipError, camera_id_from_name
+    from topview.io.video import ClipError
 
     lo, hi = LANE_WIDTH_RANGE_M
     if args.lane_width is not None and not lo <= args.lane_width <= hi:
@@ -206,7 +206,7 @@ def _cmd_camera(args: argparse.Namespace) -> int:
         return 2
     try:
         manifest = _load_manifest_or_default(args.manifest)
-        camera = manifest.camera_table().get(args.camera or camera_id_from_name(args.input) or "")
+        camera = manifest.camera_table().get(args.camera or manifest.clip_camera_id(args.input) or "")
         frame, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True)
         if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
@@ -427,12 +427,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from topview.io.manifest import CalibrationOverride, ManifestError, load_manifest
     from topview.io.manifest_edit import save_camera_overrides
     from topview.io.models import ModelNotFoundError
-    from topview.io.video import ClipError, camera_id_from_name
+    from topview.io.video import ClipError
 
     try:
         manifest = load_manifest(args.manifest)
         camera = manifest.camera_table().get(args.camera)
-        clip = args.clip or next((str(c) for c in manifest.clip_paths() if camera_id_from_name(c) == args.camera), None)
+        clip = args.clip or next((str(c) for c in manifest.clip_paths() if manifest.clip_camera_id(c) == args.camera), None)
         if clip is None:
             raise ValueError(f"no clip of camera {args.camera} in the manifest's archive; give one with --clip")
         frame, tracks = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True)

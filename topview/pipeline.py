@@ -10,6 +10,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,7 @@ import pandas as pd
 from topview.detect import Detector, make_detector
 from topview.detect.replay import for_clip as replay_for_clip
 from topview.io.manifest import Manifest, parse_manifest
-from topview.io.video import ClipReader, batched
+from topview.io.video import ClipReader, batched, start_time_from_name
 from topview.outputs.atomic import atomic_path
 from topview.outputs.rerun_log import recording_id, write_recording
 from topview.outputs.tables import write_tracks_mot, write_tracks_parquet
@@ -180,8 +181,13 @@ def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: in
             blurred.unlink(missing_ok=True)
 
 
-def clip_output_dir(out_root: Path, info: ClipInfo) -> Path:
-    return Path(out_root) / (info.camera_id or "unknown_camera") / info.path.stem
+def clip_output_dir(out_root: Path, info: ClipInfo, day: date | None = None) -> Path:
+    """``<out>/<camera>/<clip stem>``; a clip whose name carries no start time gets its archive day (``day``) in
+    front, so the same file name on two days (``2026-12-12/00001.03601/0001.mp4``) cannot overwrite each other."""
+    stem = info.path.stem
+    if day is not None and start_time_from_name(stem) is None:
+        stem = f"{day:%Y-%m-%d}_{stem}"
+    return Path(out_root) / (info.camera_id or "unknown_camera") / stem
 
 
 def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path | str = "out",
@@ -204,12 +210,12 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     tracker_name = tracker or manifest.tracker.name
     trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models)
     warnings: list[str] = []
-    with ClipReader(clip) as reader:
+    with ClipReader(clip, camera_id=manifest.clip_camera_id(clip)) as reader:
         info = reader.info
         camera = manifest.camera_table().get(info.camera_id) if info.camera_id else None
         if camera is None:
-            msg = (f"{info.path.name}: camera {info.camera_id or '(no id in file name)'} is not in the manifest; "
-                   f"tracking runs, geographic outputs will be empty")
+            msg = (f"{info.path.name}: camera {info.camera_id or '(no id in its name or archive folder)'} is not "
+                   f"in the manifest; tracking runs, geographic outputs will be empty")
             log.warning(msg)
             warnings.append(msg)
         tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
@@ -231,7 +237,7 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
             log.warning(msg)
             warnings.append(msg)
         times.geometry_s = time.perf_counter() - t0
-    out_dir = clip_output_dir(Path(out_root), info)
+    out_dir = clip_output_dir(Path(out_root), info, manifest.clip_day(clip))
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     meta = {"clip": str(info.path), "camera_id": info.camera_id or "", "fps": info.fps,

@@ -18,7 +18,6 @@ from pathlib import Path
 from topview.batch.ledger import Ledger, summarise
 from topview.batch.tasks import process_clip
 from topview.io.manifest import Manifest
-from topview.io.video import start_time_from_name
 from topview.outputs.atomic import atomic_path
 
 log = logging.getLogger(__name__)
@@ -40,12 +39,13 @@ class NightlyResult:
 
 
 def clips_for_day(manifest: Manifest, day: date) -> list[Path]:
-    """The manifest's clips that belong to ``day``: by the start time in the file name, else a ``<date>`` folder."""
+    """The manifest's clips that belong to ``day``: by the start time in the file name, else the archive layout's
+    ``{date}`` (``clips.naming``), else a folder named for the day."""
     tag = f"{day:%Y-%m-%d}"
     out = []
     for clip in manifest.clip_paths():
-        start = start_time_from_name(clip)
-        if (start is not None and start.date() == day) or (start is None and tag in clip.parts):
+        clip_day = manifest.clip_day(clip)
+        if clip_day == day or (clip_day is None and tag in clip.parts):
             out.append(clip)
     return out
 

@@ -71,7 +71,6 @@ def _stage_of(err: BaseException) -> str:
 
 def process_clip(clip: str, manifest_path: str, out_root: str, options: dict) -> dict:
     """Run one clip unless its outputs are already there for the same input and configuration."""
-    from topview.io.video import camera_id_from_name
     from topview.pipeline import clip_output_dir, run_clip
     from topview.types import ClipInfo
 
@@ -79,10 +78,10 @@ def process_clip(clip: str, manifest_path: str, out_root: str, options: dict) ->
     entry = {"clip": clip, "pid": os.getpid()}
     try:
         manifest = _manifest(manifest_path)
-        camera_id = camera_id_from_name(clip)
+        camera_id = manifest.clip_camera_id(clip)
         input_key = file_sha256(clip)
         config_key = config_sha256(manifest, camera_id, options)
-        out_dir = clip_output_dir(Path(out_root), ClipInfo(Path(clip), camera_id, 0, 0, 0, 0))
+        out_dir = clip_output_dir(Path(out_root), ClipInfo(Path(clip), camera_id, 0, 0, 0, 0), manifest.clip_day(clip))
         entry |= {"camera_id": camera_id, "input_sha256": input_key, "config_sha256": config_key,
                   "out_dir": str(out_dir)}
         if completed(out_dir, input_key, config_key):

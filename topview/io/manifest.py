@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import glob as globlib
 import logging
+import re
+from datetime import date
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-from topview.io.video import CAMERA_ID_RE, camera_id_from_name
+from topview.io.video import CAMERA_ID_RE, camera_id_from_name, start_time_from_name
 
 CAMERA_ID_PATTERN = r"^\d{5}\.\d{5}$"
 log = logging.getLogger(__name__)
@@ -103,11 +105,42 @@ class CameraMetadata(_Strict):
     tfl_geojson: Path | None = None
 
 
+_NAMING_FIELDS = {"{date}": r"(?P<date>\d{4}-\d{2}-\d{2})", "{camera_id}": r"(?P<camera_id>\d{5}\.\d{5})"}
+
+
+def naming_regex(naming: str) -> re.Pattern:
+    """The regex of a clip layout such as ``{date}/{camera_id}/*.mp4``: ``{date}`` (YYYY-MM-DD) and
+    ``{camera_id}`` (TfL's 00001.03601) are captured, ``*`` matches within one folder name, ``**`` across them."""
+    out = ""
+    for part in re.split(r"(\{[a-z_]+\}|\*\*/|\*\*|\*)", naming):
+        if part in _NAMING_FIELDS:
+            out += _NAMING_FIELDS[part]
+        elif part.startswith("{"):
+            raise ValueError(f"unknown field {part} in naming {naming!r}; use {{date}} and {{camera_id}}")
+        elif part == "**/":
+            out += r"(?:[^/]+/)*"
+        elif part == "**":
+            out += r".*"
+        elif part == "*":
+            out += r"[^/]*"
+        else:
+            out += re.escape(part)
+    return re.compile(out + r"$")
+
+
 class Clips(_Strict):
     archive_root: Path | None = None
     glob: str = "**/*.mp4"
     files: list[Path] = Field(default_factory=list)
-    naming: str = Field("{date}/{camera_id}/*.mp4", description="day layout under archive_root")
+    naming: str = Field("{date}/{camera_id}/*.mp4",
+                        description="the layout under archive_root that gives a clip's day and camera when its "
+                                    "file name does not carry them")
+
+    @field_validator("naming")
+    @classmethod
+    def _known_fields(cls, naming: str) -> str:
+        naming_regex(naming)
+        return naming
 
     @model_validator(mode="after")
     def _one_source(self) -> "Clips":
@@ -232,6 +265,30 @@ class Manifest(_Strict):
             table.update(load_tfl_cameras(**found))
         table.update({c.id: c for c in self.cameras})
         return table
+
+    def _from_layout(self, clip: Path | str) -> dict[str, str]:
+        """``{date}`` and ``{camera_id}`` of a clip under ``clips.archive_root``, read through ``clips.naming``."""
+        if self.clips is None or self.clips.archive_root is None:
+            return {}
+        root = self.resolve(self.clips.archive_root).resolve()
+        try:
+            rel = Path(clip).resolve().relative_to(root).as_posix()
+        except ValueError:  # not under the archive
+            return {}
+        match = naming_regex(self.clips.naming).match(rel)
+        return {k: v for k, v in match.groupdict().items() if v} if match else {}
+
+    def clip_camera_id(self, clip: Path | str) -> str | None:
+        """The clip's camera: from its file name (``..._00001.03601.mp4``), else from the archive layout."""
+        return camera_id_from_name(clip) or self._from_layout(clip).get("camera_id")
+
+    def clip_day(self, clip: Path | str) -> date | None:
+        """The clip's day: from the start time in its file name, else the layout's ``{date}`` folder."""
+        start = start_time_from_name(clip)
+        if start is not None:
+            return start.date()
+        day = self._from_layout(clip).get("date")
+        return date.fromisoformat(day) if day else None
 
     def clip_paths(self) -> list[Path]:
         """Every clip the manifest names, sorted, de-duplicated."""
