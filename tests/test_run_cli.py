@@ -122,3 +122,20 @@ def test_bad_manifest_is_an_error_not_a_traceback(tmp_path, capsys):
     bad.write_text("cameras: [{id: nope}]\n")
     assert main(["run", "x.mp4", "--manifest", str(bad)]) == 2
     assert "cameras[0].id" in capsys.readouterr().err
+
+
+@needs_data
+def test_default_output_root_is_the_manifests_so_the_day_report_finds_the_run(tmp_path, monkeypatch):
+    """Without --out, ``topview run`` writes under the manifest's ``outputs.root`` (relative to the manifest),
+    which is where ``topview report`` looks by default, not under the working directory."""
+    import yaml
+
+    manifest = tmp_path / "conf" / "m.yaml"
+    manifest.parent.mkdir()
+    manifest.write_text(yaml.safe_dump({"outputs": {"root": "../results"}}))
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", str(CLIP_03601), "--manifest", str(manifest), "--detector", f"replay:{GT_03601}",
+                 "--max-frames", "5", "--no-rerun", "-q"])
+    assert code == 0
+    assert (tmp_path / "results" / "00001.03601" / CLIP_03601.stem / "tracks.parquet").exists()
+    assert not (tmp_path / "out").exists()

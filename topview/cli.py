@@ -38,6 +38,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ManifestError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    # the same root the day report reads by default
+    out_root = args.out if args.out is not None else manifest.resolve(manifest.outputs.root)
     status = 0
     for clip in args.clips:
         try:
@@ -45,7 +47,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 total = reader.info.frame_count if args.max_frames is None else min(args.max_frames,
                                                                                     reader.info.frame_count)
             with tqdm(total=total, desc=Path(clip).name[-30:], unit="frame", disable=args.quiet) as bar:
-                result = run_clip(clip, manifest, out_root=args.out, detector=args.detector, tracker=args.tracker,
+                result = run_clip(clip, manifest, out_root=out_root, detector=args.detector, tracker=args.tracker,
                                   max_frames=args.max_frames, write_rerun=not args.no_rerun,
                                   log_frames=False if args.no_frames else None, on_frames=bar.update,
                                   blur_people=args.blur_people)
@@ -484,7 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("clips", nargs="+", metavar="CLIP", help="video file(s), e.g. a TfL JamCam .mp4")
     run.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"),
                      help="cameras, models and settings (default: ./data_manifest.yaml)")
-    run.add_argument("--out", type=Path, default=Path("out"), help="output root (default: ./out)")
+    run.add_argument("--out", type=Path, default=None,
+                     help="output root (default: the manifest's outputs.root, ./out unless it says otherwise)")
     run.add_argument("--detector", default=None,
                      help="model name from the manifest, an .onnx path, or replay:FILE.txt (MOT boxes)")
     run.add_argument("--tracker", choices=["bytetrack", "deepsort"], default=None,
