@@ -264,3 +264,16 @@ def test_unknown_naming_field_is_a_manifest_error(tmp_path):
     path.write_text(yaml.safe_dump({"clips": {"archive_root": ".", "naming": "{day}/{camera_id}/*.mp4"}}))
     with pytest.raises(ManifestError, match=r"clips\.naming.*unknown field \{day\}"):
         load_manifest(path)
+
+
+def test_missing_archive_is_an_error_and_an_empty_night_says_what_the_archive_holds(archive, tmp_path, capsys):
+    root, manifest = archive
+    gone = tmp_path / "m.yaml"
+    gone.write_text(yaml.safe_dump({"clips": {"archive_root": str(tmp_path / "unmounted")}}))
+    assert main(["nightly", "--manifest", str(gone), "--date", DAY, "--out", str(tmp_path / "o"), "-q"]) == 2
+    assert f"clips.archive_root {tmp_path / 'unmounted'} is not a folder" in capsys.readouterr().err
+    # a day with no clips (a typo in the date) still runs, and says which days the archive has
+    assert main(["nightly", "--manifest", str(manifest), "--date", "2026-06-20", "--out", str(tmp_path / "o"),
+                 "-q", "--no-rerun"]) == 0
+    err = capsys.readouterr().err
+    assert f"none of the 5 clips under {root / 'archive'}/**/*.mp4 is of 2026-06-20 (day {DAY})" in err, err

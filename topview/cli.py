@@ -370,11 +370,17 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_nightly(args: argparse.Namespace) -> int:
-    from topview.batch.nightly import run_nightly
+    from topview.batch.nightly import archive_problem, clips_for_day, run_nightly, why_no_clips
 
     manifest, day = _manifest_and_day(args)
     if manifest is None:
         return 2
+    problem = archive_problem(manifest)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    if not clips_for_day(manifest, day):  # a quiet night, or a wrong date or glob: say which
+        print(f"warning: {why_no_clips(manifest, day)}", file=sys.stderr)
     options = {"max_frames": args.max_frames, "blur_people": args.blur_people}
     if args.no_frames:
         options["log_frames"] = False

@@ -50,6 +50,30 @@ def clips_for_day(manifest: Manifest, day: date) -> list[Path]:
     return out
 
 
+def archive_problem(manifest: Manifest) -> str | None:
+    """Why the manifest cannot name any clip (no ``clips`` section, a missing archive root), else None."""
+    if manifest.clips is None:
+        return f"{manifest.source or '<manifest>'}: no clips section (give clips.archive_root with a glob, or files)"
+    root = manifest.clips.archive_root
+    if root is not None and not manifest.resolve(root).is_dir():
+        return f"{manifest.source or '<manifest>'}: clips.archive_root {manifest.resolve(root)} is not a folder"
+    return None
+
+
+def why_no_clips(manifest: Manifest, day: date) -> str:
+    """What the archive holds when none of its clips is of ``day``, to tell a wrong date from a wrong glob."""
+    clips = manifest.clip_paths()
+    where = (f"{manifest.resolve(manifest.clips.archive_root)}/{manifest.clips.glob}"
+             if manifest.clips is not None and manifest.clips.archive_root is not None else "the manifest's files")
+    if not clips:
+        return f"no file matches {where}"
+    days = sorted({d for d in map(manifest.clip_day, clips) if d is not None})
+    undated = sum(manifest.clip_day(c) is None for c in clips)
+    seen = (f"day {days[0]}" if len(days) == 1 else f"days {days[0]} .. {days[-1]}") if days else "no dated clips"
+    return (f"none of the {len(clips)} clips under {where} is of {day} ({seen}"
+            + (f"; {undated} with no date in their name or folder" if undated else "") + ")")
+
+
 def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "local", workers: int = 2,
                 ray_address: str | None = None, options: dict | None = None, report: bool = True,
                 progress=None) -> NightlyResult:
