@@ -84,6 +84,23 @@ def test_edge_free_frames_give_low_confidence_not_a_crash(method, kind):
     assert np.all(np.isfinite(g.vp)) and np.all(np.isfinite(g.horizon))
 
 
+@pytest.mark.parametrize("method", ["lines", "auto"])
+def test_soft_textureless_frames_are_not_confident(method):
+    """Blurred noise (fog, a smeared lens) has no straight edges, only a few stray LSD segments that meet some VP
+    by chance. Over these 18 frames the line confidence was 0.19 in the median and up to 0.96, and auto's up to
+    0.67 (a weak line VP within 10 deg of the CNN), before a VP's confidence counted how much support it has and
+    the CNN's agreement counted in proportion to the lines' own; now lines 0.07 / at most 0.30, auto at most 0.21."""
+    rng = np.random.default_rng(0)
+    conf = []
+    for size in ((288, 352), (480, 640)):
+        for sigma in (3, 5, 10):
+            for _ in range(3):
+                img = cv2.GaussianBlur(rng.random(size + (3,)).astype(np.float32), (0, 0), sigma)
+                img = ((img - img.min()) / (img.max() - img.min()) * 255).astype(np.uint8)
+                conf.append(estimate(img, method).confidence)
+    assert max(conf) <= 0.35 and np.median(conf) <= 0.15, np.round(conf, 2)
+
+
 @needs_data
 def test_cli_json_is_in_input_pixels_for_any_size(tmp_path, capsys):
     src = cv2.imread(str(DATA / "vp_york_urban" / "010.jpg"))

@@ -92,9 +92,15 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         gap = ray_angle_deg(from_lines.vp, hint, w, h)
         evidence["lines_vs_hint_deg"] = gap
         if gap <= AGREE_DEG:
-            src = from_tracks if hint is (from_tracks.vp if from_tracks is not None else None) else from_cnn
-            conf = float(np.clip(1 - (1 - from_lines.confidence) * (1 - src.confidence) + 0.2, 0, 1))
-            return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", conf, evidence)
+            lines_conf = from_lines.confidence
+            if from_tracks is not None and hint is from_tracks.vp:
+                conf = 1 - (1 - lines_conf) * (1 - from_tracks.confidence) + 0.2
+            else:
+                # the CNN is coarse (degrees) and says 0.4 of any textured frame: within 10 deg of it a weak line
+                # VP can fall by chance (blurred noise: 0.05 from lines became 0.63), so its agreement counts in
+                # proportion to the lines' own confidence
+                conf = lines_conf + (1 - lines_conf) * from_cnn.confidence * lines_conf
+            return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", float(np.clip(conf, 0, 1)), evidence)
         if from_tracks is not None and hint is from_tracks.vp:
             # lines disagree with the traffic: trust the traffic, keep the lines' horizon tilt
             return SceneGeometry(from_tracks.vp, _through(from_lines.horizon, from_tracks.vp), "auto",

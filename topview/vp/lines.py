@@ -18,6 +18,11 @@ MIN_SEGMENT_FRACTION = 0.025  # segments shorter than this share of the image di
 #: them one long, lens-bent lamp post at the frame's edge set the zenith (BrnoCompSpeed session1_center: focal
 #: length 30% short)
 ZENITH_MIN_SEGMENT_PX = 20.0
+#: line support (total segment length) a VP needs, in image diagonals, before its confidence is not cut for lack
+#: of evidence. Its share of the image's segments alone gave a blurred-noise frame (11 stray segments, 0.12-0.19
+#: diagonals of support) confidence 1.0; real views measured here have 0.22-0.37 at the least (York, JamCam
+#: clips, TfL stills) and 1.1-6.8 in the median
+FULL_SUPPORT_DIAGONALS = 0.5
 
 
 def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_vertical_px: float | None = None,
@@ -242,7 +247,7 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
     geometry = SceneGeometry(_euclid(cands[road]), horizon, "lines", 0.0,
                              {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
                               "total_length": total, "zenith": None if zen is None else _euclid(zen).tolist(),
-                              "segments": int(len(seg))})
+                              "segments": int(len(seg)), "diagonal": float(np.hypot(w, h))})
     geometry.confidence = _confidence(geometry, road)
     return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
 
@@ -273,7 +278,12 @@ def _zenith_without_ground_lines(vseg, zen, zen_in, zen_len, horizontal_vps, cen
 
 
 def _confidence(geometry: SceneGeometry, index: int) -> float:
-    return float(np.clip(geometry.extra["support"][index] / max(geometry.extra["total_length"], 1e-9) * 3, 0, 1))
+    """The VP's share of all segment length (a third or more counts in full), cut where its support is under
+    :data:`FULL_SUPPORT_DIAGONALS` image diagonals: a few stray segments agree with some VP by chance."""
+    support = geometry.extra["support"][index]
+    share = np.clip(support / max(geometry.extra["total_length"], 1e-9) * 3, 0, 1)
+    amount = np.clip(support / (FULL_SUPPORT_DIAGONALS * geometry.extra["diagonal"]), 0, 1)
+    return float(share * amount)
 
 
 def with_road_vp(geometry: SceneGeometry, hint, width: int, height: int) -> SceneGeometry:
