@@ -11,6 +11,7 @@ import pandas as pd
 import pyogrio
 import pytest
 
+from conftest import CLIP_03601, needs_data, needs_models
 from topview.analytics.camera_day import AnalyticsConfig, analyse_camera
 from topview.cli import main
 from topview.outputs.geopackage import LAYERS, write_geopackage
@@ -129,3 +130,40 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     area = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="camera_areas").geometry.iloc[0]
     obs = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="observations")
     assert obs.within(area.buffer(5)).mean() > 0.9  # the analysed area is where the road users are seen
+
+
+@needs_data
+@needs_models
+def test_real_jamcam_clip_to_geopackage(tmp_path):
+    """The whole chain on real footage: a TfL JamCam clip (Blackfriars Rd, 60 frames, the YOLOX detector) ->
+    tracks, 3D boxes, metric BEV, map -> the day report's GeoPackage, read back through GDAL. The heading is
+    given (TfL publishes none; 350 deg is a stand-in, not a survey): what is checked is the chain, that every
+    layer is there in EPSG:27700 and that the road users land within 200 m of the camera."""
+    import yaml
+    from pyproj import Transformer
+
+    lat, lon = 51.5072, -0.10443  # TfL's position of 00001.03601
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({
+        "cameras": [{"id": "00001.03601", "name": "Blackfriars Rd/Stamford St", "lat": lat, "lon": lon,
+                     "heading_deg": 350.0}],
+        "outputs": {"root": str(tmp_path / "runs")}}))
+    assert main(["run", str(CLIP_03601), "--manifest", str(manifest), "--max-frames", "60", "--no-rerun", "-q"]) == 0
+    run = tmp_path / "runs" / "00001.03601" / CLIP_03601.stem
+    tracks = pd.read_parquet(run / "tracks.parquet")
+    assert tracks["easting"].notna().mean() > 0.8, "most observations georeferenced"
+    assert main(["report", "--manifest", str(manifest), "--date", "2019-06-28", "--out", str(tmp_path / "rep")]) == 0
+    gpkg = tmp_path / "rep" / "2019-06-28" / "00001.03601.gpkg"
+    assert {name for name, _ in pyogrio.list_layers(gpkg)} == set(LAYERS)
+    east, north = Transformer.from_crs("EPSG:4326", "EPSG:27700", always_xy=True).transform(lon, lat)
+    obs = pyogrio.read_dataframe(gpkg, layer="observations")
+    assert obs.crs.to_epsg() == 27700 and len(obs) > 50
+    distance = np.hypot(obs.geometry.x - east, obs.geometry.y - north)
+    assert distance.max() < 200, distance.max()
+    assert set(obs["class"]) <= {"person", "bicycle", "car", "motorcycle", "bus", "truck"}
+    assert obs["source_track_id"].nunique() <= tracks["track_id"].nunique()
+    cams = pyogrio.read_dataframe(gpkg, layer="cameras")
+    assert list(cams["camera_id"]) == ["00001.03601"] and cams["observations"].iloc[0] == len(obs)
+    assert np.hypot(cams.geometry.x[0] - east, cams.geometry.y[0] - north) < 1  # the camera where TfL puts it
+    cells = pyogrio.read_dataframe(gpkg, layer="occupancy")
+    assert len(cells) and cells.crs.to_epsg() == 27700
