@@ -7,7 +7,8 @@ camera_metadata:
   tfl_geojson: ../shared/data/tfl_cameras/jamcams.geojson
 
 # Cameras we know more about than TfL publishes (heading, calibration overrides). Values from TfL's metadata;
-# add `heading_deg:` or `calibration:` here once surveyed.
+# add `heading_deg:` or `calibration:` here once surveyed. An entry of a TfL camera needs only its id and what it
+# adds (e.g. `- {id: "00001.07355", heading_deg: 170}`): name, lat and lon come from the metadata above.
 cameras:
   - id: "00001.03601"
     name: Blackfriars Rd/Stamford St

@@ -13,7 +13,8 @@ GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
     ({"cameras": [{**GOOD_CAMERA, "lat": 123}]}, "cameras[0].lat", "less than or equal to 90"),
     ({"cameras": [{**GOOD_CAMERA, "id": "1.2"}]}, "cameras[0].id", "should match pattern"),
     ({"cameras": [GOOD_CAMERA, {**GOOD_CAMERA, "lon": 0}]}, "cameras", "listed twice"),
-    ({"cameras": [{"id": "00001.03601", "name": "no coordinates"}]}, "cameras[0].lat", "Field required"),
+    ({"cameras": [{"id": "00001.03601", "name": "half a position", "lat": 51.5}]}, "cameras[0]",
+     "give lat and lon together"),
     ({"detector": {"score_threshold": 2}}, "detector.score_threshold", "less than or equal to 1"),
     ({"tracker": {"name": "sort"}}, "tracker.name", "'bytetrack' or 'deepsort'"),
     ({"models": {"m": {"file": "a.onnx", "sha256": "xyz"}}}, "models.m.sha256", "should match pattern"),
@@ -101,3 +102,23 @@ def test_archive_layout_reads_camera_and_day_from_folders(tmp_path):
     assert m.clip_day(tmp_path / "00001.03601" / "Jan-02" / "x.mp4") is None  # not a YYYY-MM-DD folder
     flat = parse_manifest({"clips": {"archive_root": str(tmp_path), "naming": "{date}/{camera_id}/*.mp4"}})
     assert flat.clip_camera_id(tmp_path / "2026-01-02" / "00001.03601" / "deeper" / "x.mp4") is None
+
+
+@needs_data
+def test_an_entry_adds_to_tfls_camera_and_a_camera_without_coordinates_is_kept(tmp_path, caplog):
+    """A manifest entry of a TfL camera needs only what it adds (a heading): name and position come from TfL's
+    metadata. A camera with no coordinates anywhere is kept, with its calibration, and named in a warning."""
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({
+        "camera_metadata": {"tfl_csv": str(DATA / "tfl_cameras" / "tfl_place_type_jamcam_2020.csv"),
+                            "tfl_geojson": str(DATA / "tfl_cameras" / "jamcams.geojson")},
+        "cameras": [{"id": "00001.03601", "heading_deg": 350},
+                    {"id": "00001.99999", "name": "not TfL's", "calibration": {"lane_width_m": 3.0}}]}))
+    table = load_manifest(path).camera_table()
+    tfl = load_tfl_cameras(DATA / "tfl_cameras" / "tfl_place_type_jamcam_2020.csv",
+                           DATA / "tfl_cameras" / "jamcams.geojson")["00001.03601"]
+    cam = table["00001.03601"]
+    assert (cam.lat, cam.lon, cam.name) == (tfl.lat, tfl.lon, tfl.name) and cam.heading_deg == 350
+    lost = table["00001.99999"]
+    assert not lost.has_position and lost.calibration.lane_width_m == 3.0
+    assert "cameras[1] (00001.99999) has no lat/lon" in caplog.text

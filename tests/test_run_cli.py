@@ -139,3 +139,22 @@ def test_default_output_root_is_the_manifests_so_the_day_report_finds_the_run(tm
     assert code == 0
     assert (tmp_path / "results" / "00001.03601" / CLIP_03601.stem / "tracks.parquet").exists()
     assert not (tmp_path / "out").exists()
+
+
+@needs_data
+def test_camera_without_coordinates_runs_with_its_calibration_and_no_map_positions(tmp_path):
+    """A manifest camera with no lat/lon (none here, none in TfL's metadata) is not an error: its clip runs,
+    with BEV metres and a warning saying why the map columns are empty."""
+    import yaml
+
+    clip = tmp_path / "clip_99999.99999.mp4"
+    clip.write_bytes(CLIP_03601.read_bytes())
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({"cameras": [{"id": "99999.99999", "heading_deg": 10.0}]}))
+    assert main(["run", str(clip), "--manifest", str(manifest), "--detector", f"replay:{GT_03601}",
+                 "--out", str(tmp_path / "o"), "--max-frames", "30", "--no-rerun", "-q"]) == 0
+    run = tmp_path / "o" / "99999.99999" / clip.stem
+    meta = json.loads((run / "run.json").read_text())
+    assert any("99999.99999 has no lat/lon" in w for w in meta["warnings"]), meta["warnings"]
+    tracks = pd.read_parquet(run / "tracks.parquet")
+    assert tracks["x_m"].notna().mean() > 0.8 and tracks["easting"].isna().all()

@@ -259,9 +259,7 @@ def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | No
               "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
               "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
               "confidence": float(calibration.confidence)}
-    defaults = {"name": camera.name, "lat": camera.lat, "lon": camera.lon} if camera else None
-    if defaults is None:
-        return f"--save: camera {cam_id} has no entry (lat/lon) in {args.manifest}"
+    defaults = _entry_defaults(camera)
     if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
         import numpy as np
 
@@ -315,7 +313,7 @@ def _cmd_analytics(args: argparse.Namespace) -> int:
             origin = origin if origin.tzinfo else origin.replace(tzinfo=timezone.utc)
         cam = manifest.camera_table().get(args.camera)
         attrs = {}
-        if cam is not None:
+        if cam is not None and cam.has_position:
             e, n = lonlat_to_bng(cam.lon, cam.lat)
             attrs = {"name": cam.name, "lon": cam.lon, "lat": cam.lat, "easting": float(e), "northing": float(n),
                      "heading_deg": cam.heading_deg}
@@ -440,7 +438,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     try:
         manifest = load_manifest(args.manifest)
         camera = manifest.camera_table().get(args.camera)
-        clip = args.clip or next((str(c) for c in manifest.clip_paths() if manifest.clip_camera_id(c) == args.camera), None)
+        clip = args.clip or next((str(c) for c in manifest.clip_paths()
+                                  if manifest.clip_camera_id(c) == args.camera), None)
         if clip is None:
             raise ValueError(f"no clip of camera {args.camera} in the manifest's archive; give one with --clip")
         frame, tracks = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True)
@@ -458,25 +457,27 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
              + (f", z {override.z:g}, x {override.x:g}" if manual else "") + f"  ({Path(clip).name})")
     if args.preview:
         draw_preview(frame, calibration, tracks, title, heading, units, out=args.preview,
-                     camera_lonlat=(camera.lon, camera.lat) if camera is not None else None)
+                     camera_lonlat=(camera.lon, camera.lat) if camera and camera.has_position else None)
     out = {"camera": args.camera, "clip": str(clip), "mode": calibration.mode, "vp": geometry.vp.tolist(),
            "z": override.z if manual else None, "x": override.x if manual else None, "heading_deg": heading,
            "preview": str(args.preview) if args.preview else None, "saved": False}
     if args.save:
         values = {"mode": "paper", "z": float(override.z), "x": float(override.x)} if manual else None
-        defaults = {"name": camera.name, "lat": camera.lat, "lon": camera.lon} if camera is not None else None
-        if defaults is None:
-            print(f"error: camera {args.camera} has no location in the manifest or TfL's metadata; add it under "
-                  "cameras: first", file=sys.stderr)
-            return 2
         try:
-            save_camera_overrides(args.manifest, args.camera, values, args.heading, defaults)
+            save_camera_overrides(args.manifest, args.camera, values, args.heading, _entry_defaults(camera))
         except ManifestError as err:
             print(f"error: not saved, the edit would break the manifest: {err}", file=sys.stderr)
             return 2
         out["saved"] = True
     print(json.dumps(out, indent=2, default=float))
     return 0
+
+
+def _entry_defaults(camera) -> dict:
+    """What a new manifest entry for ``camera`` starts with: TfL's name and position where known."""
+    if camera is None:
+        return {}
+    return {k: v for k, v in {"name": camera.name, "lat": camera.lat, "lon": camera.lon}.items() if v not in (None, "")}
 
 
 def build_parser() -> argparse.ArgumentParser:

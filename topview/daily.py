@@ -82,7 +82,7 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
             continue
         cam = table.get(camera_id)
         attrs = {"clips": len(camera_runs)}
-        if cam is not None:
+        if cam is not None and cam.has_position:
             e, n = lonlat_to_bng(cam.lon, cam.lat)
             attrs |= {"name": cam.name or "", "lon": cam.lon, "lat": cam.lat, "easting": float(e),
                       "northing": float(n), "heading_deg": camera_runs[0].pose[2] if camera_runs[0].pose else None}
@@ -112,7 +112,7 @@ def report_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: Pa
     result = analyse_day(manifest, day, out_dir, runs_root, config)
     if result.cameras.empty:
         return result, {}
-    bg = pd.DataFrame([(c.id, c.lon, c.lat) for c in manifest.camera_table().values()],
+    bg = pd.DataFrame([(c.id, c.lon, c.lat) for c in manifest.camera_table().values() if c.has_position],
                       columns=["camera_id", "lon", "lat"])
     if len(bg):
         bg["easting"], bg["northing"] = lonlat_to_bng(bg["lon"].to_numpy(), bg["lat"].to_numpy())

@@ -111,6 +111,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         heading_source = "road bearing in the manifest + dominant track direction"
     if camera is None:
         warnings.append("camera not in the manifest: no map coordinates")
+    elif not camera.has_position:
+        warnings.append(f"camera {camera.id} has no lat/lon (in the manifest or TfL's metadata): BEV metres only, "
+                        "no map coordinates")
     elif heading is None:
         warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
                         "BEV metres only, no map coordinates")
@@ -174,7 +177,7 @@ def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: in
         write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, info.path.stem),
                         tracks=tracks, num_frames=frames, video_path=video, fps=info.fps, calibration=calibration,
                         contacts=clip_contacts(tracks, threshold_m),
-                        camera_lonlat=(camera.lon, camera.lat) if camera is not None else None,
+                        camera_lonlat=(camera.lon, camera.lat) if camera and camera.has_position else None,
                         size=(info.width, info.height))
     finally:
         if blurred is not None:

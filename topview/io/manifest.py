@@ -89,13 +89,27 @@ class CalibrationOverride(_Strict):
 
 
 class Camera(_Strict):
+    """A camera. A manifest entry may leave out what TfL's metadata already has (name, lat, lon, view): its own
+    keys win over TfL's, the rest comes from there. A camera with no coordinates anywhere still runs (BEV metres,
+    its calibration), with no map positions."""
+
     id: str = Field(pattern=CAMERA_ID_PATTERN, description="TfL JamCam id such as 00001.03601")
     name: str = ""
-    lat: float = Field(ge=-90, le=90)
-    lon: float = Field(ge=-180, le=180)
+    lat: float | None = Field(None, ge=-90, le=90)
+    lon: float | None = Field(None, ge=-180, le=180)
     view: str = ""
     heading_deg: float | None = Field(None, ge=0, lt=360, description="view direction, clockwise from north")
     calibration: CalibrationOverride | None = None
+
+    @model_validator(mode="after")
+    def _both_coordinates(self) -> "Camera":
+        if (self.lat is None) != (self.lon is None):
+            raise ValueError("give lat and lon together (or neither, to take TfL's)")
+        return self
+
+    @property
+    def has_position(self) -> bool:
+        return self.lat is not None and self.lon is not None
 
 
 class CameraMetadata(_Strict):
@@ -263,7 +277,14 @@ class Manifest(_Strict):
                     log.warning("%s: camera_metadata.%s: %s does not exist; TfL cameras from it are unknown",
                                 self.source or "<manifest>", key, path)
             table.update(load_tfl_cameras(**found))
-        table.update({c.id: c for c in self.cameras})
+        for i, cam in enumerate(self.cameras):
+            tfl = table.get(cam.id)
+            # the entry's own keys over TfL's (a heading or a calibration added to a TfL camera)
+            table[cam.id] = (Camera.model_validate(tfl.model_dump() | cam.model_dump(exclude_unset=True)) if tfl
+                             else cam)
+            if not table[cam.id].has_position:
+                log.warning("%s: cameras[%d] (%s) has no lat/lon, here or in TfL's metadata: its clips get BEV "
+                            "metres, no map positions", self.source or "<manifest>", i, cam.id)
         return table
 
     def _from_layout(self, clip: Path | str) -> dict[str, str]:
