@@ -122,3 +122,20 @@ def test_an_entry_adds_to_tfls_camera_and_a_camera_without_coordinates_is_kept(t
     lost = table["00001.99999"]
     assert not lost.has_position and lost.calibration.lane_width_m == 3.0
     assert "cameras[1] (00001.99999) has no lat/lon" in caplog.text
+
+
+@needs_data
+@pytest.mark.parametrize("garbage", [b'{"features": [', b"[1, 2]", b"\xff\xfe\x00 not text"])
+def test_corrupt_tfl_metadata_is_a_warning_and_the_other_file_still_counts(tmp_path, caplog, garbage):
+    """A truncated or wrong GeoJSON download must not fail every clip of the night: its cameras are unknown
+    (named in a warning), the CSV's cameras and the manifest's own entries stay."""
+    bad = tmp_path / "jamcams.geojson"
+    bad.write_bytes(garbage)
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({
+        "camera_metadata": {"tfl_csv": str(DATA / "tfl_cameras" / "tfl_place_type_jamcam_2020.csv"),
+                            "tfl_geojson": str(bad)},
+        "cameras": [{"id": "00001.99999", "lat": 51.5, "lon": -0.1}]}))
+    table = load_manifest(path).camera_table()
+    assert f"{bad}: not readable TfL camera metadata" in caplog.text
+    assert "00001.99999" in table and table["00001.03601"].has_position and len(table) > 100

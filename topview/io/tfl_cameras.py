@@ -33,25 +33,42 @@ def _from_csv(path: Path) -> dict[str, Camera]:
 
 def _from_geojson(path: Path) -> dict[str, Camera]:
     cameras: dict[str, Camera] = {}
-    for i, feature in enumerate(json.loads(path.read_text()).get("features", [])):
-        props = feature.get("properties") or {}
+    data = json.loads(path.read_text())
+    if not isinstance(data, dict):
+        raise ValueError(f"not a GeoJSON FeatureCollection (its top level is a {type(data).__name__})")
+    features = data.get("features", [])
+    for i, feature in enumerate(features if isinstance(features, list) else []):
+        props = (feature.get("properties") if isinstance(feature, dict) else None) or {}
         cam_id = camera_id_from_name(props.get("videoUrl") or props.get("imageUrl") or props.get("id") or "")
-        coords = (feature.get("geometry") or {}).get("coordinates") or []
+        coords = ((feature.get("geometry") if isinstance(feature, dict) else None) or {}).get("coordinates") or []
         if cam_id is None or len(coords) < 2:
             log.warning("%s feature %d: no camera id or no coordinates, skipped", path, i)
             continue
-        cameras[cam_id] = Camera(id=cam_id, name=props.get("commonName", ""), lat=float(coords[1]),
-                                 lon=float(coords[0]), view=str(props.get("view", "")).replace("\\/", "/"))
+        try:
+            cameras[cam_id] = Camera(id=cam_id, name=props.get("commonName", ""), lat=float(coords[1]),
+                                     lon=float(coords[0]), view=str(props.get("view", "")).replace("\\/", "/"))
+        except (ValueError, TypeError) as err:
+            log.warning("%s feature %d (camera %s): unusable, skipped: %s", path, i, cam_id, err)
     return cameras
+
+
+def _read(reader, path: Path) -> dict[str, Camera]:
+    """One metadata file's cameras; an unreadable file is a warning (its cameras are unknown), not a failed night."""
+    try:
+        return reader(path)
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError, csv.Error) as err:
+        log.warning("%s: not readable TfL camera metadata (%s: %s); its cameras are unknown", path,
+                    type(err).__name__, err)
+        return {}
 
 
 def load_tfl_cameras(csv_path: Path | None = None, geojson_path: Path | None = None) -> dict[str, Camera]:
     """Cameras by id. The GeoJSON (newer) gives position and view; the CSV fills names and missing cameras."""
     table: dict[str, Camera] = {}
     if csv_path is not None:
-        table.update(_from_csv(Path(csv_path)))
+        table.update(_read(_from_csv, Path(csv_path)))
     if geojson_path is not None:
-        for cam_id, cam in _from_geojson(Path(geojson_path)).items():
+        for cam_id, cam in _read(_from_geojson, Path(geojson_path)).items():
             old = table.get(cam_id)
             table[cam_id] = cam.model_copy(update={"name": cam.name or (old.name if old else "")})
     return table
