@@ -174,7 +174,7 @@ def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: in
         blurred = out_dir / f".blurred-{info.path.stem}.mp4"
         video = write_blurred(info.path, blurred, tracks, max_frames=frames)
     try:
-        write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, info.path.stem),
+        write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, out_dir.name),
                         tracks=tracks, num_frames=frames, video_path=video, fps=info.fps, calibration=calibration,
                         contacts=clip_contacts(tracks, threshold_m),
                         camera_lonlat=(camera.lon, camera.lat) if camera and camera.has_position else None,
