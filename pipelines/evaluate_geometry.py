@@ -1,6 +1,6 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
-    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12]
+    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12] [--still-input-size 960]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -67,11 +67,21 @@ def ground_distances(calibration, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     return np.linalg.norm(calibration.to_ground(p1) - calibration.to_ground(p2), axis=1)
 
 
-def brno() -> pd.DataFrame:
-    from topview.detect.still import road_users_in_still
+def _manifest(still_input_size: int | None):
+    """The project manifest, its detector run at ``still_input_size`` when given (``detector.input_size``)."""
     from topview.io.manifest import load_manifest
 
     manifest = load_manifest(ROOT / "data_manifest.yaml")
+    if still_input_size:
+        detector = manifest.detector.model_copy(update={"input_size": still_input_size})
+        manifest = manifest.model_copy(update={"detector": detector})
+    return manifest
+
+
+def brno(still_input_size: int | None = None) -> pd.DataFrame:
+    from topview.detect.still import road_users_in_still
+
+    manifest = _manifest(still_input_size)
     root = DATA / "brnocompspeed"
     published = json.loads((root / "results_camera_calibrations.json").read_text())
     rows = []
@@ -143,11 +153,10 @@ def _align(src: np.ndarray, dst: np.ndarray, scale: bool):
     return lambda p: (p - ms) @ (u @ vt) * k + md
 
 
-def eth(max_pairs: int = 20000) -> pd.DataFrame:
+def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataFrame:
     from topview.detect.still import road_users_in_still
-    from topview.io.manifest import load_manifest
 
-    manifest = load_manifest(ROOT / "data_manifest.yaml")
+    manifest = _manifest(still_input_size)
     rows, summary = [], []
     for seq in ("seq_eth", "seq_hotel"):
         root = DATA / "opentraj_eth" / seq
@@ -288,6 +297,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth"])
     ap.add_argument("--seeds", type=int, default=12)
+    ap.add_argument("--still-input-size", type=int, default=None, metavar="N",
+                    help="run the detector on the stills (Brno, ETH) at an NxN input (the manifest's "
+                         "detector.input_size; default: the model's own 416)")
     args = ap.parse_args()
     pd.set_option("display.width", 200)
     pd.set_option("display.float_format", "{:.3f}".format)
@@ -298,10 +310,10 @@ def main() -> None:
         print(summary.to_string())
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
-        print(brno().to_string())
+        print(brno(args.still_input_size).to_string())
     if "eth" in args.only:
         print("\n== ETH/BIWI: ground positions from our calibration of reference.png vs the H.txt / obsmat truth ==")
-        print(eth().to_string())
+        print(eth(still_input_size=args.still_input_size).to_string())
 
 
 if __name__ == "__main__":
