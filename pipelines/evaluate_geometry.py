@@ -14,7 +14,8 @@ segments, lane markings and the vehicles our detector finds in it; never the gro
 ``distanceMeasurement`` pair, beside the published Dubska BMVC14 calibration on the same pairs (their projector:
 the road plane normal to VP3 at distance 10, times their scale), the paper's manual mode with its scale fitted to
 the truth (its best case), ours again with the lane width set to the Czech roads' 3.75 m instead of the 3.5 m
-default, and a diagnostic: ours with the focal length of the truth-fitted calibration.
+default, with the cars given a European fleet's size (KITTI's mean car) instead of 4.5 x 1.8 x 1.5 m, with both,
+and a diagnostic: ours with the focal length of the truth-fitted calibration.
 """
 
 from __future__ import annotations
@@ -60,6 +61,11 @@ def dubska_projector(vp1, vp2, pp):
 #: offline). Under the calibration fitted to the ground truth, neighbouring markings of sessions 0-3 are
 #: 3.46-4.25 m apart (median 3.84 m), so the 3.5 m default is short on these roads.
 CZECH_LANE_WIDTH_M = 3.75
+#: mean tight 3D box of KITTI's "Car" labels (Karlsruhe, 2011; length, width, height in m, as computed from its
+#: training labels in public code), a European fleet's size: what a user of the Brno cameras would enter as
+#: geometry.class_sizes_m. Under the truth-fitted camera the 18 cars our detector finds in the 12 frames fit the
+#: default 4.5 x 1.8 x 1.5 m box at 0.89 x its size (median)
+KITTI_CAR_M = (3.88, 1.63, 1.53)
 
 
 def ground_distances(calibration, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
@@ -110,6 +116,13 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
         cal_lane = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2, lane_offsets_unit=offsets,
                                     zenith=zen, lane_width_m=CZECH_LANE_WIDTH_M)
         ours_lane = ground_distances(cal_lane, p1, p2)
+        # ... and the cars a European fleet's size, alone and with the Czech lanes
+        local = {"car": KITTI_CAR_M}
+        ours_car = ground_distances(calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
+                                                     lane_offsets_unit=offsets, zenith=zen, class_sizes=local), p1, p2)
+        ours_both = ground_distances(calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
+                                                      lane_offsets_unit=offsets, zenith=zen, class_sizes=local,
+                                                      lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         theirs = np.array([dub["scale"] * np.linalg.norm(dproj(a) - dproj(b)) for a, b in zip(p1, p2)])
         along = np.array([bool(p["toVP1"]) for p in pairs])
         # the paper's manual mode has no metric scale: give it the one scale that fits the truth best (its best case)
@@ -127,6 +140,8 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
         d_f = ground_distances(cal_f, p1, p2)
         for name, est in (("topview metric (auto)", ours),
                           (f"topview metric (auto), lane width {CZECH_LANE_WIDTH_M:g} m", ours_lane),
+                          ("topview metric (auto), KITTI car size", ours_car),
+                          (f"topview metric (auto), KITTI car size + lane width {CZECH_LANE_WIDTH_M:g} m", ours_both),
                           ("dubska_bmvc14 (published)", theirs),
                           ("paper z=1 x=0, scale fitted to truth", d_paper),
                           ("diagnostic: ours with the truth-fitted focal length", d_f)):

@@ -298,6 +298,28 @@ def test_camera_height_weights_each_class_by_how_well_its_road_users_agree():
     assert combine_heights([10.0, 7.0], [0.1, 1.0]) == pytest.approx(10.0 - 3.0 / 101, rel=1e-9)
 
 
+def test_a_fleets_own_car_size_sets_the_scale_the_default_gets_wrong():
+    """Five cars of KITTI's mean size (3.88 x 1.63 x 1.53 m, Karlsruhe's fleet) seen by an 8 m camera: under the
+    default car (4.5 x 1.8 x 1.5) they look farther away than they are and the height comes out over 5% high;
+    given the fleet's size (the manifest's geometry.class_sizes_m) it is exact, and each observation's 3D box
+    carries that size."""
+    kitti = (3.88, 1.63, 1.53)
+    road = np.radians(12.0)
+    xy = np.array([[-2.0, 15.0], [2.0, 21.0], [-2.0, 27.0], [2.0, 33.0], [-2.0, 39.0]])
+    px = project_corners(CAM.P, box_corners_world(xy, np.full(5, road), np.tile(kitti, (5, 1))))
+    tracks = pd.DataFrame({"frame": 0, "track_id": np.arange(5), "class": "car", "x1": px.min(1)[:, 0],
+                           "y1": px.min(1)[:, 1], "x2": px.max(1)[:, 0], "y2": px.max(1)[:, 1]})
+    vp = CAM.vanishing_point([np.sin(road), np.cos(road), 0])
+    default = calibrate_metric(vp, CAM.horizon(), 352, 288, tracks, focal_px=CAM.focal_px)
+    local = calibrate_metric(vp, CAM.horizon(), 352, 288, tracks, focal_px=CAM.focal_px,
+                             class_sizes={"car": kitti})
+    assert default.camera.height_m / 8.0 - 1 > 0.05, default.evidence
+    assert local.camera.height_m == pytest.approx(8.0, rel=1e-3), local.evidence
+    obs = build_observations(tracks.assign(t_s=0.0), local, 25.0, float(vp[0]), class_sizes={"car": kitti})
+    np.testing.assert_allclose(obs[["length_m", "width_m", "height_m"]].to_numpy(), np.tile(kitti, (5, 1)))
+    np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), xy - [CAM.x_m, 0], atol=0.05)
+
+
 def test_one_person_and_one_car_in_a_still_set_the_scale():
     """A still with one person and one car (BrnoCompSpeed's and ETH's frames show one or two): each sets the
     height with the error of a single road user (10% and 12%), instead of the 8 m default height."""

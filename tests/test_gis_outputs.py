@@ -147,6 +147,7 @@ def test_real_jamcam_clip_to_geopackage(tmp_path):
     manifest.write_text(yaml.safe_dump({
         "cameras": [{"id": "00001.03601", "name": "Blackfriars Rd/Stamford St", "lat": lat, "lon": lon,
                      "heading_deg": 350.0}],
+        "geometry": {"class_sizes_m": {"car": [4.2, 1.75, 1.5]}},  # a fleet's own car size reaches the layers
         "outputs": {"root": str(tmp_path / "runs")}}))
     assert main(["run", str(CLIP_03601), "--manifest", str(manifest), "--max-frames", "60", "--no-rerun", "-q"]) == 0
     run = tmp_path / "runs" / "00001.03601" / CLIP_03601.stem
@@ -162,6 +163,8 @@ def test_real_jamcam_clip_to_geopackage(tmp_path):
     assert distance.max() < 200, distance.max()
     assert set(obs["class"]) <= {"person", "bicycle", "car", "motorcycle", "bus", "truck"}
     assert obs["source_track_id"].nunique() <= tracks["track_id"].nunique()
+    cars = obs[obs["class"] == "car"]
+    assert len(cars) and (cars["length_m"] == 4.2).all() and (obs.loc[obs["class"] == "bus", "length_m"] == 11).all()
     cams = pyogrio.read_dataframe(gpkg, layer="cameras")
     assert list(cams["camera_id"]) == ["00001.03601"] and cams["observations"].iloc[0] == len(obs)
     assert np.hypot(cams.geometry.x[0] - east, cams.geometry.y[0] - north) < 1  # the camera where TfL puts it

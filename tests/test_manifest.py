@@ -25,6 +25,8 @@ GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
     ({"cameras": [{**GOOD_CAMERA, "calibration": {"lane_width_m": 35}}]}, "cameras[0].calibration.lane_width_m",
      "less than or equal to 5"),  # centimetres or feet by mistake
     ({"detector": {"input_size": 600}}, "detector.input_size", "multiple of 32"),
+    ({"geometry": {"class_sizes_m": {"car": [450, 180, 150]}}}, "geometry.class_sizes_m", "not feet or centimetres"),
+    ({"geometry": {"class_sizes_m": {"van": [5, 2, 2]}}}, "geometry.class_sizes_m", "'person', 'bicycle'"),
 ])
 def test_errors_name_file_key_and_problem(tmp_path, data, where, what):
     path = tmp_path / "m.yaml"

@@ -77,6 +77,9 @@ def from_observations(obs: pd.DataFrame, camera_id: str, clip: str, day_offset_s
         "stationary": keep["stationary"].to_numpy(bool) if "stationary" in keep else False,
         "heading_deg": keep["heading_deg"].to_numpy(float) if "heading_deg" in keep else np.nan,
     })
+    for col in ("length_m", "width_m", "height_m"):  # the 3D box size the geometry stage fitted with
+        if col in keep:
+            pos[col] = keep[col].to_numpy(float)
     if pose is not None and "footprint_m" in keep:
         from topview.geo.transform import bev_to_bng
 

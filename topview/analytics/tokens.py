@@ -17,7 +17,7 @@ from topview.analytics.kinematics import dwell_weights, track_key, with_motion
 from topview.analytics.occupancy import cell_polygons
 from topview.analytics.positions import BNG
 from topview.analytics.proximity import EPOCH
-from topview.geometry.box3d import CLASS_SIZE_M
+from topview.geometry.box3d import class_sizes
 
 
 def _utc(origin: datetime, t_s) -> pd.Series:
@@ -27,7 +27,11 @@ def _utc(origin: datetime, t_s) -> pd.Series:
 def observation_tokens(pos: pd.DataFrame, origin_utc: datetime = EPOCH, crs: str = BNG) -> gpd.GeoDataFrame:
     """One row per track per instant: class, 3D box size, footprint, position, speed, stationary; Point geometry."""
     df = with_motion(pos)
-    size = np.array([CLASS_SIZE_M.get(c, CLASS_SIZE_M["car"]) for c in df["class"]]).reshape(-1, 3)
+    size = class_sizes(df["class"])
+    cols = ["length_m", "width_m", "height_m"]
+    if set(cols) <= set(df):  # the sizes the geometry stage used; a row without one takes its track's
+        used = df[cols].astype(float).groupby(track_key(df)).transform("first").to_numpy(float)
+        size = np.where(np.isfinite(used), used, size)
     out = pd.DataFrame({"camera_id": df["camera_id"] if "camera_id" in df else "",
                         "track_id": df["track_id"], "class": df["class"], "t_s": df["t_s"],
                         "time_utc": _utc(origin_utc, df["t_s"]).to_numpy()})

@@ -16,7 +16,7 @@ from pathlib import Path
 from topview import __version__
 
 #: manifest sections that change a clip's outputs (cameras: only the clip's own entry)
-CONFIG_SECTIONS = ("detector", "tracker", "models", "outputs", "analytics")
+CONFIG_SECTIONS = ("detector", "tracker", "models", "outputs", "analytics", "geometry")
 
 
 def file_sha256(path: Path | str) -> str:

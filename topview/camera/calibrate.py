@@ -165,13 +165,14 @@ def track_headings(track_id: np.ndarray, xy: np.ndarray, default_rad: float, min
 
 
 def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float, border_px: float = 2.0,
-                       classes=("car", "bus", "truck")) -> np.ndarray:
+                       classes=("car", "bus", "truck"), sizes: dict | None = None) -> np.ndarray:
     """One camera height per track of ``classes``: in each whole, unhidden box a class-sized 3D box (a person is
     0.3 x 0.5 x 1.7 m) heading along its own track (along the road when it barely moves) is fitted with a free
     scale (see :mod:`topview.geometry.box3d`), and the track's median counts. Fitting a solid, rather than taking
     the box's bottom and top as foot and head, removes the ~6% bias of a body's depth; one vote per road user, so a
-    bus in view for the whole clip does not outvote four cars seen briefly."""
-    from topview.geometry.box3d import CLASS_SIZE_M, fit_boxes
+    bus in view for the whole clip does not outvote four cars seen briefly. ``sizes``: class sizes over the
+    defaults (:func:`~topview.geometry.box3d.class_sizes`)."""
+    from topview.geometry.box3d import class_sizes, fit_boxes
 
     v = tracks[tracks["class"].isin(classes) & unoccluded(tracks)]
     # boxes cut by the frame edge do not show the whole vehicle
@@ -183,7 +184,7 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     if v.empty:
         return np.zeros(0)
     ids = v["track_id"].to_numpy() if "track_id" in v else np.arange(len(v))
-    size = np.array([CLASS_SIZE_M[c] for c in v["class"]])
+    size = class_sizes(v["class"], sizes)
     heading = track_headings(ids, xy0, np.radians(road_yaw_deg))
     _, k, rms = fit_boxes(cam.P, v[["x1", "y1", "x2", "y2"]].to_numpy(), heading, size, xy0, fit_scale=True)
     good = rms < MAX_FIT_RMS * np.maximum((v["y2"] - v["y1"]).to_numpy(), 1)
@@ -208,15 +209,17 @@ def combine_heights(estimates, errors) -> float:
 
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
                      focal_px: float | None = None, lane_offsets_unit: np.ndarray | None = None,
-                     zenith=None, lane_width_m: float | None = None) -> Calibration:
+                     zenith=None, lane_width_m: float | None = None,
+                     class_sizes: dict | None = None) -> Calibration:
     """A metric camera with no manual input; ``confidence`` reflects how much size evidence agreed.
-    ``lane_width_m``: the road's lane width where its standard is known (default :data:`LANE_WIDTH_M`)."""
+    ``lane_width_m``: the road's lane width where its standard is known (default :data:`LANE_WIDTH_M`);
+    ``class_sizes``: the local fleet's (length, width, height) per class over the defaults."""
     cam1, ev = unit_camera(vp, horizon, width, height, focal_px, vp2, zenith)
     estimates, errors, sources = [], [], []  # camera heights (m) and their standard errors
     if tracks is not None and len(tracks):
         for name, classes, noun in (("pedestrian height", ("person",), "people"),
                                     ("vehicle sizes", ("car", "bus", "truck"), "vehicles")):
-            votes = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=classes)
+            votes = heights_from_boxes(cam1, tracks, ev["road_yaw_deg"], classes=classes, sizes=class_sizes)
             votes = votes[(votes >= MIN_HEIGHT_M) & (votes <= MAX_HEIGHT_M)]
             if not len(votes):
                 continue

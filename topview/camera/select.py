@@ -55,10 +55,11 @@ def saved_camera(override, width: int, height: int):
 
 
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
-                   vp_method: str = "auto"):
+                   vp_method: str = "auto", class_sizes: dict | None = None):
     """The clip's camera and the scene geometry it came from.
 
-    ``override`` is the manifest camera's ``calibration`` section (or None); ``mode`` forces a mode.
+    ``override`` is the manifest camera's ``calibration`` section (or None); ``mode`` forces a mode;
+    ``class_sizes``: the manifest's ``geometry.class_sizes_m`` (the local fleet's sizes).
     """
     h, w = frame_bgr.shape[:2]
     mode = mode or (override.mode if override is not None and override.mode else None)
@@ -93,7 +94,8 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     still = len(tracks) == 0 or tracks["frame"].nunique() == 1
     cal = calibrate_metric(geometry.vp, geometry.horizon, w, h, tracks=tracks, vp2=vp2, zenith=zenith,
                            lane_offsets_unit=offsets if still else None,
-                           lane_width_m=override.lane_width_m if override is not None else None)
+                           lane_width_m=override.lane_width_m if override is not None else None,
+                           class_sizes=class_sizes)
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method
     cal.evidence["vp_confidence"] = geometry.confidence

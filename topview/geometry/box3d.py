@@ -10,9 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 
-#: typical (length, width, height) in metres per class
+#: typical (length, width, height) in metres per class; a fleet's own means go in the manifest's
+#: ``geometry.class_sizes_m`` (cars differ by region: KITTI's, in Karlsruhe, average 3.88 x 1.63 x 1.53 m)
 CLASS_SIZE_M = {"car": (4.5, 1.8, 1.5), "truck": (8.0, 2.5, 3.3), "bus": (11.0, 2.55, 4.2),
                 "motorcycle": (2.1, 0.8, 1.5), "bicycle": (1.8, 0.6, 1.7), "person": (0.3, 0.5, 1.7)}
+
+
+def class_sizes(classes, overrides: dict | None = None) -> np.ndarray:
+    """(N, 3) length, width, height (m) of each class name: ``overrides`` over :data:`CLASS_SIZE_M`; a class
+    with no size of its own takes the car's."""
+    table = {**CLASS_SIZE_M, **(overrides or {})}
+    return np.array([table.get(c, table["car"]) for c in classes], float).reshape(-1, 3)
 #: corner order: bottom front-left, front-right, rear-right, rear-left, then the top face alike
 _SIGNS = np.array([[1, -1], [1, 1], [-1, 1], [-1, -1]], float)  # (forward, right) half-size multipliers
 

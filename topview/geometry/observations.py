@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.geometry.box3d import CLASS_SIZE_M, box_corners_world, fit_boxes, project_corners
+from topview.geometry.box3d import box_corners_world, fit_boxes, project_corners
+from topview.geometry.box3d import class_sizes as class_sizes_for
 from topview.geometry.orientation import orientation
 
 STATIONARY_MPS = 0.5
@@ -29,8 +30,10 @@ def _orientations(tracks: pd.DataFrame, vp_x: float, width: float) -> np.ndarray
     return out
 
 
-def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float) -> pd.DataFrame:
-    """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified).
+def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
+                       class_sizes: dict | None = None) -> pd.DataFrame:
+    """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified); ``class_sizes``: the
+    3D box sizes per class over the defaults (:func:`~topview.geometry.box3d.class_sizes`).
 
     ``calibration`` is a metric :class:`Calibration` (3D boxes are fitted) or a homography camera (paper /
     explicit mode: no 3D camera, so the ground point is the box's bottom centre and there are no 3D corners).
@@ -63,7 +66,7 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
     heading = np.where(stationary, road_yaw, np.arctan2(vx, vy))
     # 3D boxes of class size, fitted inside the 2D boxes, with the camera's scale fixed
-    size = np.array([CLASS_SIZE_M.get(c, CLASS_SIZE_M["car"]) for c in obs["class"]])
+    size = class_sizes_for(obs["class"], class_sizes)
     xy = np.full((len(obs), 2), np.nan)
     corners_px = np.full((len(obs), 8, 2), np.nan)
     footprint = np.full((len(obs), 4, 2), np.nan)
@@ -83,6 +86,7 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
     obs["corners_px"] = list(corners_px.reshape(-1, 16))
     obs["footprint_m"] = list(footprint.reshape(-1, 8))
+    obs["length_m"], obs["width_m"], obs["height_m"] = size[:, 0], size[:, 1], size[:, 2]
     obs["speed_mps"] = speed
     obs["stationary"] = stationary
     return obs.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)

@@ -201,6 +201,26 @@ class Analytics(_Strict):
     proximity_threshold_m: float = Field(2.0, gt=0)
 
 
+RoadUserClass = Literal["person", "bicycle", "car", "motorcycle", "bus", "truck"]
+
+
+class Geometry(_Strict):
+    """Sizes the metric camera and the 3D boxes assume."""
+
+    class_sizes_m: dict[RoadUserClass, tuple[float, float, float]] = Field(
+        default_factory=dict, description="length, width, height (m) per class over the defaults (car 4.5 x 1.8 "
+                                          "x 1.5): a fleet's own means, e.g. KITTI's cars 3.88 x 1.63 x 1.53")
+
+    @field_validator("class_sizes_m")
+    @classmethod
+    def _plausible(cls, sizes: dict) -> dict:
+        for name, dims in sizes.items():
+            if not all(0.1 <= d <= 25 for d in dims):
+                raise ValueError(f"{name}: {list(dims)} m; each of length, width, height must be 0.1-25 m "
+                                 "(metres, not feet or centimetres)")
+        return sizes
+
+
 class Dataset(_Strict):
     name: str
     source: str
@@ -230,6 +250,7 @@ class Manifest(_Strict):
     tracker: TrackerSettings = Field(default_factory=TrackerSettings)
     outputs: Outputs = Field(default_factory=Outputs)
     analytics: Analytics = Field(default_factory=Analytics)
+    geometry: Geometry = Field(default_factory=Geometry)
     datasets: list[Dataset] = Field(default_factory=list)
     tfl: TflEndpoints = Field(default_factory=TflEndpoints)
 
