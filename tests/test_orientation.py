@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from conftest import needs_data
+
 from topview.geometry.orientation import (MOVING_STRAIGHT, SIDE_VIEW, TURNING_LEFT, TURNING_RIGHT,
                                           orientation)
 
@@ -43,3 +45,25 @@ def test_last_crossing_wins():
     path = np.array([[110.0, 120.0], [110.0, 90.0], [150.0, 90.0], [150.0, 120.0]])
     assert orientation(path, 176.0, W, *BOX) == TURNING_RIGHT
     assert orientation(path[::-1], 176.0, W, *BOX) == TURNING_LEFT
+
+
+@needs_data
+@pytest.mark.parametrize("vp_x", [176.0, 90.0, 300.0])
+def test_batched_orientations_equal_the_per_box_algorithm_on_real_tracks(vp_x):
+    """The vectorised pass (every box of a track against all its trajectory segments, in blocks) gives exactly
+    what Algorithm 1 gives box by box, on the 3,416 annotated boxes of JamCam 03601, whatever the block size."""
+    from conftest import GT_03601
+    from topview.geometry.orientation import orientations
+    from topview.io.mot import read_mot
+
+    gt = read_mot(GT_03601).sort_values(["track_id", "frame"]).reset_index(drop=True)
+    centres = np.column_stack([(gt["x1"] + gt["x2"]) / 2, (gt["y1"] + gt["y2"]) / 2])
+    boxes = gt[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    expected = np.empty(len(gt), dtype=object)
+    for idx in gt.groupby("track_id").indices.values():
+        for i in idx:
+            expected[i] = orientation(centres[idx], vp_x, W, *boxes[i])
+    assert len(set(expected)) >= 2  # the clip exercises more than one branch
+    for block in (50, 4_000_000):
+        got = orientations(gt["track_id"].to_numpy(), centres, boxes, vp_x, W, block=block)
+        assert (got == expected).all()

@@ -11,7 +11,7 @@ import pandas as pd
 
 from topview.geometry.box3d import box_corners_world, fit_boxes, project_corners
 from topview.geometry.box3d import class_sizes as class_sizes_for
-from topview.geometry.orientation import orientation
+from topview.geometry.orientation import orientations
 
 STATIONARY_MPS = 0.5
 SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
@@ -19,15 +19,11 @@ MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter 
 
 
 def _orientations(tracks: pd.DataFrame, vp_x: float, width: float) -> np.ndarray:
-    out = np.empty(len(tracks), dtype=object)
-    cx = ((tracks["x1"] + tracks["x2"]) / 2).to_numpy()
-    cy = ((tracks["y1"] + tracks["y2"]) / 2).to_numpy()
-    box = tracks[["x1", "y1", "x2", "y2"]].to_numpy()
-    for _, idx in tracks.groupby("track_id").indices.items():
-        line = np.column_stack([cx[idx], cy[idx]])
-        for i in idx:
-            out[i] = orientation(line, vp_x, width, *box[i])
-    return out
+    """Algorithm 1 per observation; ``tracks`` sorted by track and frame (the trajectory's order)."""
+    cx = ((tracks["x1"] + tracks["x2"]) / 2).to_numpy(float)
+    cy = ((tracks["y1"] + tracks["y2"]) / 2).to_numpy(float)
+    return orientations(tracks["track_id"].to_numpy(), np.column_stack([cx, cy]),
+                        tracks[["x1", "y1", "x2", "y2"]].to_numpy(float), vp_x, width)
 
 
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
