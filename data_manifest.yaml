@@ -66,6 +66,12 @@ analytics:
   grid_cell_m: 1.0
   proximity_threshold_m: 2.0
 
+# Sizes the metric scale and the 3D boxes assume (length, width, height in m) over the defaults (car 4.5 x 1.8 x 1.5,
+# bus 11 x 2.55 x 4.2, person 0.3 x 0.5 x 1.7, ...). A fleet's own means, where known, e.g. KITTI's cars:
+#   class_sizes_m: {car: [3.88, 1.63, 1.53]}
+geometry:
+  class_sizes_m: {}
+
 # VP training data: the paper's six datasets (Table "Datasets for Training VP Model"), none available here.
 datasets:
   - {name: London Streetview, source: "Google Street View (paper ref. 49)", images: 46281, split: "80/10/10", available: false}
