@@ -277,3 +277,17 @@ def test_missing_archive_is_an_error_and_an_empty_night_says_what_the_archive_ho
                  "-q", "--no-rerun"]) == 0
     err = capsys.readouterr().err
     assert f"none of the 5 clips under {root / 'archive'}/**/*.mp4 is of 2026-06-20 (day {DAY})" in err, err
+
+
+def test_a_missing_model_is_one_error_before_the_night_not_one_failure_per_clip(archive, tmp_path, monkeypatch,
+                                                                              capsys):
+    root, manifest = archive
+    real = yaml.safe_load(manifest.read_text())
+    m = tmp_path / "m.yaml"
+    m.write_text(yaml.safe_dump({**real, "clips": {"archive_root": str(root / "archive"), "glob": "**/*.mp4"},
+                                 "detector": {"model": "yolox_nano"}}))
+    monkeypatch.setenv("TOPVIEW_MODELS", str(tmp_path / "no_models_here"))
+    assert main(["nightly", "--manifest", str(m), "--date", DAY, "--out", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "model 'yolox_nano' (yolox_nano_416x416.onnx) not found" in err and str(tmp_path / "no_models_here") in err
+    assert not (tmp_path / "o" / "ledger").exists()  # nothing ran, nothing recorded as failed

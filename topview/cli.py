@@ -369,12 +369,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_nightly(args: argparse.Namespace) -> int:
-    from topview.batch.nightly import archive_problem, clips_for_day, run_nightly, why_no_clips
+    from topview.batch.nightly import archive_problem, clips_for_day, models_problem, run_nightly, why_no_clips
 
     manifest, day = _manifest_and_day(args)
     if manifest is None:
         return 2
-    problem = archive_problem(manifest)
+    problem = archive_problem(manifest) or models_problem(manifest)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2

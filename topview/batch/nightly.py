@@ -60,6 +60,22 @@ def archive_problem(manifest: Manifest) -> str | None:
     return None
 
 
+def models_problem(manifest: Manifest) -> str | None:
+    """Why the night's models cannot be had (the detector's, DeepSORT's embedder), else None. Resolved once here,
+    downloads included, so a missing file is one error before the night instead of one failure per clip."""
+    from topview.io.models import ModelNotFoundError, resolve_model
+
+    names = [] if manifest.detector.model.startswith("replay:") else [manifest.detector.model]
+    if manifest.tracker.name == "deepsort":
+        names.append("mobilenet_v2_imagenet")
+    try:
+        for name in names:
+            resolve_model(name, models=manifest.models)
+    except (ModelNotFoundError, OSError, ValueError) as err:  # OSError: a failed download (requests' errors)
+        return str(err)
+    return None
+
+
 def why_no_clips(manifest: Manifest, day: date) -> str:
     """What the archive holds when none of its clips is of ``day``, to tell a wrong date from a wrong glob."""
     clips = manifest.clip_paths()
