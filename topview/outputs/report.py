@@ -74,8 +74,14 @@ def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None,
     return path
 
 
+#: columns whose one-decimal default would say nothing: WGS84 degrees (0.1 deg is ~10 km) and shares
+_COLUMN_FORMATS = {"lon": "{:.5f}".format, "lat": "{:.5f}".format, "exposed_share": "{:.0%}".format}
+
+
 def _table_html(df: pd.DataFrame) -> str:
-    return df.to_html(index=False, border=0, classes="t", float_format=lambda v: f"{v:,.1f}", escape=True)
+    formatters = {c: f for c, f in _COLUMN_FORMATS.items() if c in df}
+    return df.to_html(index=False, border=0, classes="t", float_format=lambda v: f"{v:,.1f}", escape=True,
+                      formatters=formatters)
 
 
 def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: pd.DataFrame,
