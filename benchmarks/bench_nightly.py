@@ -5,6 +5,7 @@ then runs the full nightly (YOLOX-Nano, ByteTrack, geometry, recordings, GIS, re
 folders, in one process so the engines are compared on the same machine state.
 
     python benchmarks/bench_nightly.py [--data ../shared/data] [--workers 2] [--engines local ray] [--max-frames N]
+        [--frame-strides 1 3]
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ HERE = Path(__file__).resolve().parent
 DAY = date(2019, 6, 28)
 
 
-def build_archive(data: Path, root: Path) -> Path:
+def build_archive(data: Path, root: Path, frame_stride: int = 1) -> Path:
     clips = sorted(data.glob("jamcam_labelled/videos/*.mp4")) + sorted(data.glob("jamcam_clips/*.mp4"))
     for i, clip in enumerate(clips):
         cam = clip.stem.split("_")[-1].split("-")[0]
@@ -34,13 +35,32 @@ def build_archive(data: Path, root: Path) -> Path:
     manifest = yaml.safe_load((HERE.parent / "data_manifest.yaml").read_text())
     manifest["camera_metadata"] = {k: str((HERE.parent / v).resolve()) for k, v in manifest["camera_metadata"].items()}
     manifest["clips"] = {"archive_root": str(root / "archive"), "glob": "**/*.mp4"}
-    path = root / "data_manifest.yaml"
+    manifest.setdefault("detector", {})["frame_stride"] = frame_stride
+    path = root / f"data_manifest_stride{frame_stride}.yaml"
     path.write_text(yaml.safe_dump(manifest))
     return path
 
 
-def main(argv: list[str] | None = None) -> int:
+def time_engine(manifest, engine: str, stride: int, tmp: Path, args) -> tuple:
+    """One nightly run into a fresh folder: (label, clips done, failed, wall s, clips/min, frames, stage seconds,
+    task seconds)."""
     from topview.batch.nightly import run_nightly
+
+    out = tmp / f"out-{engine}-stride{stride}"
+    t0 = time.perf_counter()
+    entries = []
+    result = run_nightly(manifest, DAY, out, engine=engine, workers=args.workers,
+                         options={"max_frames": args.max_frames}, progress=entries.append)
+    wall = time.perf_counter() - t0
+    done = [e for e in entries if e["status"] == "done"]
+    stage = {k: float(np.sum([e["times"][k] for e in done])) for k in
+             ("decode_s", "detect_s", "track_s", "geometry_s", "write_s")}
+    frames = sum(e["times"]["frames"] for e in done)
+    return (f"{engine}/{stride}", len(done), result.failed, wall, 60 * len(done) / wall, frames, stage,
+            float(np.sum([e["seconds"] for e in done])))
+
+
+def main(argv: list[str] | None = None) -> int:
     from topview.io.manifest import load_manifest
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -48,30 +68,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--engines", nargs="+", default=["local", "ray"])
     ap.add_argument("--max-frames", type=int, default=None)
+    ap.add_argument("--frame-strides", nargs="+", type=int, default=[1],
+                    help="detector.frame_stride values to compare (e.g. 1 3), each with every engine")
     args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        manifest = load_manifest(build_archive(args.data, Path(tmp)))
-        for engine in args.engines:
-            out = Path(tmp) / f"out-{engine}"
-            t0 = time.perf_counter()
-            entries = []
-            result = run_nightly(manifest, DAY, out, engine=engine, workers=args.workers,
-                                 options={"max_frames": args.max_frames}, progress=entries.append)
-            wall = time.perf_counter() - t0
-            done = [e for e in entries if e["status"] == "done"]
-            stage = {k: float(np.sum([e["times"][k] for e in done])) for k in
-                     ("decode_s", "detect_s", "track_s", "geometry_s", "write_s")}
-            frames = sum(e["times"]["frames"] for e in done)
-            rows.append((engine, len(done), result.failed, wall, 60 * len(done) / wall, frames, stage,
-                         float(np.sum([e["seconds"] for e in done]))))
-    print(f"{'engine':<7} {'clips':>5} {'failed':>6} {'wall s':>7} {'clips/min':>9} {'frames':>7}  "
+        for stride in args.frame_strides:
+            shutil.rmtree(Path(tmp) / "archive", ignore_errors=True)
+            manifest = load_manifest(build_archive(args.data, Path(tmp), stride))
+            rows += [time_engine(manifest, engine, stride, Path(tmp), args) for engine in args.engines]
+    print(f"{'engine/stride':<13} {'clips':>5} {'failed':>6} {'wall s':>7} {'clips/min':>9} {'frames':>7}  "
           f"per-clip seconds by stage (mean): decode / detect / track / geometry / write / task total")
     for engine, n, failed, wall, cpm, frames, stage, total in rows:
         per = " / ".join(f"{stage[k] / max(n, 1):.2f}" for k in stage)
-        print(f"{engine:<7} {n:>5} {failed:>6} {wall:7.1f} {cpm:9.2f} {frames:>7}  {per} / {total / max(n, 1):.2f}")
-    if len(rows) == 2:
-        print(f"ratio {rows[1][0]}/{rows[0][0]} clips per minute: {rows[1][4] / rows[0][4]:.2f}")
+        print(f"{engine:<13} {n:>5} {failed:>6} {wall:7.1f} {cpm:9.2f} {frames:>7}  {per} / {total / max(n, 1):.2f}")
+    for row in rows[1:]:
+        print(f"ratio {row[0]} / {rows[0][0]} clips per minute: {row[4] / rows[0][4]:.2f}")
     return 0
 
 

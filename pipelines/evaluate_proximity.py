@@ -10,6 +10,7 @@
    renderer's exact positions of the same people at the same frames.
 
     python pipelines/evaluate_proximity.py [--eth ../shared/data/opentraj_eth] [--synthetic 6] [--out DIR]
+        [--frame-stride 3]
 """
 
 from __future__ import annotations
@@ -77,7 +78,7 @@ def eth_table(root: Path, seeds: int = 5) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def synthetic_table(n: int, out: Path) -> pd.DataFrame:
+def synthetic_table(n: int, out: Path, frame_stride: int = 1) -> pd.DataFrame:
     from topview.io.manifest import parse_manifest
     from topview.pipeline import run_clip
     from topview.synth import GeoPose, make_scene, render_clip
@@ -87,7 +88,8 @@ def synthetic_table(n: int, out: Path) -> pd.DataFrame:
         pose = GeoPose(f"90000.{seed:05d}", "synthetic", 51.505 + seed * 1e-4, -0.12, float(seed * 37 % 360))
         clip = render_clip(make_scene(seed, frames=250, n_close_pairs=3), out / f"s{seed}", pose)
         manifest = parse_manifest({"cameras": [{"id": pose.camera_id, "lat": pose.lat, "lon": pose.lon,
-                                                "heading_deg": pose.heading_deg}]})
+                                                "heading_deg": pose.heading_deg}],
+                                   "detector": {"frame_stride": frame_stride}})
         result = run_clip(clip.video, manifest, out_root=out / "runs", write_rerun=False,
                           detector="replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1")
         o = pd.read_parquet(clip.objects)
@@ -108,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eth", type=Path, default=HERE.parent.parent / "shared/data/opentraj_eth")
     ap.add_argument("--synthetic", type=int, default=6, help="synthetic clips (0: skip)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--frame-stride", type=int, default=1, help="synthetic clips: detect every Nth frame")
     args = ap.parse_args(argv)
     with pd.option_context("display.width", 220, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         if args.eth.is_dir():
@@ -117,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             with tempfile.TemporaryDirectory() as tmp:
                 out = args.out or Path(tmp)
                 print("\nSynthetic clips: full pipeline vs the renderer's exact positions")
-                print(synthetic_table(args.synthetic, out).to_string(index=False))
+                print(synthetic_table(args.synthetic, out, args.frame_stride).to_string(index=False))
     return 0
 
 

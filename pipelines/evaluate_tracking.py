@@ -4,7 +4,7 @@ Prints per clip and overall: vehicle detection AP50 (class-agnostic, every annot
 (trackeval), ID switches and frames per second, for each tracker on the same detections.
 
     python pipelines/evaluate_tracking.py [--data ../shared/data/jamcam_labelled] [--detector yolox_nano]
-        [--trackers bytetrack deepsort] [--peer-python /path/to/venv/bin/python] [--json results.json]
+        [--trackers bytetrack deepsort] [--frame-stride 3] [--peer-python /path/to/venv/bin/python] [--json results.json]
 
 The peer (roboflow ``trackers`` ByteTrack) runs in its own venv via ``--peer-python``, on our detections.
 """
@@ -48,10 +48,13 @@ def detect_clip(path: Path, detector, max_frames: int | None) -> tuple[Detection
     return Detections.concatenate(parts), n, fps, spent
 
 
-def track_clip(path: Path, dets: Detections, tracker, num_frames: int, fps: float) -> tuple[pd.DataFrame, float]:
+def track_clip(path: Path, dets: Detections, tracker, num_frames: int, fps: float,
+               stride: int = 1) -> tuple[pd.DataFrame, float]:
+    """The tracker over a clip's detections; with ``stride`` k on every k-th frame only (as the pipeline runs with
+    ``detector.frame_stride``), its interpolation filling the frames between."""
     spent = 0.0
     with ClipReader(path) as reader:
-        for frame in reader.frames(max_frames=num_frames):
+        for frame in reader.frames(max_frames=num_frames, stride=stride):
             t0 = time.perf_counter()
             tracker.update(dets.for_frame(frame.index), frame.index, frame.image_bgr)
             spent += time.perf_counter() - t0
@@ -79,10 +82,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trackers", nargs="+", default=["bytetrack", "deepsort"])
     ap.add_argument("--peer-python", default=None, help="python of a venv with roboflow trackers 2.6.1")
     ap.add_argument("--max-frames", type=int, default=None)
+    ap.add_argument("--frame-stride", type=int, default=None,
+                    help="track on every Nth frame's detections (default: the manifest's detector.frame_stride)")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
 
     manifest = load_manifest(args.manifest) if args.manifest.exists() else parse_manifest({})
+    stride = args.frame_stride or manifest.detector.frame_stride
     detector = make_detector(args.detector or manifest.detector.model, manifest,
                              score_threshold=args.det_threshold)
     videos = sorted((args.data / "videos").glob("*.mp4"))
@@ -123,8 +129,9 @@ def main(argv: list[str] | None = None) -> int:
                 pred = run_peer(args.peer_python, peer_dets, n, fps, extra)
                 trk_s = time.perf_counter() - t0
             else:
-                tracker = make_tracker(variant, manifest.tracker, models=manifest.models)
-                pred, trk_s = track_clip(video, tracker_dets, tracker, n, fps)
+                tracker = make_tracker(variant, manifest.tracker, models=manifest.models,
+                                       max_age_frames=max(1, manifest.tracker.max_age_frames // stride))
+                pred, trk_s = track_clip(video, tracker_dets, tracker, n, fps, stride)
                 pred = pred[pred["class"].isin(VEHICLES)]
             m = mot_metrics(gt, pred, n)
             raws[variant].append(m["raw"])
@@ -145,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
                      "track_fps": np.mean([r["track_fps"] for r in sub])})
     table = pd.DataFrame(rows)
     print(f"detector: {detector.name} (score >= {args.det_threshold}), trackers on boxes >= "
-          f"{manifest.tracker.low_score}; vehicles only (the annotations hold no people)")
+          f"{manifest.tracker.low_score}" + (f", on every {stride}th frame" if stride > 1 else "")
+          + "; vehicles only (the annotations hold no people)")
     with pd.option_context("display.width", 200, "display.max_columns", 30, "display.float_format", "{:.3f}".format):
         print(table.to_string(index=False))
     for line in unannotated:

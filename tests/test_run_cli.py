@@ -158,3 +158,35 @@ def test_camera_without_coordinates_runs_with_its_calibration_and_no_map_positio
     assert any("99999.99999 has no lat/lon" in w for w in meta["warnings"]), meta["warnings"]
     tracks = pd.read_parquet(run / "tracks.parquet")
     assert tracks["x_m"].notna().mean() > 0.8 and tracks["easting"].isna().all()
+
+
+@needs_data
+def test_frame_stride_detects_every_third_frame_and_interpolates_the_rest(tmp_path):
+    """``detector.frame_stride: 3``: only frames 0, 3, 6, ... are decoded to pixels and detected (here the
+    annotations replayed as boxes), and the tracks still hold the frames between, interpolated close to where
+    the annotators put the vehicles."""
+    from topview.io.manifest import parse_manifest
+    from topview.io.video import ClipReader
+    from topview.pipeline import run_clip
+    from topview.track.matching import iou_matrix
+
+    with ClipReader(CLIP_03601) as a, ClipReader(CLIP_03601) as b:
+        every = [f for f in a.frames(max_frames=10)]
+        third = [f for f in b.frames(max_frames=10, stride=3)]
+    assert [f.index for f in third] == [0, 3, 6, 9]
+    assert all((f.image_bgr == every[f.index].image_bgr).all() for f in third)
+
+    manifest = parse_manifest({"detector": {"frame_stride": 3}})
+    result = run_clip(CLIP_03601, manifest, out_root=tmp_path, detector=f"replay:{GT_03601}", max_frames=60,
+                      write_rerun=False, geometry=False)
+    assert set(result.detections.frame) <= set(range(0, 60, 3))
+    tracks, gt = result.tracks, read_mot(GT_03601)
+    between = [f for f in range(1, 55) if f % 3]
+    assert set(between) <= set(tracks["frame"])
+    hits = []
+    for f in between:
+        g = gt[gt["frame"] == f][["x1", "y1", "x2", "y2"]].to_numpy()
+        t = tracks[tracks["frame"] == f][["x1", "y1", "x2", "y2"]].to_numpy()
+        if len(g) and len(t):
+            hits.append((iou_matrix(g, t).max(1) >= 0.7).mean())
+    assert np.mean(hits) > 0.9, np.mean(hits)

@@ -56,12 +56,15 @@ class ClipResult:
 
 
 def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames: int | None = None,
-                     batch_size: int = 8, on_frames: Callable[[int], None] | None = None,
+                     batch_size: int = 8, on_frames: Callable[[int], None] | None = None, stride: int = 1,
                      ) -> tuple[pd.DataFrame, Detections, StageTimes]:
-    """Stream a clip through a detector and a tracker; returns Tracks, all raw detections, timings."""
+    """Stream a clip through a detector and a tracker; returns Tracks, all raw detections, timings.
+
+    ``stride`` k: only every k-th frame is detected and tracked; the tracker's interpolation fills the frames
+    between (keep its ``interpolate_gap_frames`` >= k - 1), so Tracks still have every frame."""
     times = StageTimes()
     found: list[Detections] = []
-    frames = reader.frames(max_frames=max_frames)
+    frames = reader.frames(max_frames=max_frames, stride=stride)
     while True:
         t0 = time.perf_counter()
         batch = next(batched(frames, batch_size), None)
@@ -76,9 +79,10 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
             tracker.update(dets.for_frame(f.index), f.index, f.image_bgr)
         times.track_s += time.perf_counter() - t0
         found.append(dets)
-        times.frames += len(batch)
+        covered = batch[-1].index + 1 - times.frames  # frames of the clip this batch stands for
+        times.frames += covered
         if on_frames:
-            on_frames(len(batch))
+            on_frames(covered)
     t0 = time.perf_counter()
     tracks = tracker.result(reader.info.fps)
     times.track_s += time.perf_counter() - t0
@@ -213,7 +217,10 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
         detector = replay_for_clip(detector, clip)
     det = make_detector(detector, manifest) if isinstance(detector, str) else detector
     tracker_name = tracker or manifest.tracker.name
-    trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models)
+    stride = manifest.detector.frame_stride
+    # the tracker counts a lost track's age in its updates: one per detected frame
+    trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models,
+                       max_age_frames=max(1, manifest.tracker.max_age_frames // stride))
     warnings: list[str] = []
     with ClipReader(clip, camera_id=manifest.clip_camera_id(clip)) as reader:
         info = reader.info
@@ -224,7 +231,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
             log.warning(msg)
             warnings.append(msg)
         tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
-                                               batch_size=getattr(det, "batch_size", 8), on_frames=on_frames)
+                                               batch_size=getattr(det, "batch_size", 8), on_frames=on_frames,
+                                               stride=stride)
     calibration = None
     if geometry and len(tracks):
         t0 = time.perf_counter()

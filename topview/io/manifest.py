@@ -177,6 +177,8 @@ class DetectorSettings(_Strict):
     batch_size: int = Field(8, ge=1, le=256)
     input_size: int | None = Field(None, ge=32, multiple_of=32,
                                    description="run a YOLOX model at this square input instead of its exported size")
+    frame_stride: int = Field(1, ge=1, le=10, description="detect every Nth frame; the tracker interpolates the "
+                                                         "frames between (3: a third of the detection time)")
 
 
 class TrackerSettings(_Strict):
@@ -257,6 +259,15 @@ class Manifest(_Strict):
     #: where the file was read from (relative paths inside it resolve against its folder)
     source: Path | None = Field(None, exclude=True)
     _camera_table: dict[str, Camera] | None = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _stride_is_interpolated(self) -> "Manifest":
+        gap = self.tracker.interpolate_gap_frames
+        if self.detector.frame_stride > 1 and gap < self.detector.frame_stride - 1:
+            raise ValueError(f"detector.frame_stride {self.detector.frame_stride} leaves "
+                             f"{self.detector.frame_stride - 1} frames between detections, more than "
+                             f"tracker.interpolate_gap_frames ({gap}) fills")
+        return self
 
     @field_validator("cameras")
     @classmethod

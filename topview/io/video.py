@@ -105,15 +105,23 @@ class ClipReader:
         )
         self._started = False
 
-    def frames(self, max_frames: int | None = None, strict: bool = True) -> Iterator[Frame]:
-        """Yield frames in order. With ``strict``, a clip that ends before its stated frame count raises
+    def frames(self, max_frames: int | None = None, strict: bool = True, stride: int = 1) -> Iterator[Frame]:
+        """Yield frames in order; with ``stride`` k only frames 0, k, 2k, ... (the others are grabbed, not
+        converted to pixels). With ``strict``, a clip that ends before its stated frame count raises
         :class:`ClipError` after the frames it did decode (so they are not lost to the caller)."""
         if self._started:
             raise RuntimeError(f"{self.path}: frames() can be iterated once per ClipReader")
+        if stride < 1:
+            raise ValueError(f"stride must be 1 or more, not {stride}")
         self._started = True
         wanted = self.info.frame_count if max_frames is None else min(max_frames, self.info.frame_count)
         decoded = 0
         while decoded < wanted:
+            if decoded % stride:
+                if not self._cap.grab():
+                    break
+                decoded += 1
+                continue
             ok, image = self._cap.read()
             if not ok or image is None:
                 break
