@@ -42,9 +42,10 @@ def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None,
                     lw=0.6, zorder=3, vmin=0, vmax=max(ev.max(), 1.0), label="analysed cameras")
     fig.colorbar(sc, ax=ax, shrink=0.7, label="contact events (< threshold) per day")
     top = cameras.nlargest(min(5, len(cameras)), "contact_events")
-    for _, row in top.iterrows():
-        ax.annotate(str(row["camera_id"]), (row["easting"], row["northing"]), xytext=(6, 6),
-                    textcoords="offset points", fontsize=7, zorder=4)
+    # each label to another side of its camera: neighbouring cameras a few hundred metres apart overlap at 6 pt
+    sides = [(6, 6), (6, -12), (-62, 6), (-62, -12), (6, 18)]
+    for (e, n, cam_id), offset in zip(top[["easting", "northing", "camera_id"]].itertuples(index=False), sides):
+        ax.annotate(str(cam_id), (e, n), xytext=offset, textcoords="offset points", fontsize=7, zorder=4)
     pts = cameras[["easting", "northing"]].to_numpy(float)
     if background is not None and len(background):
         pts = np.vstack([pts, background[["easting", "northing"]].to_numpy(float)])
