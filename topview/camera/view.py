@@ -41,7 +41,7 @@ def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES) -> np.n
 
     with ClipReader(path) as reader:
         step = max(1, reader.info.frame_count // samples)
-        frames = [f.image_bgr for f in reader.frames(strict=False) if f.index % step == 0]
+        frames = [f.image_bgr for f in reader.frames(strict=False, stride=step)]  # the rest grabbed, not converted
     return np.median(np.stack(frames), axis=0).astype(np.uint8)
 
 
