@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -103,8 +104,10 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
         cam1, ev = unit_camera(g.vp, g.horizon, w, h, vp2=vp2, zenith=zen)
         offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask)
         vehicles = road_users_in_still(img, manifest)
-        cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2, lane_offsets_unit=offsets,
-                               zenith=zen)
+        # ours from this frame's evidence, with the defaults or with what a user of these cameras would enter
+        ours_with = partial(calibrate_metric, g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
+                            lane_offsets_unit=offsets, zenith=zen)
+        cal = ours_with()
         dub = published[session]["dubska_bmvc14"]
         dproj = dubska_projector(dub["vp1"], dub["vp2"], dub["pp"])
         pairs = gt["distanceMeasurement"]
@@ -112,17 +115,10 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
         p2 = np.array([np.asarray(p["p2"], float)[:2] / p["p2"][2] for p in pairs])
         true = np.array([p["distance"] for p in pairs])
         ours = ground_distances(cal, p1, p2)
-        # the same with the lane width set to the Czech roads' own (what a user of these cameras would enter)
-        cal_lane = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2, lane_offsets_unit=offsets,
-                                    zenith=zen, lane_width_m=CZECH_LANE_WIDTH_M)
-        ours_lane = ground_distances(cal_lane, p1, p2)
-        # ... and the cars a European fleet's size, alone and with the Czech lanes
-        local = {"car": KITTI_CAR_M}
-        ours_car = ground_distances(calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
-                                                     lane_offsets_unit=offsets, zenith=zen, class_sizes=local), p1, p2)
-        ours_both = ground_distances(calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
-                                                      lane_offsets_unit=offsets, zenith=zen, class_sizes=local,
-                                                      lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
+        local_cars = {"car": KITTI_CAR_M}
+        ours_lane = ground_distances(ours_with(lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
+        ours_car = ground_distances(ours_with(class_sizes=local_cars), p1, p2)
+        ours_both = ground_distances(ours_with(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         theirs = np.array([dub["scale"] * np.linalg.norm(dproj(a) - dproj(b)) for a, b in zip(p1, p2)])
         along = np.array([bool(p["toVP1"]) for p in pairs])
         # the paper's manual mode has no metric scale: give it the one scale that fits the truth best (its best case)
@@ -145,13 +141,12 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
                           ("dubska_bmvc14 (published)", theirs),
                           ("paper z=1 x=0, scale fitted to truth", d_paper),
                           ("diagnostic: ours with the truth-fitted focal length", d_f)):
-            err = np.abs(est - true) / true
-            for a, e in zip(along, err):
-                rows.append({"method": name, "session": session, "along_road": a, "rel_err": e})
+            rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
+                                      "rel_err": np.abs(est - true) / true}))
         print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
               f"({cal.evidence['scale_source']}), mean err ours {np.mean(np.abs(ours - true) / true):.1%}, "
               f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}")
-    df = pd.DataFrame(rows)
+    df = pd.concat(rows, ignore_index=True)
     out = df.groupby("method").agg(mean_rel_err=("rel_err", "mean"), median_rel_err=("rel_err", "median"),
                                    pairs=("rel_err", "count"))
     out["mean_along_road"] = df[df["along_road"]].groupby("method")["rel_err"].mean()

@@ -129,8 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                 pred = run_peer(args.peer_python, peer_dets, n, fps, extra)
                 trk_s = time.perf_counter() - t0
             else:
-                tracker = make_tracker(variant, manifest.tracker, models=manifest.models,
-                                       max_age_frames=max(1, manifest.tracker.max_age_frames // stride))
+                tracker = make_tracker(variant, manifest.tracker, models=manifest.models, frame_stride=stride)
                 pred, trk_s = track_clip(video, tracker_dets, tracker, n, fps, stride)
                 pred = pred[pred["class"].isin(VEHICLES)]
             m = mot_metrics(gt, pred, n)

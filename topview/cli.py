@@ -378,7 +378,8 @@ def _cmd_nightly(args: argparse.Namespace) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    if not clips_for_day(manifest, day):  # a quiet night, or a wrong date or glob: say which
+    clips = clips_for_day(manifest, day)
+    if not clips:  # a quiet night, or a wrong date or glob: say which
         print(f"warning: {why_no_clips(manifest, day)}", file=sys.stderr)
     options = {"max_frames": args.max_frames, "blur_people": args.blur_people}
     if args.no_frames:
@@ -392,7 +393,7 @@ def _cmd_nightly(args: argparse.Namespace) -> int:
             print(f"  {entry['status']:<8} {Path(entry['clip']).name}  {extra}", flush=True)
 
     result = run_nightly(manifest, day, args.out, engine=args.engine, workers=args.workers,
-                         ray_address=args.ray_address, options=options, progress=progress)
+                         ray_address=args.ray_address, options=options, progress=progress, clips=clips)
     print(f"{day}: {result.done} done, {result.failed} failed, {result.skipped} skipped in {result.seconds:.0f} s"
           + (f"; report: {result.report}" if result.report else "; no report (no clip with map positions)"))
     for f in result.failures:

@@ -218,9 +218,7 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     det = make_detector(detector, manifest) if isinstance(detector, str) else detector
     tracker_name = tracker or manifest.tracker.name
     stride = manifest.detector.frame_stride
-    # the tracker counts a lost track's age in its updates: one per detected frame
-    trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models,
-                       max_age_frames=max(1, manifest.tracker.max_age_frames // stride))
+    trk = make_tracker(tracker_name, manifest.tracker, models=manifest.models, frame_stride=stride)
     warnings: list[str] = []
     with ClipReader(clip, camera_id=manifest.clip_camera_id(clip)) as reader:
         info = reader.info

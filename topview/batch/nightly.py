@@ -83,8 +83,8 @@ def why_no_clips(manifest: Manifest, day: date) -> str:
              if manifest.clips is not None and manifest.clips.archive_root is not None else "the manifest's files")
     if not clips:
         return f"no file matches {where}"
-    days = sorted({d for d in map(manifest.clip_day, clips) if d is not None})
-    undated = sum(manifest.clip_day(c) is None for c in clips)
+    dated = [d for d in map(manifest.clip_day, clips) if d is not None]
+    days, undated = sorted(set(dated)), len(clips) - len(dated)
     seen = (f"day {days[0]}" if len(days) == 1 else f"days {days[0]} .. {days[-1]}") if days else "no dated clips"
     return (f"none of the {len(clips)} clips under {where} is of {day} ({seen}"
             + (f"; {undated} with no date in their name or folder" if undated else "") + ")")
@@ -92,7 +92,8 @@ def why_no_clips(manifest: Manifest, day: date) -> str:
 
 def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "local", workers: int = 2,
                 ray_address: str | None = None, options: dict | None = None, report: bool = True,
-                progress=None) -> NightlyResult:
+                progress=None, clips: list[Path] | None = None) -> NightlyResult:
+    """``clips``: the day's clips when the caller has listed them already (default :func:`clips_for_day`)."""
     from topview.batch import engines
 
     if manifest.source is None:
@@ -101,7 +102,7 @@ def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "l
     out = Path(out)
     runs = out / "runs"
     options = {"rerun": manifest.outputs.rerun, "log_frames": manifest.outputs.log_frames, **(options or {})}
-    clips = clips_for_day(manifest, day)
+    clips = clips_for_day(manifest, day) if clips is None else clips
     ledger = Ledger(out / "ledger" / f"{day:%Y-%m-%d}.jsonl")
     jobs = [(str(c), str(manifest.source), str(runs), options) for c in clips]
     run_id = datetime.now(timezone.utc).isoformat(timespec="seconds")

@@ -232,11 +232,12 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         lane_m = lane_width_m or LANE_WIDTH_M
         period, explained = lane_period(lane_offsets_unit)
-        if period and MIN_HEIGHT_M <= lane_m / period <= MAX_HEIGHT_M:
-            estimates.append(lane_m / period)
-            errors.append(PRIOR_BIAS["lanes"] * estimates[-1])
+        lane_h = lane_m / period if period else None
+        if lane_h is not None and MIN_HEIGHT_M <= lane_h <= MAX_HEIGHT_M:
+            estimates.append(lane_h)
+            errors.append(PRIOR_BIAS["lanes"] * lane_h)
             sources.append(f"lane width {lane_m:g} m ({explained} of {len(lane_offsets_unit) - 1} gaps: "
-                           f"{estimates[-1]:.2f} +- {errors[-1]:.2f} m)")
+                           f"{lane_h:.2f} +- {errors[-1]:.2f} m)")
     if estimates:
         h = combine_heights(estimates, errors)
         spread = float(np.std(estimates) / h) if len(estimates) > 1 else 0.15

@@ -21,6 +21,8 @@ def class_sizes(classes, overrides: dict | None = None) -> np.ndarray:
     with no size of its own takes the car's."""
     table = {**CLASS_SIZE_M, **(overrides or {})}
     return np.array([table.get(c, table["car"]) for c in classes], float).reshape(-1, 3)
+
+
 #: corner order: bottom front-left, front-right, rear-right, rear-left, then the top face alike
 _SIGNS = np.array([[1, -1], [1, 1], [-1, 1], [-1, -1]], float)  # (forward, right) half-size multipliers
 

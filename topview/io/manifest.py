@@ -9,6 +9,7 @@ import glob as globlib
 import logging
 import re
 from datetime import date
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -122,6 +123,7 @@ class CameraMetadata(_Strict):
 _NAMING_FIELDS = {"{date}": r"(?P<date>\d{4}-\d{2}-\d{2})", "{camera_id}": r"(?P<camera_id>\d{5}\.\d{5})"}
 
 
+@lru_cache(maxsize=16)
 def naming_regex(naming: str) -> re.Pattern:
     """The regex of a clip layout such as ``{date}/{camera_id}/*.mp4``: ``{date}`` (YYYY-MM-DD) and
     ``{camera_id}`` (TfL's 00001.03601) are captured, ``*`` matches within one folder name, ``**`` across them."""

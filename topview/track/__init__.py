@@ -7,10 +7,18 @@ from topview.track.base import Tracker
 TRACKERS = ("bytetrack", "deepsort")
 
 
-def make_tracker(name: str, settings=None, models=None, **overrides) -> Tracker:
-    """A fresh tracker by name; ``settings`` is the manifest's ``tracker`` section (or None for defaults)."""
+def make_tracker(name: str, settings=None, models=None, frame_stride: int = 1, **overrides) -> Tracker:
+    """A fresh tracker by name; ``settings`` is the manifest's ``tracker`` section (or None for defaults).
+
+    ``frame_stride`` k: it will see every k-th frame (``detector.frame_stride``). A lost track's age is counted in
+    updates, so ``max_age_frames`` is divided by k to stay a number of frames."""
     kwargs = settings.model_dump(exclude={"name"}, exclude_none=True) if settings is not None else {}
     kwargs.update(overrides)
+    if frame_stride > 1:
+        from topview.io.manifest import TrackerSettings
+
+        age = kwargs.get("max_age_frames", TrackerSettings.model_fields["max_age_frames"].default)
+        kwargs["max_age_frames"] = max(1, age // frame_stride)
     if name == "bytetrack":
         from topview.track.bytetrack import ByteTracker
 
