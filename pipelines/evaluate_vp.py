@@ -64,6 +64,7 @@ def york(methods, cnn) -> pd.DataFrame:
     root = DATA / "vp_york_urban"
     fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
     horizons = fs.getNode("horizon_lines").mat()
+    zeniths = fs.getNode("zeniths").mat()
     meta = json.loads((root / "yud_full_gt_joined.json").read_text())
     rows = []
     for i, m in enumerate(meta):
@@ -81,20 +82,36 @@ def york(methods, cnn) -> pd.DataFrame:
                          "horizon_err_yud_vps": horizon_error(g.horizon, through_vps, w, h),
                          "vp_angle_deg": angle3d(g.vp, vps, K), "confidence": g.confidence})
         # the two ground truths against each other, and the middle-row baseline against both
+        # how the yml horizon was made: the polar line of the yml zenith under a focal length of 640 px (the image
+        # width) and YUD's principal point, not under YUD's calibrated 674.9 px
+        pp = K[:2, 2]
+        yml_polar = {f"(polar of yml zenith, f={f:g} px)": zenith_polar(zeniths[i], f, pp) for f in (640.0, K[0, 0])}
         rows += [{"method": name, "image": i, "horizon_err": horizon_error(line, horizons[i], w, h),
                   "horizon_err_yud_vps": horizon_error(line, through_vps, w, h)}
-                 for name, line in (("(gt_data.yml horizon)", horizons[i]), ("(middle row)", [0, 1, -h / 2]))]
+                 for name, line in (("(gt_data.yml horizon)", horizons[i]), ("(middle row)", [0, 1, -h / 2]),
+                                    *yml_polar.items())]
     df = pd.DataFrame(rows)
     return df.groupby("method", sort=False).agg(
         horizon_auc=("horizon_err", auc), median_horizon_err=("horizon_err", "median"),
+        max_horizon_err=("horizon_err", "max"),
         horizon_auc_yud_vps=("horizon_err_yud_vps", auc), median_vp_angle_deg=("vp_angle_deg", "median"),
         images=("image", "count"))
+
+
+def zenith_polar(zenith, focal_px: float, principal_point) -> np.ndarray:
+    """The horizon of a vertical VP: its polar line under K (the image of the plane orthogonal to the vertical)."""
+    K = np.array([[focal_px, 0, principal_point[0]], [0, focal_px, principal_point[1]], [0, 0, 1.0]])
+    Ki = np.linalg.inv(K)
+    return Ki.T @ Ki @ np.append(np.asarray(zenith, float), 1.0)
 
 
 def yud_vp_horizon(meta: dict) -> np.ndarray:
     """The horizon through the two horizontal VPs of York Urban's own labels (``yud_full_gt_joined.json``): a
     second ground truth beside ``gt_data.yml``'s. The two disagree: across the 102 images the yml horizon's
-    offset from the image centre is 0.87 times this one's plus 5 px, so every method is scored against both."""
+    offset from the image centre is 0.87 times this one's plus 5 px, so every method is scored against both.
+    Why: the yml horizon is its zenith's polar line under f = 640 px (see :func:`zenith_polar`; within 0.11% of
+    the image height on every image), where YUD's calibration says 674.9 px; a polar line's offset goes with f^2,
+    and (640 / 674.9)^2 = 0.90."""
     vps = np.array(meta["vps_image_px_first3_orthogonal_then_yudplus_extra"][:3])
     a, b = (np.append(vps[j], 1.0) for j in range(3) if j != meta["vertical_index"])
     return np.cross(a, b)

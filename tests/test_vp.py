@@ -251,3 +251,41 @@ def test_short_posts_are_kept_for_the_zenith_on_a_large_frame():
     mid = (seg[:, :2] + seg[:, 2:]) / 2
     assert ((np.abs(mid[:, 0] - 402) < 5) & (np.abs(mid[:, 1] - 515) < 5)).any()  # the post
     assert not ((np.abs(mid[:, 1] - 702) < 5) & (np.abs(mid[:, 0] - 1015) < 20)).any()  # not the marking
+
+
+def _evaluate_vp():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
+    import evaluate_vp
+
+    return evaluate_vp
+
+
+def test_zenith_polar_is_the_horizon_of_a_known_camera():
+    from topview.camera.pinhole import PinholeCamera
+
+    cam = PinholeCamera(640, 480, 700.0, 5.0, 25.0, 10.0, 4.0, cx=300.0, cy=260.0)
+    zenith = cam.vanishing_point([0.0, 0.0, 1.0])
+    polar = _evaluate_vp().zenith_polar(zenith, cam.focal_px, [cam.K[0, 2], cam.K[1, 2]])
+    xs = np.array([0.0, 640.0])
+    y = lambda line: -(line[0] * xs + line[2]) / line[1]  # noqa: E731
+    assert np.max(np.abs(y(polar) - y(cam.horizon()))) < 1e-6 * 480
+
+
+@needs_data
+def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
+    """How the benchmark's own horizon was made (why it disagrees with the line through YUD's horizontal VPs):
+    under f = 640 px it is its zenith's polar line on every image; under YUD's calibrated f it is not."""
+    ev = _evaluate_vp()
+    root = DATA / "vp_york_urban"
+    fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
+    horizons, zeniths = fs.getNode("horizon_lines").mat(), fs.getNode("zeniths").mat()
+    meta = json.loads((root / "yud_full_gt_joined.json").read_text())
+    for f_of, bound in ((lambda K: 640.0, lambda e: e.max() < 0.002), (lambda K: K[0, 0], lambda e: e.max() > 0.03)):
+        errors = []
+        for i, m in enumerate(meta):
+            K = np.array(m["K"])
+            errors.append(ev.horizon_error(ev.zenith_polar(zeniths[i], f_of(K), K[:2, 2]), horizons[i], 640, 480))
+        assert bound(np.array(errors)), max(errors)
