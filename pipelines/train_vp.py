@@ -73,7 +73,7 @@ def main() -> None:
     from topview.io.manifest import load_manifest
     from topview.io.models import resolve_model
     from topview.nn.mobilenet_v2 import load_imagenet_features
-    from topview.vp.cnn import build_model, export_onnx, log_cosh
+    from topview.vp.cnn import build_model, export_onnx
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--manifest", type=Path, default=ROOT / "data_manifest.yaml")
@@ -105,33 +105,17 @@ def main() -> None:
     for d in listed:
         print(f"  {d.name:20s} {d.images or '':>7} images  {'available' if d.available else 'not available here'}")
     data = make_dataset(args.scenes, args.frames_per_scene, args.cache)
-    scenes = np.unique(data["scene"])
     rng = np.random.default_rng(0)
-    rng.shuffle(scenes)
-    n_tr, n_va = int(0.8 * len(scenes)), int(0.1 * len(scenes))
-    split = {"train": scenes[:n_tr], "val": scenes[n_tr:n_tr + n_va], "test": scenes[n_tr + n_va:]}
-    idx = {k: np.flatnonzero(np.isin(data["scene"], v)) for k, v in split.items()}
+    idx = split_by_scene(data["scene"], rng)
+    scenes = np.unique(data["scene"])
 
     if args.evaluate_only:
         return evaluate_saved(args, data, idx, len(scenes))
     model = build_model(args.blocks)
     weights, _ = resolve_model("mobilenet_v2_imagenet", models=manifest.models)
     model.trunk.load_state_dict(load_imagenet_features(weights, args.blocks).state_dict())
-    for p in model.trunk[:args.freeze_blocks].parameters():
-        p.requires_grad = False
-    model.eval()
-    t0 = time.time()
-    with torch.no_grad():  # cache the frozen blocks' output once
-        feats = []
-        for s in range(0, len(data["vp"]), 128):
-            x = model.normalise(torch.from_numpy(data["edges"][s:s + 128]))
-            feats.append(model.trunk[:args.freeze_blocks](x).half())
-        feats = torch.cat(feats)
-    print(f"cached frozen features {tuple(feats.shape)} in {time.time() - t0:.0f} s")
+    feats = frozen_features(model, data["edges"], args.freeze_blocks)
     target = torch.from_numpy(data["vp"]).float()
-    params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=args.lr)
-    history, best, best_state, bad = [], np.inf, None, 0
     args.out.mkdir(parents=True, exist_ok=True)
 
     def save(state_dict):
@@ -139,41 +123,10 @@ def main() -> None:
         state["_num_blocks"] = torch.tensor(args.blocks)
         torch.save(state, args.out / "vp_mobilenet_v2.pt")
 
-    def evaluate(which):
-        model.eval()
-        with torch.no_grad():
-            i = torch.from_numpy(idx[which])
-            pred = torch.cat([model(feats[i[s:s + 512]].float(), start=args.freeze_blocks)
-                              for s in range(0, len(i), 512)])
-            return float(log_cosh(pred, target[i])), pred.numpy()
-
-    for epoch in range(args.epochs):
-        model.train()
-        for m in model.trunk[:args.freeze_blocks].modules():
-            m.eval()
-        perm = torch.from_numpy(rng.permutation(idx["train"]))
-        t_ep, total = time.time(), 0.0
-        for s in range(0, len(perm), args.batch):
-            b = perm[s:s + args.batch]
-            loss = log_cosh(model(feats[b].float(), start=args.freeze_blocks), target[b])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(b)
-        val, _ = evaluate("val")
-        history.append({"epoch": epoch + 1, "train_logcosh": total / len(perm), "val_logcosh": val,
-                        "seconds": time.time() - t_ep})
-        print(json.dumps(history[-1]), flush=True)
-        if val < best - 1e-6:
-            best, bad = val, 0
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            save(best_state)  # an interrupted run still leaves its best model
-        else:
-            bad += 1
-            if bad >= args.patience:
-                break
+    history, best, best_state = fit(model, feats, target, idx, args.freeze_blocks, args.epochs, args.patience,
+                                    args.batch, args.lr, rng, on_best=save)  # an interrupted run keeps its best
     model.load_state_dict(best_state)
-    _, pred = evaluate("test")
+    pred = predict(model, feats, idx["test"], args.freeze_blocks)
     metrics = test_metrics(pred, data["vp"][idx["test"]], data["weather"][idx["test"]])
     save(best_state)
     export_onnx(args.out / "vp_mobilenet_v2.pt", args.out / "vp_mobilenet_v2.onnx")
@@ -184,6 +137,81 @@ def main() -> None:
             "paper_mse": {"day": 0.038, "night": 0.045, "adverse_weather": 0.060}}
     (args.out / "model_card.json").write_text(json.dumps(card, indent=1))
     print(json.dumps({k: v for k, v in card.items() if k != "history"}, indent=1))
+
+
+def split_by_scene(scene: np.ndarray, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Frame indices of an 80/10/10 train / val / test split by scene: frames of one scene never straddle splits."""
+    scenes = np.unique(scene)
+    rng.shuffle(scenes)
+    n_tr, n_va = int(0.8 * len(scenes)), int(0.1 * len(scenes))
+    split = {"train": scenes[:n_tr], "val": scenes[n_tr:n_tr + n_va], "test": scenes[n_tr + n_va:]}
+    return {k: np.flatnonzero(np.isin(scene, v)) for k, v in split.items()}
+
+
+def frozen_features(model, edges: np.ndarray, freeze_blocks: int):
+    """The frozen trunk blocks' output for every frame, computed once (float16): each epoch then only runs the
+    later blocks and the heads."""
+    import torch
+
+    model.eval()
+    t0 = time.time()
+    with torch.no_grad():
+        feats = torch.cat([model.trunk[:freeze_blocks](model.normalise(torch.from_numpy(edges[s:s + 128]))).half()
+                           for s in range(0, len(edges), 128)])
+    print(f"cached frozen features {tuple(feats.shape)} in {time.time() - t0:.0f} s")
+    return feats
+
+
+def predict(model, feats, rows: np.ndarray, freeze_blocks: int) -> np.ndarray:
+    import torch
+
+    model.eval()
+    with torch.no_grad():
+        i = torch.from_numpy(rows)
+        return torch.cat([model(feats[i[s:s + 512]].float(), start=freeze_blocks)
+                          for s in range(0, len(i), 512)]).numpy()
+
+
+def fit(model, feats, target, idx: dict, freeze_blocks: int, epochs: int, patience: int, batch: int, lr: float,
+        rng: np.random.Generator, on_best=None) -> tuple[list[dict], float, dict]:
+    """Adam on the log-cosh loss, early stopping after ``patience`` epochs without a better validation loss:
+    (history, best validation loss, best state dict). ``on_best(state_dict)`` is called at each new best."""
+    import torch
+
+    from topview.vp.cnn import log_cosh
+
+    for p in model.trunk[:freeze_blocks].parameters():
+        p.requires_grad = False
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=lr)
+    history, best, best_state, bad = [], np.inf, None, 0
+    for epoch in range(epochs):
+        model.train()
+        for m in model.trunk[:freeze_blocks].modules():
+            m.eval()
+        perm = torch.from_numpy(rng.permutation(idx["train"]))
+        t_ep, total = time.time(), 0.0
+        for s in range(0, len(perm), batch):
+            b = perm[s:s + batch]
+            loss = log_cosh(model(feats[b].float(), start=freeze_blocks), target[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(b)
+        val = float(log_cosh(torch.from_numpy(predict(model, feats, idx["val"], freeze_blocks)),
+                             target[torch.from_numpy(idx["val"])]))
+        history.append({"epoch": epoch + 1, "train_logcosh": total / len(perm), "val_logcosh": val,
+                        "seconds": time.time() - t_ep})
+        print(json.dumps(history[-1]), flush=True)
+        if val < best - 1e-6:
+            best, bad = val, 0
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            if on_best is not None:
+                on_best(best_state)
+        else:
+            bad += 1
+            if bad >= patience:
+                break
+    return history, best, best_state
 
 
 def test_metrics(pred: np.ndarray, truth: np.ndarray, weather: np.ndarray) -> dict:

@@ -289,3 +289,31 @@ def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
             K = np.array(m["K"])
             errors.append(ev.horizon_error(ev.zenith_polar(zeniths[i], f_of(K), K[:2, 2]), horizons[i], 640, 480))
         assert bound(np.array(errors)), max(errors)
+
+
+def test_vp_training_returns_its_best_epoch():
+    """``pipelines/train_vp.py``'s loop: the state it returns is the one with the best validation loss, and the
+    training loss falls (a few random edge frames and targets, the trunk untrained: a check of the loop only)."""
+    import sys
+    from pathlib import Path
+
+    import torch
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
+    from train_vp import fit, frozen_features, predict
+
+    from topview.vp.cnn import build_model, log_cosh
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    edges = (rng.random((24, 300, 300)) > 0.9).astype(np.uint8) * 255
+    target = torch.from_numpy(rng.uniform(0.2, 0.8, (24, 2))).float()
+    idx = {"train": np.arange(16), "val": np.arange(16, 20), "test": np.arange(20, 24)}
+    model = build_model(14)
+    feats = frozen_features(model, edges, 11)
+    history, best, state = fit(model, feats, target, idx, 11, epochs=6, patience=10, batch=8, lr=3e-3, rng=rng)
+    assert len(history) == 6 and history[-1]["train_logcosh"] < history[0]["train_logcosh"]
+    assert best == min(h["val_logcosh"] for h in history)
+    model.load_state_dict(state)
+    val = float(log_cosh(torch.from_numpy(predict(model, feats, idx["val"], 11)), target[16:20]))
+    assert val == pytest.approx(best, rel=1e-5)
