@@ -253,14 +253,14 @@ def test_short_posts_are_kept_for_the_zenith_on_a_large_frame():
     assert not ((np.abs(mid[:, 1] - 702) < 5) & (np.abs(mid[:, 0] - 1015) < 20)).any()  # not the marking
 
 
-def _evaluate_vp():
+def _pipeline(name: str):
+    """A module of ``pipelines/`` (scripts, not a package)."""
+    import importlib
     import sys
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
-    import evaluate_vp
-
-    return evaluate_vp
+    return importlib.import_module(name)
 
 
 def test_zenith_polar_is_the_horizon_of_a_known_camera():
@@ -268,7 +268,7 @@ def test_zenith_polar_is_the_horizon_of_a_known_camera():
 
     cam = PinholeCamera(640, 480, 700.0, 5.0, 25.0, 10.0, 4.0, cx=300.0, cy=260.0)
     zenith = cam.vanishing_point([0.0, 0.0, 1.0])
-    polar = _evaluate_vp().zenith_polar(zenith, cam.focal_px, [cam.K[0, 2], cam.K[1, 2]])
+    polar = _pipeline("evaluate_vp").zenith_polar(zenith, cam.focal_px, [cam.K[0, 2], cam.K[1, 2]])
     xs = np.array([0.0, 640.0])
     y = lambda line: -(line[0] * xs + line[2]) / line[1]  # noqa: E731
     assert np.max(np.abs(y(polar) - y(cam.horizon()))) < 1e-6 * 480
@@ -278,7 +278,7 @@ def test_zenith_polar_is_the_horizon_of_a_known_camera():
 def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
     """How the benchmark's own horizon was made (why it disagrees with the line through YUD's horizontal VPs):
     under f = 640 px it is its zenith's polar line on every image; under YUD's calibrated f it is not."""
-    ev = _evaluate_vp()
+    ev = _pipeline("evaluate_vp")
     root = DATA / "vp_york_urban"
     fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
     horizons, zeniths = fs.getNode("horizon_lines").mat(), fs.getNode("zeniths").mat()
@@ -294,15 +294,12 @@ def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
 def test_vp_training_returns_its_best_epoch():
     """``pipelines/train_vp.py``'s loop: the state it returns is the one with the best validation loss, and the
     training loss falls (a few random edge frames and targets, the trunk untrained: a check of the loop only)."""
-    import sys
-    from pathlib import Path
-
     import torch
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
-    from train_vp import fit, frozen_features, predict
-
     from topview.vp.cnn import build_model, log_cosh
+
+    train_vp = _pipeline("train_vp")
+    fit, frozen_features, predict = train_vp.fit, train_vp.frozen_features, train_vp.predict
 
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
