@@ -460,7 +460,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
              + (f", z {override.z:g}, x {override.x:g}" if manual else "") + f"  ({Path(clip).name})")
     if args.preview:
         draw_preview(frame, calibration, tracks, title, heading, units, out=args.preview,
-                     camera_lonlat=(camera.lon, camera.lat) if camera and camera.has_position else None)
+                     camera_lonlat=camera.lonlat if camera else None)
     out = {"camera": args.camera, "clip": str(clip), "mode": calibration.mode, "vp": geometry.vp.tolist(),
            "z": override.z if manual else None, "x": override.x if manual else None, "heading_deg": heading,
            "preview": str(args.preview) if args.preview else None, "saved": False}

@@ -183,7 +183,7 @@ def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: in
         write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, out_dir.name),
                         tracks=tracks, num_frames=frames, video_path=video, fps=info.fps, calibration=calibration,
                         contacts=clip_contacts(tracks, threshold_m),
-                        camera_lonlat=(camera.lon, camera.lat) if camera and camera.has_position else None,
+                        camera_lonlat=camera.lonlat if camera else None,
                         size=(info.width, info.height))
     finally:
         if blurred is not None:

@@ -64,10 +64,11 @@ def models_problem(manifest: Manifest) -> str | None:
     """Why the night's models cannot be had (the detector's, DeepSORT's embedder), else None. Resolved once here,
     downloads included, so a missing file is one error before the night instead of one failure per clip."""
     from topview.io.models import ModelNotFoundError, resolve_model
+    from topview.track import DEEPSORT_EMBEDDER_MODEL
 
     names = [] if manifest.detector.model.startswith("replay:") else [manifest.detector.model]
     if manifest.tracker.name == "deepsort":
-        names.append("mobilenet_v2_imagenet")
+        names.append(DEEPSORT_EMBEDDER_MODEL)
     try:
         for name in names:
             resolve_model(name, models=manifest.models)

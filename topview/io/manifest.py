@@ -112,6 +112,11 @@ class Camera(_Strict):
     def has_position(self) -> bool:
         return self.lat is not None and self.lon is not None
 
+    @property
+    def lonlat(self) -> tuple[float, float] | None:
+        """(lon, lat) where the camera has a position, else None."""
+        return (self.lon, self.lat) if self.has_position else None
+
 
 class CameraMetadata(_Strict):
     """TfL's camera dumps, merged into the camera table (manifest entries win)."""

@@ -5,6 +5,8 @@ from __future__ import annotations
 from topview.track.base import Tracker
 
 TRACKERS = ("bytetrack", "deepsort")
+#: the manifest model DeepSORT's appearance embedder loads
+DEEPSORT_EMBEDDER_MODEL = "mobilenet_v2_imagenet"
 
 
 def make_tracker(name: str, settings=None, models=None, frame_stride: int = 1, **overrides) -> Tracker:
@@ -28,9 +30,9 @@ def make_tracker(name: str, settings=None, models=None, frame_stride: int = 1, *
         from topview.track.deepsort import DeepSortTracker
         from topview.track.embedder import MobileNetEmbedder
 
-        weights, _ = resolve_model("mobilenet_v2_imagenet", models=models)
+        weights, _ = resolve_model(DEEPSORT_EMBEDDER_MODEL, models=models)
         return DeepSortTracker(MobileNetEmbedder(weights), **kwargs)
     raise ValueError(f"unknown tracker {name!r}; choose one of: {', '.join(TRACKERS)}")
 
 
-__all__ = ["TRACKERS", "Tracker", "make_tracker"]
+__all__ = ["DEEPSORT_EMBEDDER_MODEL", "TRACKERS", "Tracker", "make_tracker"]
