@@ -72,8 +72,12 @@ analytics:
 geometry:
   class_sizes_m: {}
 
-# VP training data: the paper's six datasets (Table "Datasets for Training VP Model"), none available here.
+# VP training data (pipelines/train_vp.py): our synthetic frames, real JamCam clips labelled by the geometric
+# estimators (cameras other than the labelled clips it is evaluated on), and the paper's six datasets (Table
+# "Datasets for Training VP Model"), none available here.
 datasets:
+  - {name: topview synthetic, source: "topview.synth, rendered by train_vp (day / night / rain)", kind: synthetic, images: 20000, split: "80/10/10 by scene", available: true}
+  - {name: JamCam clips, source: "TfL JamCam clips; road VP from auto on their tracks and lines, no hand labels", kind: clips, path: ../shared/data/jamcam_clips, frames_per_clip: 48, split: "train only", available: true}
   - {name: London Streetview, source: "Google Street View (paper ref. 49)", images: 46281, split: "80/10/10", available: false}
   - {name: Boston Streetview, source: "Google Street View (paper ref. 49)", images: 38215, split: "80/10/10", available: false}
   - {name: Norway Streetview, source: "Google Street View (paper ref. 49)", images: 84447, split: "80/10/10", available: false}

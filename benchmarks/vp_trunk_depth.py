@@ -2,9 +2,9 @@
 the 19 feature blocks; this trains it and the full trunk the same way (same frames, split, frozen prefix, seed,
 epochs) and prints their test-split errors and their inference time, in one run.
 
-    python benchmarks/vp_trunk_depth.py [--blocks 14 19] [--epochs 6] [--freeze-blocks 11] [--frames N]
+    python benchmarks/vp_trunk_depth.py [--blocks 14 19] [--epochs 6] [--freeze-blocks 11] [--scenes 2500] [--frames N]
 
-It reads the synthetic frames ``pipelines/train_vp.py`` rendered (``.cache/vp_synth.npz``; run that first). Both
+It uses the synthetic frames of ``pipelines/train_vp.py`` (rendered, or reused, under ``.cache/vp_synth/``). Both
 variants share the frozen blocks, whose output is computed once. A fixed epoch budget, not training to
 convergence: on 2 cores each epoch of the full trunk takes minutes.
 """
@@ -43,7 +43,7 @@ def main() -> None:
     from topview.io.models import resolve_model
     from topview.nn.mobilenet_v2 import load_imagenet_features
     from topview.vp.cnn import build_model
-    from train_vp import fit, frozen_features, predict, split_by_scene, test_metrics
+    from train_vp import fit, frozen_features, make_dataset, predict, split_by_scene, test_metrics
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--blocks", type=int, nargs="+", default=[14, 19])
@@ -52,14 +52,12 @@ def main() -> None:
     ap.add_argument("--freeze-blocks", type=int, default=11)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "vp_synth.npz")
+    ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "vp_synth")
+    ap.add_argument("--scenes", type=int, default=2500, help="synthetic scenes (2 frames each; the measured run: 2500)")
     ap.add_argument("--frames", type=int, default=None, help="only the first N frames (a quick check of the script)")
     args = ap.parse_args()
-    if not args.cache.exists():
-        sys.exit(f"{args.cache} not found: render the frames with `python pipelines/train_vp.py` first")
     torch.set_num_threads(2)
-    d = np.load(args.cache, allow_pickle=False)
-    data = {k: d[k][:args.frames] for k in d.files}
+    data = {k: v[:args.frames] for k, v in make_dataset(args.scenes, 2, args.cache).items()}
     idx = split_by_scene(data["scene"], np.random.default_rng(0))
     target = torch.from_numpy(data["vp"]).float()
     weights, _ = resolve_model("mobilenet_v2_imagenet")

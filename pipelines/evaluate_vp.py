@@ -238,10 +238,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--methods", nargs="+", default=["lines", "cnn", "tracks", "auto"])
     ap.add_argument("--only", nargs="+", default=["york", "brno", "jamcam", "synth"])
+    ap.add_argument("--cnn-weights", type=Path, default=None,
+                    help="the CNN's .pt (default: the shipped model), e.g. to compare a retrained one")
     args = ap.parse_args()
     from topview.vp.cnn import WEIGHTS, CnnVP
 
-    cnn = CnnVP() if WEIGHTS.exists() else None
+    weights = args.cnn_weights or WEIGHTS
+    cnn = CnnVP(weights) if weights.exists() else None
     methods = [m for m in args.methods if m != "cnn" or cnn is not None]
     pd.set_option("display.width", 200)
     pd.set_option("display.float_format", "{:.3f}".format)

@@ -67,7 +67,12 @@ def test_project_manifest_validates_and_merges_tfl_cameras():
     table = m.camera_table()
     assert len(table) > 900
     assert table["00001.03601"].name == "Blackfriars Rd/Stamford St"
-    assert len(m.datasets) == 6 and not any(d.available for d in m.datasets)
+    external = [d for d in m.datasets if d.kind == "external"]
+    assert len(external) == 6 and not any(d.available for d in external)  # the paper's six, none here
+    clips = next(d for d in m.datasets if d.kind == "clips")
+    trained_on = {m.clip_camera_id(c) for c in m.resolve(clips.path).glob("*.mp4")}
+    evaluated_on = {m.clip_camera_id(c) for c in (DATA / "jamcam_labelled" / "videos").glob("*.mp4")}
+    assert trained_on and evaluated_on and not trained_on & evaluated_on  # VP training never sees a test camera
     assert any(p.name.endswith("00001.07355.mp4") for p in m.clip_paths())
 
 

@@ -291,9 +291,11 @@ def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
         assert bound(np.array(errors)), max(errors)
 
 
-def test_vp_training_returns_its_best_epoch():
+@pytest.mark.parametrize("bf16", [False, True])
+def test_vp_training_returns_its_best_epoch(bf16):
     """``pipelines/train_vp.py``'s loop: the state it returns is the one with the best validation loss, and the
-    training loss falls (a few random edge frames and targets, the trunk untrained: a check of the loop only)."""
+    training loss falls, in float32 and under bfloat16 autocast (a few random edge frames and targets, the trunk
+    untrained: a check of the loop only)."""
     import torch
 
     from topview.vp.cnn import build_model, log_cosh
@@ -308,9 +310,22 @@ def test_vp_training_returns_its_best_epoch():
     idx = {"train": np.arange(16), "val": np.arange(16, 20), "test": np.arange(20, 24)}
     model = build_model(14)
     feats = frozen_features(model, edges, 11)
-    history, best, state = fit(model, feats, target, idx, 11, epochs=6, patience=10, batch=8, lr=3e-3, rng=rng)
+    history, best, state = fit(model, feats, target, idx, 11, epochs=6, patience=10, batch=8, lr=3e-3, rng=rng,
+                               bf16=bf16)
     assert len(history) == 6 and history[-1]["train_logcosh"] < history[0]["train_logcosh"]
     assert best == min(h["val_logcosh"] for h in history)
     model.load_state_dict(state)
     val = float(log_cosh(torch.from_numpy(predict(model, feats, idx["val"], 11)), target[16:20]))
     assert val == pytest.approx(best, rel=1e-5)
+    # a spent time budget ends the run after the epoch it is in, and the card's stopping rule says so
+    history, _, _ = fit(model, feats, target, idx, 11, epochs=6, patience=10, batch=8, lr=3e-3, rng=rng,
+                        bf16=bf16, max_seconds=0)
+    assert len(history) == 1 and train_vp.stop_reason(history, 5, 6).startswith("the time budget")
+
+
+def test_vp_training_stop_reason():
+    stop_reason = _pipeline("train_vp").stop_reason
+    curve = [{"val_logcosh": v} for v in (5, 3, 2, 2.5, 2.2, 2.1, 2.4, 2.3)]
+    assert stop_reason(curve, 5, 100).startswith("early stopping") and "after epoch 3" in stop_reason(curve, 5, 100)
+    assert stop_reason(curve[:6], 5, 6) == "the epoch limit (6)"
+    assert stop_reason(curve[:6], 5, 100).startswith("the time budget, 3 epochs after the best")

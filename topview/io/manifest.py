@@ -231,9 +231,15 @@ class Geometry(_Strict):
 
 
 class Dataset(_Strict):
+    """A VP training set. ``kind``: ``synthetic`` (rendered by topview.synth; ``images`` frames), ``clips``
+    (real clips under ``path``, labelled by the geometric estimators; ``frames_per_clip`` from each), or
+    ``external`` (a published set, e.g. the paper's, used only where ``available``)."""
+
     name: str
     source: str
+    kind: Literal["synthetic", "clips", "external"] = "external"
     images: int | None = None
+    frames_per_clip: int | None = Field(None, gt=0)
     split: str | None = None
     available: bool = False
     path: Path | None = None
