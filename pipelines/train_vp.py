@@ -236,8 +236,61 @@ def main() -> None:
             "stopped": stop_reason(history, args.patience, args.epochs), "best_val_logcosh": best,
             **score_saved(pt, data, test), "history": history,
             "paper_mse": {"day": 0.038, "night": 0.045, "adverse_weather": 0.060}}
-    (args.out / "model_card.json").write_text(json.dumps(card, indent=1))
+    write_model_card(args.out, card)
     print(json.dumps({k: v for k, v in card.items() if k != "history"}, indent=1))
+
+
+def write_model_card(out: Path, card: dict) -> None:
+    """The card three ways: ``model_card.json`` (everything), ``model_card.md`` (for people) and
+    ``loss_curve.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    (out / "model_card.json").write_text(json.dumps(card, indent=1))
+    hist = card["history"]
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    ax.semilogy([h["epoch"] for h in hist], [h["train_logcosh"] for h in hist], label="train (dropout on)")
+    ax.semilogy([h["epoch"] for h in hist], [h["val_logcosh"] for h in hist], label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("log-cosh loss")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "loss_curve.png")
+    plt.close(fig)
+    data, by_weather = card["data"], card["test_normalised_mse_by_weather"]
+    paper = card["paper_mse"]
+    lines = [
+        "# VP regressor (the paper's MobileNetV2 model): model card", "",
+        "Written by `pipelines/train_vp.py`; every figure below is from that run (`model_card.json` has them all).",
+        "", "## Data",
+        f"- Synthetic: {data['synthetic']}.", f"- Real: {data['real']}: {', '.join(data['real_clips']) or 'none'}.",
+        f"- Split: {data['split']}. Frames: {data['train_frames']} train, {data['val_frames']} validation, "
+        f"{data['test_frames']} test.", "",
+        "## Training",
+        f"- Input {card['input']}; the first {card['trunk_blocks']} MobileNetV2 blocks from ImageNet, the first "
+        f"{card['frozen_blocks']} frozen; two heads of FC 100 - ReLU - dropout 0.5 (x2) - linear.",
+        f"- Log-cosh loss, Adam (lr {card['lr']}), batch {card['batch']}, {card['precision']} on the trainable "
+        f"blocks; {card['epochs_run']} epochs, stopped by {card['stopped']}.", "",
+        "![loss curve](loss_curve.png)", "",
+        "## Synthetic test split (through onnxruntime, float32)", "",
+        "| | normalised MSE | the paper's |", "|---|---|---|",
+        f"| day | {by_weather['day']:.5f} | {paper['day']} |",
+        f"| night | {by_weather['night']:.5f} | {paper['night']} |",
+        f"| rain | {by_weather['rain']:.5f} | {paper['adverse_weather']} (adverse weather) |",
+        f"| all | {card['test_normalised_mse']:.5f} | |", "",
+        f"Median angle at the image's bottom centre: {card['test_median_angle_deg_at_bottom_centre']:.2f} deg. "
+        "The paper's figures are on its own street-view and CCTV sets, not comparable frame for frame.", "",
+        "## Limits",
+        "- The real frames' labels are the geometric estimators' output, not a person's: the network learns "
+        "their errors too.",
+        "- Synthetic scenes are simpler than real streets; on real footage (York Urban, BrnoCompSpeed, labelled "
+        "JamCam clips: `pipelines/evaluate_vp.py`) the line and track estimators are far more accurate, and "
+        "`auto` only turns to the CNN when they have no evidence.",
+    ]
+    (out / "model_card.md").write_text("\n".join(lines) + "\n")
 
 
 def stop_reason(history: list[dict], patience: int, epochs: int) -> str:

@@ -329,3 +329,24 @@ def test_vp_training_stop_reason():
     assert stop_reason(curve, 5, 100).startswith("early stopping") and "after epoch 3" in stop_reason(curve, 5, 100)
     assert stop_reason(curve[:6], 5, 6) == "the epoch limit (6)"
     assert stop_reason(curve[:6], 5, 100).startswith("the time budget, 3 epochs after the best")
+
+
+def test_vp_model_card_is_written_three_ways(tmp_path):
+    """The card a training run leaves beside its weights: the JSON read back whole, the loss curve a PNG, the
+    Markdown carrying the run's own stopping rule and test figures."""
+    card = {"data": {"synthetic": "20 frames from 10 scenes", "real": "4 frames (2 and their mirror images)",
+                     "real_clips": ["a.mp4"], "split": "by scene", "train_frames": 16, "val_frames": 4,
+                     "test_frames": 4},
+            "input": "grey 300x300 Canny edges", "trunk_blocks": 14, "frozen_blocks": 11, "precision": "bf16",
+            "batch": 256, "lr": 0.001, "epochs_run": 3, "stopped": "early stopping: 5 epochs without ...",
+            "best_val_logcosh": 0.002, "test_normalised_mse": 0.00123,
+            "test_normalised_mse_by_weather": {"day": 0.001, "night": 0.0012, "rain": 0.0015},
+            "test_median_angle_deg_at_bottom_centre": 0.987, "paper_mse": {"day": 0.038, "night": 0.045,
+                                                                          "adverse_weather": 0.06},
+            "history": [{"epoch": e, "train_logcosh": 0.01 / e, "val_logcosh": 0.005 / e} for e in (1, 2, 3)]}
+    _pipeline("train_vp").write_model_card(tmp_path, card)
+    assert json.loads((tmp_path / "model_card.json").read_text()) == card
+    curve = cv2.imread(str(tmp_path / "loss_curve.png"))
+    assert curve is not None and curve.shape[0] > 100
+    md = (tmp_path / "model_card.md").read_text()
+    assert "stopped by early stopping" in md and "0.00123" in md and "0.99 deg" in md and "a.mp4" in md
