@@ -56,8 +56,9 @@ CHUNK_SCENES = 500
 
 
 def make_dataset(scenes: int, frames_per_scene: int, cache: Path) -> dict:
-    """``scenes`` synthetic scenes (seeds 0..scenes-1), ``frames_per_scene`` frames each, rendered in chunks of
-    500 scenes cached under ``cache``: a larger set renders only the chunks it does not have yet."""
+    """``scenes`` groups (seeds 0..scenes-1) of ``frames_per_scene`` frames, each frame of its own random scene
+    (camera, road, traffic, weather), rendered in chunks of 500 groups cached under ``cache``: a larger set
+    renders only the chunks it does not have yet. The split keeps a group's frames together."""
     cache.mkdir(parents=True, exist_ok=True)
     parts = []
     for start in range(0, scenes, CHUNK_SCENES):
@@ -223,7 +224,8 @@ def main() -> None:
     save(best_state)
     export_onnx(pt, args.out / "vp_mobilenet_v2.onnx")
     real_clips = sorted({s.removesuffix(" (mirrored)") for s in real["source"]})
-    card = {"data": {"synthetic": f"{n_synth} frames from {scenes} scenes (topview.synth), day/night/rain",
+    card = {"data": {"synthetic": f"{n_synth} frames, each of its own random scene (topview.synth: camera, road, "
+                                  f"traffic, day/night/rain), split in {scenes} groups of {args.frames_per_scene}",
                      "real": f"{len(real['vp'])} frames ({len(real['vp']) // 2} and their mirror images) of "
                              f"{len(real_clips)} JamCam clips, labelled by auto (tracks + lines), not by hand",
                      "real_clips": real_clips,
