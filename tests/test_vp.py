@@ -350,3 +350,16 @@ def test_vp_model_card_is_written_three_ways(tmp_path):
     assert curve is not None and curve.shape[0] > 100
     md = (tmp_path / "model_card.md").read_text()
     assert "stopped by early stopping" in md and "0.00123" in md and "0.99 deg" in md and "a.mp4" in md
+
+
+def test_vp_training_frames_are_rendered_once_and_reused(tmp_path):
+    """A larger training set renders only what the cache lacks: a second call reads the chunk back unchanged."""
+    make_dataset = _pipeline("train_vp").make_dataset
+    first = make_dataset(3, 2, tmp_path)
+    assert first["edges"].shape == (6, 300, 300) and first["scene"].tolist() == [0, 0, 1, 1, 2, 2]
+    assert all((e > 0).mean() > 0.005 for e in first["edges"])  # edge maps of rendered streets, not blanks
+    (chunk,) = tmp_path.glob("*.npz")
+    stamp = chunk.stat().st_mtime_ns
+    again = make_dataset(3, 2, tmp_path)
+    assert chunk.stat().st_mtime_ns == stamp
+    assert np.array_equal(again["edges"], first["edges"]) and np.array_equal(again["vp"], first["vp"])
