@@ -155,8 +155,8 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--precision", choices=("bf16", "fp32"), default="bf16",
-                    help="training arithmetic of the trainable blocks (bf16: autocast, 3x faster on CPUs with "
-                         "AMX; weights, loss and inference stay float32)")
+                    help="training arithmetic of the trainable blocks (bf16: autocast, 2.8x faster on CPUs "
+                         "with AMX, benchmarks/vp_train_precision.py; weights, loss and inference stay float32)")
     ap.add_argument("--blocks", type=int, default=14, help="trunk blocks used (19 = full MobileNetV2)")
     ap.add_argument("--freeze-blocks", type=int, default=11)
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "vp_synth",
@@ -353,8 +353,8 @@ def fit(model, feats, target, idx: dict, freeze_blocks: int, epochs: int, patien
     (history, best validation loss, best state dict). ``on_best(state_dict)`` is called at each new best.
 
     ``bf16``: the trainable blocks run under bfloat16 autocast in channels-last layout (on this machine's AMX
-    CPU 11.6 against 37.3 ms a frame per epoch); weights, optimiser and loss stay float32. ``max_seconds``: no
-    new epoch starts once the training has run this long."""
+    CPU 11.5 against 31.8 ms a frame in float32: ``benchmarks/vp_train_precision.py``); weights, optimiser and
+    loss stay float32. ``max_seconds``: no new epoch starts once the training has run this long."""
     import torch
 
     from topview.vp.cnn import log_cosh
