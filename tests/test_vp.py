@@ -363,3 +363,27 @@ def test_vp_training_frames_are_rendered_once_and_reused(tmp_path):
     again = make_dataset(3, 2, tmp_path)
     assert chunk.stat().st_mtime_ns == stamp
     assert np.array_equal(again["edges"], first["edges"]) and np.array_equal(again["vp"], first["vp"])
+
+
+@needs_data
+@needs_models
+def test_vp_training_real_frames_labelled_by_auto(tmp_path, capsys):
+    """Real training frames: a clip whose road VP ``auto`` finds with confidence gives frames and their mirror
+    images (VP x -> 1 - x); an empty and a non-video file are left out with their reason, not raised."""
+    import cv2
+
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    (tmp_path / "text.mp4").write_text("not a video")
+    clip = DATA / "jamcam_clips" / "00001.09731-clip4.mp4"
+    got = _pipeline("train_vp").self_labelled_frames([tmp_path / "empty.mp4", tmp_path / "text.mp4", clip], 2,
+                                                      (np.array([-1.0, -1.0]), np.array([2.0, 2.0])))
+    out = capsys.readouterr().out
+    assert "empty.mp4: left out" in out and "text.mp4: left out" in out
+    assert len(got["vp"]) == 4 and set(got["source"]) == {clip.name, clip.name + " (mirrored)"}
+    seen, mirrored = got["vp"][0::2], got["vp"][1::2]
+    np.testing.assert_allclose(mirrored[:, 0], 1 - seen[:, 0])
+    np.testing.assert_allclose(mirrored[:, 1], seen[:, 1])
+    # the dual carriageway of this camera runs up the middle of the view to a VP near its top (checked by eye)
+    assert 0.4 < seen[0, 0] < 0.7 and -0.1 < seen[0, 1] < 0.3
+    # a mirrored frame's edges are the frame's edges mirrored (Canny is symmetric up to ties)
+    assert (got["edges"][1] == cv2.flip(got["edges"][0], 1)).mean() > 0.97
