@@ -69,7 +69,9 @@ def test_cnn_lands_near_the_synthetic_vp():
     for seed in SEEDS:
         img, scene = rendered(seed)
         errs.append(ray_angle_deg(estimate(img, "cnn").vp, scene.camera.vanishing_point([0, 1, 0]), 352, 288))
-    assert np.median(errs) < 8.0, errs  # the regressor is coarse; see topview/vp/weights/model_card.json
+    # the shipped model: 0.87 deg in the median here (the previous, 5,000-frame one 1.79); coarser than the
+    # line VPs, see topview/vp/weights/model_card.md
+    assert np.median(errs) < 3.0, errs
 
 
 @pytest.mark.parametrize("method", ["lines", "cnn", "auto", "tracks"])
