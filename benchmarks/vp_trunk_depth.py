@@ -67,7 +67,7 @@ def main() -> None:
         model = build_model(blocks)
         model.trunk.load_state_dict(load_imagenet_features(weights, blocks).state_dict())
         if feats is None:  # the frozen prefix is the same ImageNet blocks in every variant
-            feats = frozen_features(model, data["edges"], args.freeze_blocks)
+            feats = frozen_features(model, data["edges"], args.freeze_blocks, cache=args.cache.parent / "vp_features")
         t0 = time.time()
         history, best, state = fit(model, feats, target, idx, args.freeze_blocks, args.epochs, args.patience,
                                    args.batch, args.lr, np.random.default_rng(1))

@@ -207,7 +207,8 @@ def main() -> None:
     model = build_model(args.blocks)
     weights, _ = resolve_model("mobilenet_v2_imagenet", models=manifest.models)
     model.trunk.load_state_dict(load_imagenet_features(weights, args.blocks).state_dict())
-    feats = frozen_features(model, np.concatenate([data["edges"], real["edges"]]), args.freeze_blocks)
+    feats = frozen_features(model, np.concatenate([data["edges"], real["edges"]]), args.freeze_blocks,
+                            cache=args.cache.parent / "vp_features")
     target = torch.from_numpy(np.concatenate([data["vp"], real["vp"]])).float()
     args.out.mkdir(parents=True, exist_ok=True)
     pt = args.out / "vp_mobilenet_v2.pt"
@@ -322,17 +323,36 @@ def split_by_scene(scene: np.ndarray, rng: np.random.Generator) -> dict[str, np.
     return {k: np.flatnonzero(np.isin(scene, v)) for k, v in split.items()}
 
 
-def frozen_features(model, edges: np.ndarray, freeze_blocks: int):
+def frozen_features(model, edges: np.ndarray, freeze_blocks: int, cache: Path | None = None):
     """The frozen trunk blocks' output for every frame, computed once (float16): each epoch then only runs the
-    later blocks and the heads."""
+    later blocks and the heads. With ``cache`` (a folder) they are kept there, keyed by the frames' and the frozen
+    weights' bytes, so a second run on the same frames (another seed, an ablation) skips the 20 minutes that
+    20,000 frames take on 2 cores."""
+    import hashlib
+
     import torch
 
+    key = None
+    if cache is not None:
+        digest = hashlib.sha256(np.ascontiguousarray(edges).data)
+        for tensor in model.trunk[:freeze_blocks].state_dict().values():
+            digest.update(tensor.detach().cpu().numpy().tobytes())
+        key = cache / f"features_{freeze_blocks}_{digest.hexdigest()[:24]}.npy"
+        if key.exists():
+            feats = torch.from_numpy(np.load(key))
+            print(f"frozen features {tuple(feats.shape)} read from {key}")
+            return feats
     model.eval()
     t0 = time.time()
     with torch.no_grad():
         feats = torch.cat([model.trunk[:freeze_blocks](model.normalise(torch.from_numpy(edges[s:s + 128]))).half()
                            for s in range(0, len(edges), 128)])
-    print(f"cached frozen features {tuple(feats.shape)} in {time.time() - t0:.0f} s")
+    print(f"computed frozen features {tuple(feats.shape)} in {time.time() - t0:.0f} s")
+    if key is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+        partial = key.with_suffix(".partial.npy")
+        np.save(partial, feats.numpy())
+        partial.rename(key)  # never a half-written file under the final name
     return feats
 
 

@@ -389,3 +389,24 @@ def test_vp_training_real_frames_labelled_by_auto(tmp_path, capsys):
     assert 0.4 < seen[0, 0] < 0.7 and -0.1 < seen[0, 1] < 0.3
     # a mirrored frame's edges are the frame's edges mirrored (Canny is symmetric up to ties)
     assert (got["edges"][1] == cv2.flip(got["edges"][0], 1)).mean() > 0.97
+
+
+def test_vp_training_features_are_cached_by_content(tmp_path, capsys):
+    """The frozen blocks' features are kept beside the frames: the same frames and weights read them back
+    unchanged; one changed pixel computes (and keeps) a new set."""
+    import torch
+
+    from topview.vp.cnn import build_model
+
+    frozen_features = _pipeline("train_vp").frozen_features
+    torch.manual_seed(0)
+    model = build_model(14)
+    edges = (np.random.default_rng(0).random((3, 300, 300)) > 0.9).astype(np.uint8) * 255
+    first = frozen_features(model, edges, 11, cache=tmp_path)
+    again = frozen_features(model, edges, 11, cache=tmp_path)
+    assert "read from" in capsys.readouterr().out.splitlines()[-1]
+    assert torch.equal(first, again) and first.dtype == torch.float16 and len(list(tmp_path.glob("*.npy"))) == 1
+    edges[0, 0, 0] ^= 255
+    other = frozen_features(model, edges, 11, cache=tmp_path)
+    assert "computed" in capsys.readouterr().out and len(list(tmp_path.glob("*.npy"))) == 2
+    assert torch.equal(other[1:], first[1:]) and not torch.equal(other[0], first[0])
