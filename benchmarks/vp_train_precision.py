@@ -11,17 +11,21 @@ them autocast is emulated and slower.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
+
 
 def main() -> None:
     import torch
 
-    from topview.vp.cnn import build_model, log_cosh
+    from topview.vp.cnn import build_model
+    from train_vp import train_step
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch", type=int, default=256)
@@ -49,12 +53,7 @@ def main() -> None:
             times = []
             for _ in range(args.repeats + 1):  # the first step warms up
                 t0 = time.perf_counter()
-                with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                    out = model(xx, start=fb)
-                loss = log_cosh(out.float(), y)
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
+                train_step(model, opt, xx, y, fb, bf16, layout)  # the step train_vp's fit runs
                 times.append(time.perf_counter() - t0)
             rows.append({"arithmetic": "bf16 autocast" if bf16 else "fp32",
                          "layout": "channels-last" if layout is torch.channels_last else "contiguous",

@@ -130,8 +130,13 @@ def self_labelled_frames(clips: list[Path], frames_per_clip: int, vp_range: tupl
         print(f"  {clip.name}: {len(frames)} frames (x2 mirrored), VP {np.round(g.vp, 1).tolist()} px, "
               f"auto confidence {g.confidence:.2f}")
     if not edges:
-        return {"edges": np.zeros((0, 300, 300), np.uint8), "vp": np.zeros((0, 2)), "source": np.array([], str)}
+        return no_real_frames()
     return {"edges": np.stack(edges), "vp": np.array(vps, float), "source": np.array(names)}
+
+
+def no_real_frames() -> dict:
+    """An empty set of real frames, shaped as :func:`self_labelled_frames` returns them."""
+    return {"edges": np.zeros((0, 300, 300), np.uint8), "vp": np.zeros((0, 2)), "source": np.array([], str)}
 
 
 def main() -> None:
@@ -191,7 +196,7 @@ def main() -> None:
         print(json.dumps(score_saved(args.out / "vp_mobilenet_v2.pt", data, test), indent=1))
         return
 
-    real = {"edges": np.zeros((0, 300, 300), np.uint8), "vp": np.zeros((0, 2)), "source": np.array([], str)}
+    real = no_real_frames()
     real_sets = [] if args.no_real else [d for d in manifest.datasets if d.kind == "clips" and d.available]
     for d in real_sets:
         folder = manifest.resolve(d.path) if d.path else None
@@ -366,6 +371,22 @@ def predict(model, feats, rows: np.ndarray, freeze_blocks: int) -> np.ndarray:
                           for s in range(0, len(i), 512)]).numpy()
 
 
+def train_step(model, opt, feats, target, freeze_blocks: int, bf16: bool, layout) -> float:
+    """One Adam step on a batch of frozen-block features in memory ``layout`` (the model's own), the trainable
+    blocks under bfloat16 autocast with ``bf16``, the loss in float32. Returns the batch's log-cosh loss."""
+    import torch
+
+    from topview.vp.cnn import log_cosh
+
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        out = model(feats.float().contiguous(memory_format=layout), start=freeze_blocks)
+    loss = log_cosh(out.float(), target)
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    return float(loss.detach())
+
+
 def fit(model, feats, target, idx: dict, freeze_blocks: int, epochs: int, patience: int, batch: int, lr: float,
         rng: np.random.Generator, on_best=None, bf16: bool = False, max_seconds: float | None = None
         ) -> tuple[list[dict], float, dict]:
@@ -393,13 +414,7 @@ def fit(model, feats, target, idx: dict, freeze_blocks: int, epochs: int, patien
         t_ep, total = time.time(), 0.0
         for s in range(0, len(perm), batch):
             b = perm[s:s + batch]
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                out = model(feats[b].float().contiguous(memory_format=layout), start=freeze_blocks)
-            loss = log_cosh(out.float(), target[b])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(b)
+            total += train_step(model, opt, feats[b], target[b], freeze_blocks, bf16, layout) * len(b)
         val = float(log_cosh(torch.from_numpy(predict(model, feats, idx["val"], freeze_blocks)),
                              target[torch.from_numpy(idx["val"])]))
         history.append({"epoch": epoch + 1, "train_logcosh": total / len(perm), "val_logcosh": val,
