@@ -4,6 +4,7 @@ section: rendered synthetic frames (``kind: synthetic``) and real clips labelled
 
     python pipelines/train_vp.py [--manifest data_manifest.yaml] [--scenes N] [--epochs 100] [--patience 5]
         [--max-minutes M] [--batch 256] [--precision bf16|fp32] [--freeze-blocks 11] [--out topview/vp/weights]
+        [--no-real] [--seed 0]
 
 CPU budget: the first ``--freeze-blocks`` trunk blocks keep their ImageNet weights and their outputs are computed
 once and cached, so each epoch only runs the later blocks and the heads (the only practical way on 2 cores).
@@ -154,6 +155,9 @@ def main() -> None:
     ap.add_argument("--frames-per-scene", type=int, default=2)
     ap.add_argument("--no-real", action="store_true", help="synthetic frames only (leave out the clips datasets)")
     ap.add_argument("--epochs", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0,
+                    help="the head's initialisation and the training order (the split never changes); another "
+                         "seed is another run of the same recipe, to see how much two runs differ")
     ap.add_argument("--patience", type=int, default=5)
     ap.add_argument("--max-minutes", type=float, default=None,
                     help="stop after the epoch that ends past this budget (the card says which rule stopped it)")
@@ -178,7 +182,7 @@ def main() -> None:
     if args.export_onnx:
         print(f"exported {export_onnx(args.out / 'vp_mobilenet_v2.pt', args.out / 'vp_mobilenet_v2.onnx')}")
         return
-    torch.manual_seed(0)
+    torch.manual_seed(args.seed)
     torch.set_num_threads(2)
     manifest = load_manifest(args.manifest)
     print("datasets in the manifest:")
@@ -225,7 +229,9 @@ def main() -> None:
 
     max_seconds = None if args.max_minutes is None else 60 * args.max_minutes
     history, best, best_state = fit(model, feats, target, {**idx, "train": train_rows}, args.freeze_blocks,
-                                    args.epochs, args.patience, args.batch, args.lr, rng, on_best=save,
+                                    args.epochs, args.patience, args.batch, args.lr,
+                                    rng if args.seed == 0 else np.random.default_rng(args.seed),  # 0: as shipped
+                                    on_best=save,
                                     bf16=args.precision == "bf16", max_seconds=max_seconds)  # interrupted: best kept
     save(best_state)
     export_onnx(pt, args.out / "vp_mobilenet_v2.onnx")
@@ -240,7 +246,8 @@ def main() -> None:
                      "train_frames": int(len(train_rows)), "val_frames": int(len(idx["val"])),
                      "test_frames": int(len(test))},
             "input": "grey 300x300 Canny edges", "trunk_blocks": args.blocks, "frozen_blocks": args.freeze_blocks,
-            "precision": args.precision, "batch": args.batch, "lr": args.lr, "epochs_run": len(history),
+            "precision": args.precision, "batch": args.batch, "lr": args.lr, "seed": args.seed,
+            "epochs_run": len(history),
             "stopped": stop_reason(history, args.patience, args.epochs), "best_val_logcosh": best,
             **score_saved(pt, data, test), "history": history,
             "paper_mse": {"day": 0.038, "night": 0.045, "adverse_weather": 0.060}}
