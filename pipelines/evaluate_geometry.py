@@ -1,6 +1,6 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
-    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12] [--still-input-size 960]
+    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12] [--still-input-size 960] [--lens-k K]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -224,14 +224,36 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
     return pd.DataFrame(rows).set_index(["sequence", "method"])
 
 
-def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
+def _through_lens(lens, frame: np.ndarray, tracks: pd.DataFrame, corners_px: np.ndarray
+                  ) -> tuple[np.ndarray, pd.DataFrame]:
+    """A pinhole scene as ``lens`` would show it: the frame resampled, and each box replaced by the box of its
+    object's outline through the lens (the 12 edges of its 3D box, ``corners_px`` (N, 8, 2), sampled and kept
+    inside its visible pinhole box, then distorted)."""
+    edges = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)]
+    t = np.linspace(0, 1, 9)[None, None, :, None]
+    a = corners_px[:, [e[0] for e in edges]][:, :, None]
+    b = corners_px[:, [e[1] for e in edges]][:, :, None]
+    pts = (a + (b - a) * t).reshape(len(tracks), -1, 2)
+    box = tracks[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    pts = np.clip(pts, box[:, None, :2], box[:, None, 2:])
+    d = lens.pinhole_to_frame(pts.reshape(-1, 2)).reshape(pts.shape)
+    out = tracks.copy()
+    out[["x1", "y1", "x2", "y2"]] = np.column_stack([d[..., 0].min(1), d[..., 1].min(1), d[..., 0].max(1),
+                                                     d[..., 1].max(1)])
+    return lens.distort_pinhole_image(frame), out
+
+
+def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFrame:
     """BEV position and pairwise-distance errors on synthetic scenes, per camera mode.
 
     The ground-truth boxes (2% corner jitter) are the tracks, so the figures isolate the geometry from detection.
+    ``lens_k``: the scenes seen through a division-model lens (``topview/camera/lens.py``; < 0 barrel), to
+    measure the automatic lens correction against the pinhole calibration of the same distorted views.
     """
     import tempfile
 
     from topview.camera.calibrate import Calibration
+    from topview.camera.lens import DivisionLens
     from topview.camera.pinhole import PinholeCamera
     from topview.camera.select import calibrate_clip
     from topview.geometry.observations import build_observations
@@ -256,16 +278,28 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
             tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
             tracks[["x1", "y1", "x2", "y2"]] = boxes + rng.normal(0, 0.02, boxes.shape) * wh
             frame = clip_background(clip.video)  # as the pipeline calibrates
-            metric, geometry = calibrate_clip(frame, tracks, mode="metric")
             c = truth["camera"]
-            oracle = Calibration(PinholeCamera(c["width"], c["height"], c["focal_px"], c["height_m"], c["tilt_deg"],
-                                               0.0, c["roll_deg"]), "oracle", 1.0, {"road_yaw_deg": -c["yaw_deg"]})
+            lens, zoom = None, 1.0
+            if lens_k:
+                lens = DivisionLens(lens_k, c["width"], c["height"])
+                corners = np.stack(objects["corners_px"].to_numpy()).reshape(-1, 8, 2)
+                frame, tracks = _through_lens(lens, frame, tracks, corners)
+                zoom = lens.zoom
+            metric, geometry = calibrate_clip(frame, tracks, mode="metric")
+            oracle = Calibration(PinholeCamera(c["width"], c["height"], c["focal_px"] / zoom, c["height_m"],
+                                               c["tilt_deg"], 0.0, c["roll_deg"]), "oracle", 1.0,
+                                 {"road_yaw_deg": -c["yaw_deg"]}, lens)
             paper, _ = calibrate_clip(frame, tracks, mode="paper")
+            modes = [("metric (automatic)", metric), ("metric, true camera (upper bound)", oracle),
+                     ("paper z=1 x=0, scale fitted to truth", paper)]
+            if lens_k:
+                pinhole, pinhole_geometry = calibrate_clip(frame, tracks, mode="metric", lens="off")
+                modes.insert(1, ("metric (automatic), lens correction off", pinhole))
             t_xy = objects[["bev_x_m", "bev_y_m"]].to_numpy()
             dist = np.hypot(t_xy[:, 0], t_xy[:, 1])
-            for name, cal in (("metric (automatic)", metric), ("metric, true camera (upper bound)", oracle),
-                              ("paper z=1 x=0, scale fitted to truth", paper)):
-                obs = build_observations(tracks, cal, truth["fps"], float(geometry.vp[0]))
+            for name, cal in modes:
+                vp_x = pinhole_geometry.vp[0] if lens_k and cal is pinhole else geometry.vp[0]
+                obs = build_observations(tracks, cal, truth["fps"], float(vp_x))
                 obs = obs.set_index(["frame", "track_id"]).loc[list(zip(objects["frame"], objects["object_id"]))]
                 est = obs[["x_m", "y_m"]].to_numpy()
                 if name.startswith("paper"):
@@ -288,7 +322,10 @@ def synthetic(seeds: int, frames: int = 100) -> pd.DataFrame:
                                   grp["ey"].to_numpy()[i] - grp["ey"].to_numpy()[j])
                     pair_rows.append(pd.DataFrame({"mode": name, "abs_err_m": np.abs(ed - td),
                                                    "rel_err": np.abs(ed - td) / np.maximum(td, 0.5)}))
-            print(f"  seed {500 + k} ({weather}): f {metric.camera.focal_px:.0f} px (true {c['focal_px']:.0f}), "
+            found = metric.evidence.get("lens_estimate") or {}
+            print(f"  seed {500 + k} ({weather}): lens k {found.get('k')} ({'applied' if metric.lens else 'not applied'}"
+                  f"; true {lens_k:g}), "
+                  f"f {metric.camera.focal_px * (metric.lens.zoom if metric.lens else 1):.0f} px (true {c['focal_px']:.0f}), "
                   f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), tilt "
                   f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
                   f"median within 40 m {seed_median:.2f} m; "
@@ -307,6 +344,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth"])
     ap.add_argument("--seeds", type=int, default=12)
+    ap.add_argument("--lens-k", type=float, default=0.0, metavar="K",
+                    help="synth: see the scenes through a division-model lens K (< 0 barrel, e.g. -0.5) and report "
+                         "the pinhole calibration beside the lens-corrected one")
     ap.add_argument("--still-input-size", type=int, default=None, metavar="N",
                     help="run the detector on the stills (Brno, ETH) at an NxN input (the manifest's "
                          "detector.input_size; default: the model's own 416)")
@@ -315,7 +355,7 @@ def main() -> None:
     pd.set_option("display.float_format", "{:.3f}".format)
     if "synth" in args.only:
         print("\n== Synthetic scenes: BEV position error (m) by distance from the camera, per mode ==")
-        table, summary = synthetic(args.seeds)
+        table, summary = synthetic(args.seeds, lens_k=args.lens_k)
         print(table.to_string())
         print(summary.to_string())
     if "brno" in args.only:

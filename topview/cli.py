@@ -259,7 +259,8 @@ def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | No
     values = {"mode": "metric", "focal_px": c.focal_px, "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg,
               "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
               "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
-              "confidence": float(calibration.confidence)}
+              "confidence": float(calibration.confidence),
+              "lens_k": None if calibration.lens is None else float(calibration.lens.k)}
     defaults = _entry_defaults(camera)
     if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
         import numpy as np

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from topview.camera.lens import DivisionLens
 from topview.camera.pinhole import PinholeCamera
 
 LANE_WIDTH_M = 3.5  # the default lane width; set per camera where the road's standard is known
@@ -31,27 +32,38 @@ PRIOR_BIAS = {"objects": 0.02, "lanes": 0.07}
 
 @dataclass
 class Calibration:
+    """A metric camera. With a ``lens`` (a distorted view, :mod:`topview.camera.lens`) the camera lives on the
+    undistorted canvas; :meth:`to_ground` and :meth:`to_image` still take and give the frame's own pixels."""
+
     camera: PinholeCamera
     mode: str
     confidence: float
     evidence: dict = field(default_factory=dict)
+    lens: DivisionLens | None = None
 
     def to_ground(self, px) -> np.ndarray:
-        """BEV metres (origin under the camera, +y along its view, +x right) of image points (N, 2)."""
+        """BEV metres (origin under the camera, +y along its view, +x right) of frame pixels (N, 2)."""
+        px = np.asarray(px, float).reshape(-1, 2)
+        return self.canvas_to_ground(self.lens.to_canvas(px) if self.lens is not None else px)
+
+    def canvas_to_ground(self, px) -> np.ndarray:
+        """BEV metres of points on the camera's own (undistorted) image; the frame's pixels without a lens."""
         return self.camera.ground_from_image(px) - [self.camera.x_m, 0.0]
 
     def to_image(self, ground_m) -> np.ndarray:
+        """Frame pixels of BEV points (N, 2)."""
         g = np.asarray(ground_m, float).reshape(-1, 2)
         px, _ = self.camera.project(np.column_stack([g[:, 0] + self.camera.x_m, g[:, 1], np.zeros(len(g))]))
-        return px
+        return self.lens.to_frame(px) if self.lens is not None else px
 
     def as_json(self) -> dict:
         c = self.camera
         return {"mode": self.mode, "focal_px": c.focal_px, "principal_point": c.K[:2, 2].tolist(),
+                "lens": None if self.lens is None else self.lens.as_json(),
                 "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg, "roll_deg": c.roll_deg,
                 "road_yaw_deg": self.evidence.get("road_yaw_deg"), "scale_source": self.evidence.get("scale_source"),
                 "confidence": self.confidence,
-                **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source")}}
+                **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate")}}
 
 
 def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:

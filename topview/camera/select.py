@@ -48,18 +48,22 @@ def saved_camera(override, width: int, height: int):
     source = f"saved in the manifest (pooled over {override.pooled_clips} clips)" if override.pooled_clips \
         else "saved in the manifest"
     confidence = override.confidence if override.confidence is not None else 1.0  # 1.0: set by hand
+    from topview.camera.lens import DivisionLens
+
+    lens = DivisionLens(float(override.lens_k), width, height) if override.lens_k else None
     cal = Calibration(cam, "metric", confidence, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
                                             "scale_source": source, "vp": vp.tolist(),
-                                            "horizon": cam.horizon().tolist()})
+                                            "horizon": cam.horizon().tolist()}, lens)
     return cal, SceneGeometry(vp, cam.horizon(), "saved camera", confidence, {})
 
 
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
-                   vp_method: str = "auto", class_sizes: dict | None = None):
+                   vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto"):
     """The clip's camera and the scene geometry it came from.
 
     ``override`` is the manifest camera's ``calibration`` section (or None); ``mode`` forces a mode;
-    ``class_sizes``: the manifest's ``geometry.class_sizes_m`` (the local fleet's sizes).
+    ``class_sizes``: the manifest's ``geometry.class_sizes_m`` (the local fleet's sizes); ``lens``: "auto"
+    estimates the lens distortion of a metric camera (and corrects it when it is clear), "off" takes a pinhole.
     """
     h, w = frame_bgr.shape[:2]
     mode = mode or (override.mode if override is not None and override.mode else None)
@@ -68,6 +72,8 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     mode = mode or "metric"
     if mode == "metric" and override is not None and override.has_metric_camera:
         return saved_camera(override, w, h)
+    if mode == "metric" and lens != "off":
+        return _metric_through_lens(frame_bgr, tracks, override, vp_method, class_sizes)
     geometry = estimate(frame_bgr, vp_method, tracks=tracks)
     if mode == "explicit":
         if override is None or not (override.homography or override.image_points):
@@ -81,14 +87,56 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
         return paper_homography(geometry.vp, w, h, z=z, x=x), geometry
     if mode != "metric":
         raise ValueError(f"unknown camera mode {mode!r}; choose metric, paper or explicit")
+    return _metric(frame_bgr, tracks, geometry, override, class_sizes)
+
+
+def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, vp_method: str,
+                         class_sizes: dict | None):
+    """The metric camera, on the undistorted canvas when the frame shows lens distortion
+    (:func:`~topview.camera.lens.estimate_lens`); the returned geometry (VP, horizon) is in canvas pixels."""
+    from topview.camera.lens import estimate_lens
+
+    h, w = frame_bgr.shape[:2]
+    found = estimate_lens(frame_bgr)
+    lens = found.lens(w, h)
+    mask = None
+    if lens is not None:
+        frame_bgr = lens.undistort_image(frame_bgr)
+        tracks = tracks_on_canvas(tracks, lens)
+        mask = lens.canvas_mask()
+    geometry = estimate(frame_bgr, vp_method, tracks=tracks, mask=mask)
+    cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, mask)
+    cal.lens = lens
+    cal.evidence["lens_estimate"] = found.as_json()
+    return cal, geometry
+
+
+def tracks_on_canvas(tracks: pd.DataFrame, lens, border_px: float = 2.0) -> pd.DataFrame:
+    """Tracks with their boxes moved onto a lens' undistorted canvas (the boxes bounding the bent edges). Boxes
+    cut by the frame's edge are left out first: on the canvas the frame's edge is no longer the image's, so the
+    size fits could not tell them from whole ones; so are boxes the lens model cannot map (a fisheye's rim)."""
+    if tracks is None or tracks.empty:
+        return tracks
+    b = tracks[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    whole = (b[:, 0] > border_px) & (b[:, 1] > border_px) & (b[:, 2] < lens.width - border_px) \
+        & (b[:, 3] < lens.height - border_px)
+    out = tracks[whole].copy()
+    c = lens.boxes_to_canvas(b[whole])
+    out[["x1", "y1", "x2", "y2"]] = c
+    return out[np.isfinite(c).all(1)]
+
+
+def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry, override,
+            class_sizes: dict | None, mask: np.ndarray | None = None):
+    h, w = frame_bgr.shape[:2]
     lines = geometry.extra.get("lines_result") or (geometry if geometry.method == "lines"
-                                                   else estimate(frame_bgr, "lines"))
+                                                   else estimate(frame_bgr, "lines", mask=mask))
     vp2 = pick_vp2(lines, w, h)
     zenith = lines.extra.get("zenith")
     from topview.camera.calibrate import unit_camera
 
     cam1, ev = unit_camera(geometry.vp, geometry.horizon, w, h, vp2=vp2, zenith=zenith)
-    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"])
+    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask)
     # lane markings set the scale of a still (no trajectories; its detected road users add theirs); on clips the
     # tracked road users do, seen at many depths
     still = len(tracks) == 0 or tracks["frame"].nunique() == 1

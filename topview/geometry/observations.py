@@ -18,12 +18,10 @@ SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
 MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter by a metre at 40 m
 
 
-def _orientations(tracks: pd.DataFrame, vp_x: float, width: float) -> np.ndarray:
-    """Algorithm 1 per observation; ``tracks`` sorted by track and frame (the trajectory's order)."""
-    cx = ((tracks["x1"] + tracks["x2"]) / 2).to_numpy(float)
-    cy = ((tracks["y1"] + tracks["y2"]) / 2).to_numpy(float)
-    return orientations(tracks["track_id"].to_numpy(), np.column_stack([cx, cy]),
-                        tracks[["x1", "y1", "x2", "y2"]].to_numpy(float), vp_x, width)
+def _orientations(track_id: np.ndarray, boxes: np.ndarray, vp_x: float, width: float) -> np.ndarray:
+    """Algorithm 1 per observation; rows sorted by track and frame (the trajectory's order)."""
+    centre = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2])
+    return orientations(track_id, centre, boxes, vp_x, width)
 
 
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
@@ -33,12 +31,18 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
 
     ``calibration`` is a metric :class:`Calibration` (3D boxes are fitted) or a homography camera (paper /
     explicit mode: no 3D camera, so the ground point is the box's bottom centre and there are no 3D corners).
+    A metric camera with a ``lens`` works on its undistorted canvas: the boxes are moved onto it
+    (``vp_x`` is a canvas x then) and the 3D corners brought back to the frame's pixels.
     """
     obs = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
     cam = getattr(calibration, "camera", None)
+    lens = getattr(calibration, "lens", None)
     width = cam.width if cam is not None else calibration.width
-    foot = np.column_stack([((obs["x1"] + obs["x2"]) / 2).to_numpy(), obs["y2"].to_numpy()])
-    ground0 = calibration.to_ground(foot)
+    boxes = obs[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    if lens is not None:
+        boxes = lens.boxes_to_canvas(boxes)
+    foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
+    ground0 = calibration.canvas_to_ground(foot) if lens is not None else calibration.to_ground(foot)
     valid = np.isfinite(ground0).all(1)
     # velocity from the ground-contact guess, smoothed over a few frames per track
     g = pd.DataFrame({"id": obs["track_id"], "x": ground0[:, 0], "y": ground0[:, 1], "t": obs["t_s"]})
@@ -70,13 +74,13 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         xy = ground0.copy()
     elif valid.any():
         P = cam.P
-        fit_xy, _, _ = fit_boxes(P, obs[["x1", "y1", "x2", "y2"]].to_numpy()[valid], heading[valid], size[valid],
-                                 ground0[valid], fit_scale=False)
+        fit_xy, _, _ = fit_boxes(P, boxes[valid], heading[valid], size[valid], ground0[valid], fit_scale=False)
         corners = box_corners_world(fit_xy, heading[valid], size[valid])
         xy[valid] = fit_xy
-        corners_px[valid] = project_corners(P, corners)
+        px = project_corners(P, corners)
+        corners_px[valid] = px if lens is None else lens.to_frame(px.reshape(-1, 2)).reshape(px.shape)
         footprint[valid] = corners[:, :4, :2]
-    obs["orientation"] = _orientations(obs, vp_x, width)
+    obs["orientation"] = _orientations(obs["track_id"].to_numpy(), boxes, vp_x, width)
     obs["heading_deg"] = np.degrees(heading)
     obs["heading_source"] = np.where(stationary, "road direction (stationary)", "track")
     obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]

@@ -33,7 +33,7 @@ class _Strict(BaseModel):
 LANE_WIDTH_RANGE_M = (2.0, 5.0)  # narrow urban lanes to wide bus lanes; outside it, a wrong unit
 #: the fields of a metric camera saved by `topview camera ... --save`
 SAVED_CAMERA_FIELDS = ("focal_px", "camera_height_m", "tilt_deg", "roll_deg", "road_yaw_deg", "image_size",
-                       "pooled_clips", "confidence", "view_signature")
+                       "pooled_clips", "confidence", "view_signature", "lens_k")
 
 
 class CalibrationOverride(_Strict):
@@ -62,6 +62,9 @@ class CalibrationOverride(_Strict):
     confidence: float | None = Field(None, ge=0, le=1, description="the saved camera's confidence when estimated")
     view_signature: str | None = Field(None, description="the view the saved camera belongs to (.npy, relative "
                                                          "to the manifest); clips of another view calibrate alone")
+    lens_k: float | None = Field(None, ge=-1.5, le=0.5, description="metric mode: the saved camera's lens "
+                                 "distortion (division model, half-diagonal units; < 0 barrel), see "
+                                 "topview/camera/lens.py; the camera's values are on its undistorted canvas")
 
     @model_validator(mode="after")
     def _check_pairs(self) -> "CalibrationOverride":

@@ -36,7 +36,10 @@ def save_camera_overrides(path: Path | str, camera_id: str, calibration: dict | 
     if calibration:
         block = entry.setdefault("calibration", {})
         for key, value in calibration.items():
-            block[key] = round(float(value), 4) if isinstance(value, float) else value
+            if value is None:  # e.g. no lens distortion: a stale value from an earlier save goes
+                block.pop(key, None)
+            else:
+                block[key] = round(float(value), 4) if isinstance(value, float) else value
     with atomic_path(path) as tmp:
         with tmp.open("w") as f:
             yaml.dump(doc, f)

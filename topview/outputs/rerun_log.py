@@ -146,16 +146,35 @@ def _per_frame(frame: np.ndarray, num_frames: int, repeat: int = 1) -> np.ndarra
 def _send_scene(rec, calibration: dict, size: tuple[int, int] | None) -> None:
     import rerun as rr
 
+    lens = _lens_of(calibration)
     vp = calibration.get("vp") or (calibration.get("scene") or {}).get("vp")
+    if vp is not None and lens is not None:
+        vp = lens.to_frame(vp)[0].tolist()  # the camera's VP is on its undistorted canvas
     if vp is not None and np.isfinite(vp).all():
         rec.log("camera/vp", rr.Points2D([vp], radii=4, colors=[(255, 0, 255)], labels=["road VP"]), static=True)
     horizon = calibration.get("horizon") or (calibration.get("scene") or {}).get("horizon")
     if horizon is not None and size is not None:
         a, b, c = horizon
-        if abs(b) > 1e-9:
+        if lens is not None:  # a straight horizon on the canvas is bent on the frame
+            strip = lens.polyline_to_frame(horizon)
+            strip = strip[np.isfinite(strip).all(1)]
+            if len(strip) >= 2:
+                rec.log("camera/horizon", rr.LineStrips2D([strip], colors=[(255, 0, 255)], labels=["horizon"]),
+                        static=True)
+        elif abs(b) > 1e-9:
             w = size[0]
             rec.log("camera/horizon", rr.LineStrips2D([[[0, -c / b], [w, -(a * w + c) / b]]], colors=[(255, 0, 255)],
                                                       labels=["horizon"]), static=True)
+
+
+def _lens_of(calibration: dict):
+    """The lens of a ``calibration.json`` record (None for a pinhole)."""
+    spec = calibration.get("lens")
+    if not spec:
+        return None
+    from topview.camera.lens import DivisionLens
+
+    return DivisionLens(float(spec["k"]), *(int(v) for v in spec["image_size"]))
 
 
 def _send_geometry(rec, tracks: pd.DataFrame, num_frames: int, fps: float, contacts: pd.DataFrame | None) -> None:

@@ -1,0 +1,126 @@
+"""Lens distortion: the division model's two directions, its estimate from one frame (synthetic and real
+frames seen through a known lens), and a metric calibration through it."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import CLIP_03601, DATA, needs_data
+from test_vp import rendered, synthetic_tracks
+from topview.camera.lens import DivisionLens, estimate_lens
+
+
+@pytest.mark.parametrize("k", [-1.0, -0.5, -0.1, 0.2])
+def test_division_lens_round_trips_and_keeps_the_edge_midpoints(k):
+    lens = DivisionLens(k, 352, 288)
+    u, v = np.meshgrid(np.linspace(0, 351, 23), np.linspace(0, 287, 19))
+    frame = np.column_stack([u.ravel(), v.ravel()])
+    canvas = lens.to_canvas(frame)
+    ok = np.isfinite(canvas).all(1)
+    assert ok.mean() > 0.9  # only a strong fisheye's corners fold over
+    np.testing.assert_allclose(lens.to_frame(canvas[ok]), frame[ok], atol=1e-6)
+    # the canvas is zoomed so that the frame's left and right edge midpoints stay where they are
+    np.testing.assert_allclose(lens.to_canvas([[0, 144], [352, 144]]), [[0, 144], [352, 144]], atol=1e-9)
+    # and the forward model (what the lens shows of a pinhole image) inverts to_canvas up to that zoom
+    p = np.array([[60.0, 50.0], [300.0, 250.0], [176.0, 144.0]])
+    back = lens.to_canvas(lens.pinhole_to_frame(p))
+    np.testing.assert_allclose(176 + (back[:, 0] - 176) * lens.zoom, p[:, 0], atol=1e-6)
+
+
+def test_barrel_lens_bends_straight_canvas_lines_outward():
+    lens = DivisionLens(-0.5, 352, 288)
+    line = lens.polyline_to_frame([0.0, 1.0, -60.0])  # the canvas row y = 60, above the centre
+    assert np.isfinite(line).all()
+    # on the frame its middle (nearest the centre column) lies farther out (higher) than its ends
+    mid = line[np.argmin(np.abs(line[:, 0] - 176)), 1]
+    assert mid < line[0, 1] - 5 and mid < line[-1, 1] - 5
+
+
+@pytest.mark.parametrize("seed", [21, 24, 26])
+def test_the_lens_of_a_rendered_scene_is_recovered_and_a_pinhole_is_left_alone(seed):
+    img, _ = rendered(seed)
+    h, w = img.shape[:2]
+    pinhole = estimate_lens(img)
+    assert not pinhole.applied and abs(pinhole.k) <= 0.05, pinhole
+    for k in (-0.4, -0.8):
+        found = estimate_lens(DivisionLens(k, w, h).distort_pinhole_image(img))
+        # measured: k exactly, or one 0.05 grid step toward 0 at -0.8
+        assert found.applied and abs(found.k - k) <= 0.05 + 1e-9, (k, found)
+        assert found.interval[0] <= found.k <= found.interval[1] < 0
+
+
+def test_a_blank_frame_gives_no_lens_and_says_why():
+    found = estimate_lens(np.full((288, 352, 3), 90, np.uint8))
+    assert not found.applied and found.k == 0.0 and "chord pairs" in found.reason
+
+
+@needs_data
+def test_real_frames_seen_through_a_known_lens():
+    from topview.camera.view import clip_background
+
+    frame = clip_background(CLIP_03601)
+    h, w = frame.shape[:2]
+    assert not estimate_lens(frame).applied  # a near-pinhole JamCam
+    for k in (-0.3, -0.5):
+        found = estimate_lens(DivisionLens(k, w, h).distort_pinhole_image(frame))
+        assert found.applied and abs(found.k - k) <= 0.05 + 1e-9, (k, found)
+    # BrnoCompSpeed's 1080p highway cameras: pinholes
+    screen = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session0_center" / "screen.png"))
+    found = estimate_lens(screen)
+    assert not found.applied and abs(found.k) <= 0.05, found
+
+
+def _distorted_boxes(lens, tracks):
+    b = tracks[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    t = np.linspace(0, 1, 9)
+    one = np.ones_like(t)
+    xs, ys = b[:, [0]] + (b[:, [2]] - b[:, [0]]) * t, b[:, [1]] + (b[:, [3]] - b[:, [1]]) * t
+    ex = np.hstack([xs, xs, b[:, [0]] * one, b[:, [2]] * one])
+    ey = np.hstack([b[:, [1]] * one, b[:, [3]] * one, ys, ys])
+    d = lens.pinhole_to_frame(np.column_stack([ex.ravel(), ey.ravel()])).reshape(len(b), -1, 2)
+    out = tracks.copy()
+    out[["x1", "y1", "x2", "y2"]] = np.column_stack([d[..., 0].min(1), d[..., 1].min(1), d[..., 0].max(1),
+                                                     d[..., 1].max(1)])
+    return out
+
+
+def test_a_metric_calibration_through_a_lens_puts_ground_points_back(tmp_path):
+    """A synthetic scene seen through a k = -0.5 lens: calibrated automatically, the lens is found and corrected,
+    and ground points of the frame land where the true camera puts them; a pinhole calibration of the same view
+    does not come close."""
+    from topview.camera.select import calibrate_clip
+
+    img, scene = rendered(22, frame=0)
+    cam = scene.camera
+    lens = DivisionLens(-0.5, cam.width, cam.height)
+    frame = lens.distort_pinhole_image(img)
+    tracks = _distorted_boxes(lens, synthetic_tracks(scene).assign(t_s=lambda d: d["frame"] / 25.0))
+    cal, geometry = calibrate_clip(frame, tracks, mode="metric")
+    assert cal.lens is not None and abs(cal.lens.k + 0.5) <= 0.05, cal.evidence.get("lens_estimate")
+    # true ground points 5-40 m ahead, seen through the lens
+    g = np.array([[x, y, 0.0] for x in (-6.0, -2.0, 2.0, 6.0) for y in (8.0, 15.0, 25.0, 40.0)])
+    px, depth = cam.project(g)
+    keep = (depth > 0) & (px[:, 0] > 0) & (px[:, 0] < cam.width) & (px[:, 1] > 0) & (px[:, 1] < cam.height)
+    seen = lens.pinhole_to_frame(px[keep])
+    truth = cam.ground_from_image(px[keep])
+
+    def pair_errors(calibration):
+        est = calibration.to_ground(seen)
+        i, j = np.triu_indices(len(est), 1)
+        true_d = np.linalg.norm(truth[i] - truth[j], axis=1)
+        return np.abs(np.linalg.norm(est[i] - est[j], axis=1) - true_d) / true_d
+
+    through_lens = np.median(pair_errors(cal))
+    pinhole, _ = calibrate_clip(frame, tracks, mode="metric", lens="off")
+    as_pinhole = np.nanmedian(pair_errors(pinhole))
+    # measured: median pair-distance error 1.0% with the lens corrected, 11.5% as a pinhole
+    assert through_lens < 0.04 and as_pinhole > 3 * through_lens, (through_lens, as_pinhole)
+    # the frame <-> ground round trip holds through the lens, and the record says which lens was used
+    back = cal.to_image(cal.to_ground(seen))
+    np.testing.assert_allclose(back, seen, atol=1e-6)
+    record = json.loads(json.dumps(cal.as_json()))
+    assert record["lens"]["k"] == cal.lens.k and record["lens_estimate"]["applied"]
