@@ -34,6 +34,7 @@ import pandas as pd
 from topview.camera.calibrate import calibrate_metric, focal_from_vps, unit_camera
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
+from topview.camera.lens import estimate_lens
 from topview.camera.select import pick_vp2
 from topview.vp.lines import estimate_lines
 
@@ -98,6 +99,7 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
         img = cv2.imread(str(session_dir / "screen.png"))
         h, w = img.shape[:2]
         mask = cv2.imread(str(session_dir / "video_mask.png"), cv2.IMREAD_GRAYSCALE)
+        lens = estimate_lens(img)  # the pipeline's lens check; these cameras are pinholes, none is corrected
         g = estimate_lines(img)
         vp2 = pick_vp2(g, w, h)
         zen = g.extra.get("zenith")
@@ -144,7 +146,8 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
             rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
                                       "rel_err": np.abs(est - true) / true}))
         print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
-              f"({cal.evidence['scale_source']}), mean err ours {np.mean(np.abs(ours - true) / true):.1%}, "
+              f"({cal.evidence['scale_source']}), lens k {lens.k:+.2f} ({'would be corrected' if lens.applied else 'pinhole'}), "
+              f"mean err ours {np.mean(np.abs(ours - true) / true):.1%}, "
               f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}")
     df = pd.concat(rows, ignore_index=True)
     out = df.groupby("method").agg(mean_rel_err=("rel_err", "mean"), median_rel_err=("rel_err", "median"),
@@ -175,6 +178,8 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
         people = road_users_in_still(img, manifest)
         if people is None:
             people = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+        lens = estimate_lens(img)
+        print(f"  {seq}: lens k {lens.k:+.2f} ({'would be corrected' if lens.applied else 'pinhole'}: {lens.reason})")
         g = estimate_lines(img)
         vp2, zen = pick_vp2(g, w, h), g.extra.get("zenith")
         cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=people, vp2=vp2, zenith=zen)
@@ -279,16 +284,16 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
             tracks[["x1", "y1", "x2", "y2"]] = boxes + rng.normal(0, 0.02, boxes.shape) * wh
             frame = clip_background(clip.video)  # as the pipeline calibrates
             c = truth["camera"]
-            lens, zoom = None, 1.0
+            lens, size, scale = None, (c["width"], c["height"]), 1.0
             if lens_k:
                 lens = DivisionLens(lens_k, c["width"], c["height"])
                 corners = np.stack(objects["corners_px"].to_numpy()).reshape(-1, 8, 2)
                 frame, tracks = _through_lens(lens, frame, tracks, corners)
-                zoom = lens.zoom
+                size, scale = lens.canvas_size, lens.pinhole_scale
             metric, geometry = calibrate_clip(frame, tracks, mode="metric")
-            oracle = Calibration(PinholeCamera(c["width"], c["height"], c["focal_px"] / zoom, c["height_m"],
-                                               c["tilt_deg"], 0.0, c["roll_deg"]), "oracle", 1.0,
-                                 {"road_yaw_deg": -c["yaw_deg"]}, lens)
+            # the true camera on the canvas (the lens' own, when there is one)
+            oracle = Calibration(PinholeCamera(*size, c["focal_px"] * scale, c["height_m"], c["tilt_deg"], 0.0,
+                                               c["roll_deg"]), "oracle", 1.0, {"road_yaw_deg": -c["yaw_deg"]}, lens)
             paper, _ = calibrate_clip(frame, tracks, mode="paper")
             modes = [("metric (automatic)", metric), ("metric, true camera (upper bound)", oracle),
                      ("paper z=1 x=0, scale fitted to truth", paper)]
@@ -325,7 +330,7 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
             found = metric.evidence.get("lens_estimate") or {}
             print(f"  seed {500 + k} ({weather}): lens k {found.get('k')} ({'applied' if metric.lens else 'not applied'}"
                   f"; true {lens_k:g}), "
-                  f"f {metric.camera.focal_px * (metric.lens.zoom if metric.lens else 1):.0f} px (true {c['focal_px']:.0f}), "
+                  f"f {metric.camera.focal_px / (metric.lens.pinhole_scale if metric.lens else 1):.0f} px (true {c['focal_px']:.0f}), "
                   f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), tilt "
                   f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
                   f"median within 40 m {seed_median:.2f} m; "

@@ -6,9 +6,9 @@ model (Fitzgibbon 2001) maps a distorted point at normalised radius ``r`` from t
 ``centre + (p - centre) / (1 + k r^2)``; ``k < 0`` is barrel (fisheye) distortion. Radii are normalised by the
 half-diagonal, so ``k`` does not depend on the frame size. Both directions are closed-form.
 
-The undistorted *canvas* is the frame's size, zoomed so that the frame's left and right edge midpoints stay on its
-edges (a barrel lens' corrected view is wider than its frame); the camera model of a distorted view lives in canvas
-pixels, and :class:`DivisionLens` converts between them and the frame's pixels.
+The undistorted *canvas* keeps the frame's resolution in the middle and is as much larger as the frame's left and
+right edge midpoints move out (a barrel lens' corrected view is wider than its frame); the camera model of a
+distorted view lives in canvas pixels, and :class:`DivisionLens` converts between them and the frame's pixels.
 
 Estimation: LSD breaks the image of a straight line bent by the lens into chords that meet end to end at a small
 angle. For each ``k`` on a grid the chords' endpoints are undistorted and the angle between the chords of each such
@@ -25,9 +25,12 @@ import cv2
 import numpy as np
 
 K_GRID = np.round(np.arange(-1.5, 0.301, 0.05), 2)
-#: |k| below this is left uncorrected: the pinhole views measured here (BrnoCompSpeed, most JamCams) estimate
-#: 0 to -0.1, and applying a known -0.1 to a real frame moves its edge midpoints by only about 0.5% of the width
-MIN_K = 0.15
+#: |k| below this is left uncorrected. The pinhole views measured here (BrnoCompSpeed, most JamCams) estimate 0
+#: to -0.15, and a mild correction does more harm than good: BrnoCompSpeed session3_left and session1_left,
+#: undistorted at k = -0.1, went from 6.3% / 2.7% mean distance error to 22% / 50% (their zenith and focal
+#: length moved), session3_right at its own estimate k = -0.15 from 24% to 356%. A fisheye is well beyond:
+#: camera 07450's wide view estimates -0.55 and -0.5 (its two clips)
+MIN_K = 0.3
 MIN_PAIRS = 20
 MIN_SHORT_SIDE_PX = 576  # smaller frames are upsampled before LSD (see estimate_lens)
 BOOTSTRAP = 200  # resamples of the chord pairs for the interval of k
@@ -56,6 +59,22 @@ class DivisionLens:
         rd = (self.width / 2) / self._radius
         return float(1.0 / (1 + self.k * rd ** 2))
 
+    @property
+    def canvas_size(self) -> tuple[int, int]:
+        """(width, height) of the undistorted canvas: the frame's, times the zoom, so that the middle of the view
+        keeps the frame's resolution (a same-sized canvas squeezed the middle of a k = -0.8 view to half)."""
+        return int(round(self.width * self.zoom)), int(round(self.height * self.zoom))
+
+    @property
+    def _canvas_centre(self) -> np.ndarray:
+        w, h = self.canvas_size
+        return np.array([w / 2, h / 2])
+
+    @property
+    def pinhole_scale(self) -> float:
+        """Canvas pixels per pixel of a pinhole image of the frame's size and centre scale (1 up to rounding)."""
+        return self.canvas_size[0] / self.width / self.zoom
+
     def to_canvas(self, px) -> np.ndarray:
         """Frame pixels (N, 2) -> undistorted canvas pixels; NaN where the model folds over (beyond the radius
         where ``1 + k r^2`` reaches 0: the black rim of a fisheye)."""
@@ -63,14 +82,14 @@ class DivisionLens:
         q = (p - self._centre) / self._radius
         denom = 1 + self.k * (q ** 2).sum(1, keepdims=True)
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = self._centre + q / denom / self.zoom * self._radius
+            out = self._canvas_centre + q / denom * self._radius * self.pinhole_scale
         out[(denom <= 0.05).ravel()] = np.nan
         return out
 
     def to_frame(self, px) -> np.ndarray:
         """Undistorted canvas pixels (N, 2) -> frame pixels (the inverse of :meth:`to_canvas`)."""
         p = np.asarray(px, float).reshape(-1, 2)
-        u = (p - self._centre) / self._radius * self.zoom  # undistorted, normalised
+        u = (p - self._canvas_centre) / (self._radius * self.pinhole_scale)  # undistorted, normalised
         ru = np.linalg.norm(u, axis=1, keepdims=True)
         if abs(self.k) < 1e-12:
             return self._centre + u * self._radius
@@ -80,18 +99,20 @@ class DivisionLens:
             scale = np.where(ru > 1e-12, rd / ru, 1.0)
         return self._centre + u * scale * self._radius
 
+    def _canvas_grid(self) -> np.ndarray:
+        w, h = self.canvas_size
+        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        return self.to_frame(np.column_stack([u.ravel(), v.ravel()])).reshape(h, w, 2)
+
     def undistort_image(self, image: np.ndarray) -> np.ndarray:
-        """The frame resampled onto the undistorted canvas (same size; black where the frame has no pixel)."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
-        src = self.to_frame(np.column_stack([u.ravel(), v.ravel()])).reshape(self.height, self.width, 2)
-        src = np.nan_to_num(src, nan=-1.0).astype(np.float32)
+        """The frame resampled onto the undistorted canvas (black where the frame has no pixel)."""
+        src = np.nan_to_num(self._canvas_grid(), nan=-1.0).astype(np.float32)
         return cv2.remap(image, src[..., 0], src[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def canvas_mask(self, margin_px: int = 4) -> np.ndarray:
         """uint8 mask (255 = kept) of the canvas pixels that show the frame, ``margin_px`` inside its edge: the
         edge of the black surround is a bent line, not a scene edge."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
-        src = self.to_frame(np.column_stack([u.ravel(), v.ravel()])).reshape(self.height, self.width, 2)
+        src = self._canvas_grid()
         inside = (np.isfinite(src).all(-1) & (src[..., 0] >= 0) & (src[..., 0] <= self.width - 1)
                   & (src[..., 1] >= 0) & (src[..., 1] <= self.height - 1)).astype(np.uint8) * 255
         if margin_px > 0:
@@ -104,7 +125,7 @@ class DivisionLens:
         a, b, c = (float(v) for v in line)
         if abs(b) < 1e-12:
             return np.zeros((0, 2))
-        x = np.linspace(0, self.width, samples)
+        x = np.linspace(0, self.canvas_size[0], samples)
         return self.to_frame(np.column_stack([x, -(a * x + c) / b]))
 
     def boxes_to_canvas(self, boxes: np.ndarray, samples: int = 5) -> np.ndarray:
@@ -125,20 +146,21 @@ class DivisionLens:
 
     # -- the forward model, to simulate a lens on pinhole images (synthetic scenes, tests) ----------------------
     def pinhole_to_frame(self, px) -> np.ndarray:
-        """Where this lens puts points (N, 2) of a pinhole image of the same size and centre scale."""
+        """Where this lens puts points (N, 2) of a pinhole image of the frame's size and centre scale."""
         p = np.asarray(px, float).reshape(-1, 2)
-        return self.to_frame(self._centre + (p - self._centre) / self.zoom)
+        return self.to_frame(self._canvas_centre + (p - self._centre) * self.pinhole_scale)
 
     def distort_pinhole_image(self, image: np.ndarray) -> np.ndarray:
-        """What this lens shows of a pinhole ``image`` (same size; black beyond the pinhole image)."""
+        """What this lens shows of a pinhole ``image`` of the frame's size (black beyond it)."""
         u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
         canvas = self.to_canvas(np.column_stack([u.ravel(), v.ravel()]))
-        src = self._centre + (canvas - self._centre) * self.zoom
+        src = self._centre + (canvas - self._canvas_centre) / self.pinhole_scale
         src = np.nan_to_num(src, nan=-1.0).reshape(self.height, self.width, 2).astype(np.float32)
         return cv2.remap(image, src[..., 0], src[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
     def as_json(self) -> dict:
-        return {"model": "division", "k": self.k, "zoom": self.zoom, "image_size": [self.width, self.height]}
+        return {"model": "division", "k": self.k, "zoom": self.zoom, "image_size": [self.width, self.height],
+                "canvas_size": list(self.canvas_size)}
 
 
 @dataclass(frozen=True)

@@ -40,17 +40,19 @@ def saved_camera(override, width: int, height: int):
     if abs(width / height - w0 / h0) > 0.01:
         raise ValueError(f"the saved camera was estimated on {w0}x{h0} frames, this clip is {width}x{height} "
                          f"(another aspect ratio: the view has changed; re-run `topview camera ... --save`)")
+    from topview.camera.lens import DivisionLens
+
     k = width / w0
-    cam = PinholeCamera(width, height, override.focal_px * k, override.camera_height_m, override.tilt_deg, 0.0,
+    lens = DivisionLens(float(override.lens_k), width, height) if override.lens_k else None
+    # a camera saved through a lens lives on that lens' canvas (of the frame size it was saved at, scaled)
+    size = lens.canvas_size if lens is not None else (width, height)
+    cam = PinholeCamera(*size, override.focal_px * k, override.camera_height_m, override.tilt_deg, 0.0,
                         override.roll_deg)
     yaw = np.radians(override.road_yaw_deg or 0.0)
     vp = cam.vanishing_point([np.sin(yaw), np.cos(yaw), 0.0])
     source = f"saved in the manifest (pooled over {override.pooled_clips} clips)" if override.pooled_clips \
         else "saved in the manifest"
     confidence = override.confidence if override.confidence is not None else 1.0  # 1.0: set by hand
-    from topview.camera.lens import DivisionLens
-
-    lens = DivisionLens(float(override.lens_k), width, height) if override.lens_k else None
     cal = Calibration(cam, "metric", confidence, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
                                             "scale_source": source, "vp": vp.tolist(),
                                             "horizon": cam.horizon().tolist()}, lens)
@@ -75,6 +77,8 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     if mode == "metric" and lens != "off":
         return _metric_through_lens(frame_bgr, tracks, override, vp_method, class_sizes)
     geometry = estimate(frame_bgr, vp_method, tracks=tracks)
+    if mode == "metric":
+        return _metric(frame_bgr, tracks, geometry, override, class_sizes)
     if mode == "explicit":
         if override is None or not (override.homography or override.image_points):
             raise ValueError("explicit mode needs calibration.homography or image_points/ground_points in the "
@@ -85,20 +89,24 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
         z = override.z if override is not None and override.z else 1.0
         x = override.x if override is not None and override.x is not None else 0.0
         return paper_homography(geometry.vp, w, h, z=z, x=x), geometry
-    if mode != "metric":
-        raise ValueError(f"unknown camera mode {mode!r}; choose metric, paper or explicit")
-    return _metric(frame_bgr, tracks, geometry, override, class_sizes)
+    raise ValueError(f"unknown camera mode {mode!r}; choose metric, paper or explicit")
 
 
 def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, vp_method: str,
                          class_sizes: dict | None):
     """The metric camera, on the undistorted canvas when the frame shows lens distortion
-    (:func:`~topview.camera.lens.estimate_lens`); the returned geometry (VP, horizon) is in canvas pixels."""
-    from topview.camera.lens import estimate_lens
+    (:func:`~topview.camera.lens.estimate_lens`, or the camera's ``calibration.lens_k`` in the manifest: 0 is a
+    pinhole); the returned geometry (VP, horizon) is in canvas pixels then."""
+    from topview.camera.lens import DivisionLens, estimate_lens
 
     h, w = frame_bgr.shape[:2]
-    found = estimate_lens(frame_bgr)
-    lens = found.lens(w, h)
+    fixed = override.lens_k if override is not None else None
+    if fixed is not None:
+        lens = DivisionLens(float(fixed), w, h) if fixed else None
+        found = {"k": float(fixed), "applied": bool(fixed), "reason": "set in the manifest (calibration.lens_k)"}
+    else:
+        estimated = estimate_lens(frame_bgr)
+        lens, found = estimated.lens(w, h), estimated.as_json()
     mask = None
     if lens is not None:
         frame_bgr = lens.undistort_image(frame_bgr)
@@ -107,7 +115,7 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
     geometry = estimate(frame_bgr, vp_method, tracks=tracks, mask=mask)
     cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, mask)
     cal.lens = lens
-    cal.evidence["lens_estimate"] = found.as_json()
+    cal.evidence["lens_estimate"] = found
     return cal, geometry
 
 
