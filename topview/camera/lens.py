@@ -99,26 +99,6 @@ class DivisionLens:
             scale = np.where(ru > 1e-12, rd / ru, 1.0)
         return self._centre + u * scale * self._radius
 
-    def _canvas_grid(self) -> np.ndarray:
-        w, h = self.canvas_size
-        u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-        return self.to_frame(np.column_stack([u.ravel(), v.ravel()])).reshape(h, w, 2)
-
-    def undistort_image(self, image: np.ndarray) -> np.ndarray:
-        """The frame resampled onto the undistorted canvas (black where the frame has no pixel)."""
-        src = np.nan_to_num(self._canvas_grid(), nan=-1.0).astype(np.float32)
-        return cv2.remap(image, src[..., 0], src[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-
-    def canvas_mask(self, margin_px: int = 4) -> np.ndarray:
-        """uint8 mask (255 = kept) of the canvas pixels that show the frame, ``margin_px`` inside its edge: the
-        edge of the black surround is a bent line, not a scene edge."""
-        src = self._canvas_grid()
-        inside = (np.isfinite(src).all(-1) & (src[..., 0] >= 0) & (src[..., 0] <= self.width - 1)
-                  & (src[..., 1] >= 0) & (src[..., 1] <= self.height - 1)).astype(np.uint8) * 255
-        if margin_px > 0:
-            inside = cv2.erode(inside, np.ones((2 * margin_px + 1, 2 * margin_px + 1), np.uint8))
-        return inside
-
     def polyline_to_frame(self, line, samples: int = 64) -> np.ndarray:
         """Frame pixels of a straight canvas line ``a*x + b*y + c = 0`` (e.g. the horizon) across the canvas
         width: a bent polyline on the frame (rows with NaN are where the model does not reach)."""
@@ -132,6 +112,8 @@ class DivisionLens:
         """Axis-aligned boxes (N, 4: x1, y1, x2, y2) in frame pixels -> the canvas boxes bounding their edges
         (each edge sampled at ``samples`` points: a straight edge of the frame is a curve on the canvas)."""
         b = np.asarray(boxes, float).reshape(-1, 4)
+        if not len(b):
+            return np.zeros((0, 4))
         t = np.linspace(0, 1, samples)
         xs = b[:, [0]] + (b[:, [2]] - b[:, [0]]) * t
         ys = b[:, [1]] + (b[:, [3]] - b[:, [1]]) * t
@@ -161,6 +143,21 @@ class DivisionLens:
     def as_json(self) -> dict:
         return {"model": "division", "k": self.k, "zoom": self.zoom, "image_size": [self.width, self.height],
                 "canvas_size": list(self.canvas_size)}
+
+
+def dark_surround_mask(image_bgr: np.ndarray, level: int = 10, margin_px: int = 4) -> np.ndarray:
+    """uint8 mask (255 = kept) without the black surround of a fisheye (its round vignette), or of a view
+    resampled through a lens, and ``margin_px`` around it: near-black regions that touch the frame's border.
+    Their edge is a bent line that no undistortion straightens (or, for a resampled view, the straight edge of
+    the source image), not a scene edge."""
+    gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    dark = (gray < level).astype(np.uint8)
+    n, labels = cv2.connectedComponents(dark, connectivity=4)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    surround = np.isin(labels, border[border > 0]) & (dark > 0)
+    if margin_px > 0:
+        surround = cv2.dilate(surround.astype(np.uint8), np.ones((2 * margin_px + 1,) * 2, np.uint8)) > 0
+    return np.where(surround, 0, 255).astype(np.uint8)
 
 
 @dataclass(frozen=True)

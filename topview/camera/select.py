@@ -97,7 +97,7 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
     """The metric camera, on the undistorted canvas when the frame shows lens distortion
     (:func:`~topview.camera.lens.estimate_lens`, or the camera's ``calibration.lens_k`` in the manifest: 0 is a
     pinhole); the returned geometry (VP, horizon) is in canvas pixels then."""
-    from topview.camera.lens import DivisionLens, estimate_lens
+    from topview.camera.lens import DivisionLens, dark_surround_mask, estimate_lens
 
     h, w = frame_bgr.shape[:2]
     fixed = override.lens_k if override is not None else None
@@ -109,11 +109,10 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
         lens, found = estimated.lens(w, h), estimated.as_json()
     mask = None
     if lens is not None:
-        frame_bgr = lens.undistort_image(frame_bgr)
         tracks = tracks_on_canvas(tracks, lens)
-        mask = lens.canvas_mask()
-    geometry = estimate(frame_bgr, vp_method, tracks=tracks, mask=mask)
-    cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, mask)
+        mask = dark_surround_mask(frame_bgr)
+    geometry = estimate(frame_bgr, vp_method, tracks=tracks, lens=lens, mask=mask)
+    cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, lens, mask)
     cal.lens = lens
     cal.evidence["lens_estimate"] = found
     return cal, geometry
@@ -135,16 +134,18 @@ def tracks_on_canvas(tracks: pd.DataFrame, lens, border_px: float = 2.0) -> pd.D
 
 
 def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry, override,
-            class_sizes: dict | None, mask: np.ndarray | None = None):
-    h, w = frame_bgr.shape[:2]
+            class_sizes: dict | None, lens=None, mask: np.ndarray | None = None):
+    """The metric camera from the scene geometry; with a ``lens``, on its undistorted canvas (``mask``: the
+    frame's pixels whose line segments count)."""
+    h, w = frame_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
     lines = geometry.extra.get("lines_result") or (geometry if geometry.method == "lines"
-                                                   else estimate(frame_bgr, "lines", mask=mask))
+                                                   else estimate(frame_bgr, "lines", lens=lens, mask=mask))
     vp2 = pick_vp2(lines, w, h)
     zenith = lines.extra.get("zenith")
     from topview.camera.calibrate import unit_camera
 
     cam1, ev = unit_camera(geometry.vp, geometry.horizon, w, h, vp2=vp2, zenith=zenith)
-    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask)
+    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask, lens=lens)
     # lane markings set the scale of a still (no trajectories; its detected road users add theirs); on clips the
     # tracked road users do, seen at many depths
     still = len(tracks) == 0 or tracks["frame"].nunique() == 1

@@ -10,16 +10,17 @@ from topview.vp.types import SceneGeometry
 METHODS = ("cnn", "lines", "tracks", "auto")
 
 
-def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, looks_down: bool = True
-             ) -> SceneGeometry:
+def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, looks_down: bool = True,
+             lens=None) -> SceneGeometry:
     """One entry point for every method; ``tracks`` is a Tracks table of the same camera (for tracks / auto);
     ``looks_down`` (lines / auto): the camera looks down at the ground, as street cameras do (False for handheld
-    photographs)."""
-    h, w = image_bgr.shape[:2]
+    photographs); ``lens`` (lines / tracks / auto): a distorted view's lens (e.g.
+    :class:`topview.camera.lens.DivisionLens`): the tracks are on its undistorted canvas and so is the result."""
+    h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
     if method == "lines":
         from topview.vp.lines import estimate_lines
 
-        return estimate_lines(image_bgr, mask=mask, looks_down=looks_down)
+        return estimate_lines(image_bgr, mask=mask, looks_down=looks_down, lens=lens)
     if method == "tracks":
         from topview.vp.tracks import estimate_tracks
         from topview.vp.types import no_evidence
@@ -37,7 +38,7 @@ def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, 
 
         if cnn is None and WEIGHTS.exists():
             cnn = CnnVP  # constructed only if auto needs it
-        return estimate_auto(image_bgr, tracks=tracks, cnn=cnn, mask=mask, looks_down=looks_down)
+        return estimate_auto(image_bgr, tracks=tracks, cnn=cnn, mask=mask, looks_down=looks_down, lens=lens)
     raise ValueError(f"unknown VP method {method!r}; choose one of: {', '.join(METHODS)}")
 
 

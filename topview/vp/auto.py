@@ -44,17 +44,19 @@ def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) ->
 
 
 def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
-                  mask: np.ndarray | None = None, looks_down: bool = True) -> SceneGeometry:
+                  mask: np.ndarray | None = None, looks_down: bool = True, lens=None) -> SceneGeometry:
     """``cnn`` is a CnnVP or a callable returning one; it is only run when tracks give no VP (it is the weakest
-    evidence and the slowest to load). ``looks_down``: see :func:`~topview.vp.lines.estimate_lines`."""
-    h, w = image_bgr.shape[:2]
+    evidence and the slowest to load). ``looks_down``: see :func:`~topview.vp.lines.estimate_lines`.
+    ``lens``: a distorted view's lens; ``tracks`` are then on its undistorted canvas, and so is the result (the
+    CNN, trained on pinhole views, is not asked)."""
+    h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
     from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
     from_cnn = None
     hint = None
-    from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down)
+    from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down, lens=lens)
     if from_tracks is not None and from_tracks.confidence > 0.15:
         hint = from_tracks.vp
-    elif cnn is not None and from_lines.confidence < 0.3:
+    elif cnn is not None and lens is None and from_lines.confidence < 0.3:
         # the CNN is coarse on real footage (see pipelines/evaluate_vp.py): it only steers weak line evidence
         model = cnn() if isinstance(cnn, type) or not hasattr(cnn, "estimate") else cnn
         from_cnn = model.estimate(image_bgr)

@@ -26,10 +26,16 @@ FULL_SUPPORT_DIAGONALS = 0.5
 
 
 def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_vertical_px: float | None = None,
-                    vertical_deg: float = 75.0) -> np.ndarray:
+                    vertical_deg: float = 75.0, lens=None) -> np.ndarray:
     """LSD segments (N, 4) as x1, y1, x2, y2, longest first; ``mask`` (non-zero = keep) filters midpoints.
     Segments shorter than :data:`MIN_SEGMENT_FRACTION` of the diagonal are dropped, unless ``min_vertical_px``
-    is given and they are near-vertical (over ``vertical_deg``) and at least that long."""
+    is given and they are near-vertical (over ``vertical_deg``) and at least that long.
+
+    ``lens``: a distorted view's lens (anything with ``to_canvas(px)``, e.g.
+    :class:`topview.camera.lens.DivisionLens`): the segments are found on the frame as it is and their endpoints
+    moved onto the undistorted canvas. Resampling the image instead blurs it, and on BrnoCompSpeed a resampling
+    that moves no pixel by more than a fraction (k = -0.01) already lost or moved zeniths (session3_left: 6.3% ->
+    29% distance error)."""
     gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
     lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
     found = lsd.detect(gray)[0]
@@ -46,6 +52,9 @@ def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_v
         mid = ((seg[:, :2] + seg[:, 2:]) / 2).astype(int)
         mid = np.clip(mid, 0, [mask.shape[1] - 1, mask.shape[0] - 1])
         seg = seg[mask[mid[:, 1], mid[:, 0]] > 0]
+    if lens is not None and len(seg):
+        seg = np.hstack([lens.to_canvas(seg[:, :2]), lens.to_canvas(seg[:, 2:])])
+        seg = seg[np.isfinite(seg).all(1)]
     order = np.argsort(-np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]))
     return seg[order]
 
@@ -138,7 +147,7 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                    focal_guess: float | None = None, road_vp_hint: np.ndarray | None = None,
                    threshold_deg: float = 1.5, max_vps: int = 4, iterations: int = 1500,
                    vertical_deg: float = 75.0, distance_scale: float = 1.0,
-                   distance_power: float = 2.0, looks_down: bool = True) -> SceneGeometry:
+                   distance_power: float = 2.0, looks_down: bool = True, lens=None) -> SceneGeometry:
     """Road VP and horizon from line segments.
 
     Args:
@@ -151,9 +160,10 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
             with a horizontal VP in the same direction: the same road), the zenith is searched again among the
             other near-vertical segments, and the horizon is kept above the principal point. False for handheld
             photographs (York Urban).
+        lens: a distorted view's lens (see :func:`detect_segments`); the result is on its undistorted canvas.
     """
-    h, w = image_bgr.shape[:2]
-    seg = detect_segments(image_bgr, mask, ZENITH_MIN_SEGMENT_PX, vertical_deg)
+    h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
+    seg = detect_segments(image_bgr, mask, ZENITH_MIN_SEGMENT_PX, vertical_deg, lens=lens)
     if len(seg) < 4:
         return no_evidence(w, h, "lines", f"only {len(seg)} line segments")
     rng = np.random.default_rng(seed)

@@ -1,0 +1,65 @@
+"""What the lens check costs: ``estimate_lens`` and the metric calibration with it (``lens="auto"``, the default)
+and without it (``lens="off"``), per frame, on the real JamCam clips' backgrounds and BrnoCompSpeed's stills.
+
+    python benchmarks/bench_lens.py [--data ../shared/data] [--repeats 3]
+
+No tracks are given: this is the calibration's own cost (VP, lens, lanes), not that of the box fits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+HERE = Path(__file__).resolve().parent
+
+
+def best_of(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(min(times))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    from topview.camera.lens import estimate_lens
+    from topview.camera.select import calibrate_clip
+    from topview.camera.view import clip_background
+
+    frames = [(p.stem[-17:], clip_background(p)) for p in sorted(args.data.glob("jamcam_clips/*.mp4"))]
+    frames += [(p.stem[-11:], clip_background(p)) for p in sorted(args.data.glob("jamcam_labelled/videos/*.mp4"))]
+    frames += [(p.parent.name, cv2.imread(str(p)))
+               for p in sorted(args.data.glob("brnocompspeed/dataset/session*/screen.png"))[:4]]
+    empty = pd.DataFrame(columns=["frame", "t_s", "track_id", "class", "x1", "y1", "x2", "y2"])
+    rows = []
+    for name, frame in frames:
+        found = estimate_lens(frame)
+        rows.append({"frame": name, "size": f"{frame.shape[1]}x{frame.shape[0]}", "k": found.k,
+                     "corrected": found.applied,
+                     "estimate_lens_s": best_of(lambda: estimate_lens(frame), args.repeats),
+                     "calibrate_auto_s": best_of(lambda: calibrate_clip(frame, empty, mode="metric"), args.repeats),
+                     "calibrate_off_s": best_of(lambda: calibrate_clip(frame, empty, mode="metric", lens="off"),
+                                                args.repeats)})
+    df = pd.DataFrame(rows)
+    df["ratio_auto_vs_off"] = df["calibrate_auto_s"] / df["calibrate_off_s"]
+    pd.set_option("display.width", 200)
+    print(df.to_string(index=False, float_format="{:.3f}".format))
+    small = df["size"] == "352x288"
+    print(f"\nmedian per 352x288 frame: estimate_lens {np.median(df.loc[small, 'estimate_lens_s']):.3f} s, "
+          f"calibration {np.median(df.loc[small, 'calibrate_auto_s']):.3f} s with it, "
+          f"{np.median(df.loc[small, 'calibrate_off_s']):.3f} s without")
+
+
+if __name__ == "__main__":
+    main()
