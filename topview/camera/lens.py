@@ -25,11 +25,12 @@ import cv2
 import numpy as np
 
 K_GRID = np.round(np.arange(-1.5, 0.301, 0.05), 2)
-#: |k| below this is left uncorrected. The pinhole views measured here (BrnoCompSpeed, most JamCams) estimate 0
-#: to -0.15, and a mild correction does more harm than good: BrnoCompSpeed session3_left and session1_left,
-#: undistorted at k = -0.1, went from 6.3% / 2.7% mean distance error to 22% / 50% (their zenith and focal
-#: length moved), session3_right at its own estimate k = -0.15 from 24% to 356%. A fisheye is well beyond:
-#: camera 07450's wide view estimates -0.55 and -0.5 (its two clips)
+#: |k| below this is left uncorrected. The pinhole views measured here estimate -0.15 to +0.05 (BrnoCompSpeed)
+#: and -0.1 to +0.05 (JamCams), and correcting that little did more harm than good on BrnoCompSpeed: the zenith,
+#: found from short vertical segments, flips (session2_center at k = -0.05: 2.2% -> 60% mean distance error,
+#: session1_left at -0.1: 2.7% -> 51%, session0_left at its own estimate +0.05: 6.7% -> 82%). The cost: a real
+#: mild distortion stays (synthetic scenes at k = -0.1 / -0.2, uncorrected: 6.8 / 13.0 m median BEV error within
+#: 40 m). A fisheye is well beyond: camera 07450's wide view estimates -0.55 and -0.5 (its two clips)
 MIN_K = 0.3
 MIN_PAIRS = 20
 MIN_SHORT_SIDE_PX = 576  # smaller frames are upsampled before LSD (see estimate_lens)
