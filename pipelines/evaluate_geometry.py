@@ -1,6 +1,6 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
-    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12] [--still-input-size 960] [--lens-k K]
+    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12] [--still-input-size 960] [--lens-k K] [--brno-perturb shift|blur]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -86,7 +86,16 @@ def _manifest(still_input_size: int | None):
     return manifest
 
 
-def brno(still_input_size: int | None = None) -> pd.DataFrame:
+#: how ``--brno-perturb`` changes each screen.png before anything sees it: half a pixel's shift (bilinear, edges
+#: replicated) or a Gaussian blur of 0.5 px; neither moves the scene, so a robust calibration should not move
+PERTURBATIONS = {
+    "shift": lambda img: cv2.warpAffine(img, np.float32([[1, 0, 0.5], [0, 1, 0.5]]), img.shape[1::-1],
+                                        flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE),
+    "blur": lambda img: cv2.GaussianBlur(img, (0, 0), 0.5),
+}
+
+
+def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.DataFrame:
     from topview.detect.still import road_users_in_still
 
     manifest = _manifest(still_input_size)
@@ -97,6 +106,8 @@ def brno(still_input_size: int | None = None) -> pd.DataFrame:
         session = session_dir.name
         gt = json.loads((session_dir / "gt_data.json").read_text())
         img = cv2.imread(str(session_dir / "screen.png"))
+        if perturb:
+            img = PERTURBATIONS[perturb](img)
         h, w = img.shape[:2]
         mask = cv2.imread(str(session_dir / "video_mask.png"), cv2.IMREAD_GRAYSCALE)
         lens = estimate_lens(img)  # the pipeline's lens check; these cameras are pinholes, none is corrected
@@ -349,6 +360,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth"])
     ap.add_argument("--seeds", type=int, default=12)
+    ap.add_argument("--brno-perturb", choices=sorted(PERTURBATIONS), default=None,
+                    help="brno: shift each still by half a pixel or blur it by 0.5 px first (how stable the "
+                         "calibration is under a change that moves nothing)")
     ap.add_argument("--lens-k", type=float, default=0.0, metavar="K",
                     help="synth: see the scenes through a division-model lens K (< 0 barrel, e.g. -0.5) and report "
                          "the pinhole calibration beside the lens-corrected one")
@@ -365,7 +379,7 @@ def main() -> None:
         print(summary.to_string())
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
-        print(brno(args.still_input_size).to_string())
+        print(brno(args.still_input_size, args.brno_perturb).to_string())
     if "eth" in args.only:
         print("\n== ETH/BIWI: ground positions from our calibration of reference.png vs the H.txt / obsmat truth ==")
         print(eth(still_input_size=args.still_input_size).to_string())
