@@ -184,7 +184,7 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     the box's bottom and top as foot and head, removes the ~6% bias of a body's depth; one vote per road user, so a
     bus in view for the whole clip does not outvote four cars seen briefly. ``sizes``: class sizes over the
     defaults (:func:`~topview.geometry.box3d.class_sizes`)."""
-    from topview.geometry.box3d import class_sizes, fit_boxes
+    from topview.geometry.box3d import SCALE_RANGE, class_sizes, fit_boxes
 
     v = tracks[tracks["class"].isin(classes) & unoccluded(tracks)]
     # boxes cut by the frame edge do not show the whole vehicle
@@ -200,6 +200,7 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     heading = track_headings(ids, xy0, np.radians(road_yaw_deg))
     _, k, rms = fit_boxes(cam.P, v[["x1", "y1", "x2", "y2"]].to_numpy(), heading, size, xy0, fit_scale=True)
     good = rms < MAX_FIT_RMS * np.maximum((v["y2"] - v["y1"]).to_numpy(), 1)
+    good &= (k > SCALE_RANGE[0] * 1.001) & (k < SCALE_RANGE[1] * 0.999)  # a fit held at its bound did not converge
     return pd.Series(1.0 / k[good]).groupby(ids[good]).median().to_numpy()
 
 

@@ -53,6 +53,11 @@ def _bbox(px: np.ndarray) -> np.ndarray:
 SIDE_WEIGHTS = np.array([1.0, 0.3, 1.0, 1.0])
 
 
+#: the range a fitted scale is held in; a fit that ends at either end has not converged (for a unit-height camera,
+#: 0.05 is a 20 m camera: on camera 07450's fisheye view vehicles' fits ran there and voted "20.00 m")
+SCALE_RANGE = (0.05, 20.0)
+
+
 def fit_boxes(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.ndarray, xy0: np.ndarray,
               fit_scale: bool, iterations: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched Gauss-Newton: ground (X, Y) and optionally a scale ``k`` on the size, so that the projected 3D box's
@@ -83,6 +88,6 @@ def fit_boxes(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.nda
         except np.linalg.LinAlgError:
             delta = (np.linalg.pinv(JtJ) @ g)[..., 0]
         params[:, :m] += np.clip(delta, -5, 5)
-        params[:, 2] = np.clip(params[:, 2], 0.05, 20)
+        params[:, 2] = np.clip(params[:, 2], *SCALE_RANGE)
     rms = np.sqrt((residual(params) ** 2).mean(1))
     return params[:, :2], params[:, 2], rms
