@@ -34,7 +34,7 @@ import pandas as pd
 from topview.camera.calibrate import calibrate_metric, focal_from_vps, unit_camera
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
-from topview.camera.lens import estimate_lens
+from topview.camera.lens import bounds, estimate_lens
 from topview.camera.select import pick_vp2
 from topview.vp.lines import estimate_lines
 
@@ -110,7 +110,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
             img = PERTURBATIONS[perturb](img)
         h, w = img.shape[:2]
         mask = cv2.imread(str(session_dir / "video_mask.png"), cv2.IMREAD_GRAYSCALE)
-        lens = estimate_lens(img)  # the pipeline's lens check; these cameras are pinholes, none is corrected
+        lens_check = estimate_lens(img)  # the pipeline's lens check; these cameras are pinholes, none is corrected
         g = estimate_lines(img)
         vp2 = pick_vp2(g, w, h)
         zen = g.extra.get("zenith")
@@ -157,7 +157,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
             rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
                                       "rel_err": np.abs(est - true) / true}))
         print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
-              f"({cal.evidence['scale_source']}), lens k {lens.k:+.2f} ({'would be corrected' if lens.applied else 'pinhole'}), "
+              f"({cal.evidence['scale_source']}), lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}), "
               f"mean err ours {np.mean(np.abs(ours - true) / true):.1%}, "
               f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}")
     df = pd.concat(rows, ignore_index=True)
@@ -189,8 +189,9 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
         people = road_users_in_still(img, manifest)
         if people is None:
             people = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
-        lens = estimate_lens(img)
-        print(f"  {seq}: lens k {lens.k:+.2f} ({'would be corrected' if lens.applied else 'pinhole'}: {lens.reason})")
+        lens_check = estimate_lens(img)
+        print(f"  {seq}: lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}: "
+              f"{lens_check.reason})")
         g = estimate_lines(img)
         vp2, zen = pick_vp2(g, w, h), g.extra.get("zenith")
         cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=people, vp2=vp2, zenith=zen)
@@ -252,10 +253,8 @@ def _through_lens(lens, frame: np.ndarray, tracks: pd.DataFrame, corners_px: np.
     pts = (a + (b - a) * t).reshape(len(tracks), -1, 2)
     box = tracks[["x1", "y1", "x2", "y2"]].to_numpy(float)
     pts = np.clip(pts, box[:, None, :2], box[:, None, 2:])
-    d = lens.pinhole_to_frame(pts.reshape(-1, 2)).reshape(pts.shape)
     out = tracks.copy()
-    out[["x1", "y1", "x2", "y2"]] = np.column_stack([d[..., 0].min(1), d[..., 1].min(1), d[..., 0].max(1),
-                                                     d[..., 1].max(1)])
+    out[["x1", "y1", "x2", "y2"]] = bounds(lens.pinhole_to_frame(pts.reshape(-1, 2)).reshape(pts.shape))
     return lens.distort_pinhole_image(frame), out
 
 
@@ -306,15 +305,16 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
             oracle = Calibration(PinholeCamera(*size, c["focal_px"] * scale, c["height_m"], c["tilt_deg"], 0.0,
                                                c["roll_deg"]), "oracle", 1.0, {"road_yaw_deg": -c["yaw_deg"]}, lens)
             paper, _ = calibrate_clip(frame, tracks, mode="paper")
-            modes = [("metric (automatic)", metric), ("metric, true camera (upper bound)", oracle),
-                     ("paper z=1 x=0, scale fitted to truth", paper)]
+            # (name, calibration, the x of the road VP it was built with: Algorithm 1's reference)
+            modes = [("metric (automatic)", metric, geometry.vp[0]),
+                     ("metric, true camera (upper bound)", oracle, geometry.vp[0]),
+                     ("paper z=1 x=0, scale fitted to truth", paper, geometry.vp[0])]
             if lens_k:
                 pinhole, pinhole_geometry = calibrate_clip(frame, tracks, mode="metric", lens="off")
-                modes.insert(1, ("metric (automatic), lens correction off", pinhole))
+                modes.insert(1, ("metric (automatic), lens correction off", pinhole, pinhole_geometry.vp[0]))
             t_xy = objects[["bev_x_m", "bev_y_m"]].to_numpy()
             dist = np.hypot(t_xy[:, 0], t_xy[:, 1])
-            for name, cal in modes:
-                vp_x = pinhole_geometry.vp[0] if lens_k and cal is pinhole else geometry.vp[0]
+            for name, cal, vp_x in modes:
                 obs = build_observations(tracks, cal, truth["fps"], float(vp_x))
                 obs = obs.set_index(["frame", "track_id"]).loc[list(zip(objects["frame"], objects["object_id"]))]
                 est = obs[["x_m", "y_m"]].to_numpy()

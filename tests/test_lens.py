@@ -11,7 +11,7 @@ import pytest
 
 from conftest import CLIP_03601, DATA, needs_data
 from test_vp import rendered, synthetic_tracks
-from topview.camera.lens import DivisionLens, estimate_lens
+from topview.camera.lens import DivisionLens, bounds, box_edge_points, estimate_lens
 
 
 @pytest.mark.parametrize("k", [-1.0, -0.5, -0.1, 0.2])
@@ -90,16 +90,10 @@ def test_real_frames_seen_through_a_known_lens():
 
 
 def _distorted_boxes(lens, tracks):
-    b = tracks[["x1", "y1", "x2", "y2"]].to_numpy(float)
-    t = np.linspace(0, 1, 9)
-    one = np.ones_like(t)
-    xs, ys = b[:, [0]] + (b[:, [2]] - b[:, [0]]) * t, b[:, [1]] + (b[:, [3]] - b[:, [1]]) * t
-    ex = np.hstack([xs, xs, b[:, [0]] * one, b[:, [2]] * one])
-    ey = np.hstack([b[:, [1]] * one, b[:, [3]] * one, ys, ys])
-    d = lens.pinhole_to_frame(np.column_stack([ex.ravel(), ey.ravel()])).reshape(len(b), -1, 2)
+    """The boxes as the lens would show them: the box bounding each pinhole box's edges carried through it."""
+    edges = box_edge_points(tracks[["x1", "y1", "x2", "y2"]].to_numpy(float), 9)
     out = tracks.copy()
-    out[["x1", "y1", "x2", "y2"]] = np.column_stack([d[..., 0].min(1), d[..., 1].min(1), d[..., 0].max(1),
-                                                     d[..., 1].max(1)])
+    out[["x1", "y1", "x2", "y2"]] = bounds(lens.pinhole_to_frame(edges.reshape(-1, 2)).reshape(edges.shape))
     return out
 
 

@@ -115,15 +115,9 @@ class DivisionLens:
         b = np.asarray(boxes, float).reshape(-1, 4)
         if not len(b):
             return np.zeros((0, 4))
-        t = np.linspace(0, 1, samples)
-        xs = b[:, [0]] + (b[:, [2]] - b[:, [0]]) * t
-        ys = b[:, [1]] + (b[:, [3]] - b[:, [1]]) * t
-        ones = np.ones_like(t)
-        edge_x = np.hstack([xs, xs, b[:, [0]] * ones, b[:, [2]] * ones])
-        edge_y = np.hstack([b[:, [1]] * ones, b[:, [3]] * ones, ys, ys])
-        c = self.to_canvas(np.column_stack([edge_x.ravel(), edge_y.ravel()])).reshape(len(b), -1, 2)
-        with np.errstate(invalid="ignore"):
-            out = np.column_stack([c[..., 0].min(1), c[..., 1].min(1), c[..., 0].max(1), c[..., 1].max(1)])
+        edges = box_edge_points(b, samples)
+        c = self.to_canvas(edges.reshape(-1, 2)).reshape(edges.shape)
+        out = bounds(c)
         out[np.isnan(c).any((1, 2))] = np.nan
         return out
 
@@ -146,6 +140,26 @@ class DivisionLens:
                 "canvas_size": list(self.canvas_size)}
 
 
+def box_edge_points(boxes: np.ndarray, samples: int) -> np.ndarray:
+    """(N, 4 * samples, 2) points along the four edges of axis-aligned boxes (N, 4: x1, y1, x2, y2): a straight
+    edge of one image is a curve in the other, so a box is carried across a lens by its edges."""
+    b = np.asarray(boxes, float).reshape(-1, 4)
+    t = np.linspace(0, 1, samples)
+    xs = b[:, [0]] + (b[:, [2]] - b[:, [0]]) * t
+    ys = b[:, [1]] + (b[:, [3]] - b[:, [1]]) * t
+    ones = np.ones_like(t)
+    edge_x = np.hstack([xs, xs, b[:, [0]] * ones, b[:, [2]] * ones])
+    edge_y = np.hstack([b[:, [1]] * ones, b[:, [3]] * ones, ys, ys])
+    return np.stack([edge_x, edge_y], -1)
+
+
+def bounds(points: np.ndarray) -> np.ndarray:
+    """(N, 4) x1, y1, x2, y2 bounding each row of points (N, M, 2)."""
+    with np.errstate(invalid="ignore"):
+        return np.column_stack([points[..., 0].min(1), points[..., 1].min(1), points[..., 0].max(1),
+                                points[..., 1].max(1)])
+
+
 def dark_surround_mask(image_bgr: np.ndarray, level: int = 10, margin_px: int = 4) -> np.ndarray:
     """uint8 mask (255 = kept) without the black surround of a fisheye (its round vignette), or of a view
     resampled through a lens, and ``margin_px`` around it: near-black regions that touch the frame's border.
@@ -153,7 +167,7 @@ def dark_surround_mask(image_bgr: np.ndarray, level: int = 10, margin_px: int = 
     the source image), not a scene edge."""
     gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
     dark = (gray < level).astype(np.uint8)
-    n, labels = cv2.connectedComponents(dark, connectivity=4)
+    _, labels = cv2.connectedComponents(dark, connectivity=4)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     surround = np.isin(labels, border[border > 0]) & (dark > 0)
     if margin_px > 0:
@@ -237,8 +251,8 @@ def _pair_bends(seg: np.ndarray, i: np.ndarray, j: np.ndarray, width: int, heigh
 def estimate_lens(image_bgr: np.ndarray, cap_deg: float = 6.0, seed: int = 0) -> LensEstimate:
     """The division-model ``k`` that best straightens the frame's bent chords, and whether to apply it.
 
-    Measured by distorting real near-pinhole JamCam frames (labelled clips 03601, 07355) with a known ``k``:
-    see ``tests/test_lens.py`` and ``pipelines/evaluate_lens.py``.
+    Measured by distorting real near-pinhole JamCam frames (labelled clips 03601, 07355) and rendered scenes with
+    a known ``k``: see ``tests/test_lens.py`` and ``pipelines/evaluate_geometry.py --lens-k K``.
     """
     gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
     # LSD finds 2.5-4x the chords on a JamCam's 352 x 288 frame doubled (a fisheye's bent edges are cut short at
