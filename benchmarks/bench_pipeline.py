@@ -3,7 +3,8 @@
     python benchmarks/bench_pipeline.py [--clips ...] [--detector yolox_nano] [--tracker bytetrack] [--repeat 2]
 
 Prints one row per clip and the ratio pipeline fps / detector-alone fps (target >= 0.8 on 2 cores), for the
-decode + detect + track + write stages alone and with the geometry stage (VP, camera, 3D boxes, BEV) added.
+decode + detect + track + write stages alone and with the geometry stage (VP, camera, 3D boxes, BEV) added, with
+and without the features followed for the motion VP (their time counts as tracking).
 Detector-alone and pipeline runs alternate in one run, so machine noise hits them alike.
 """
 
@@ -44,19 +45,22 @@ def main() -> None:
     args = ap.parse_args()
     manifest = load_manifest(ROOT / "data_manifest.yaml")
     detector = make_detector(args.detector or manifest.detector.model, manifest)
+    # the geometry stage without the features followed for the motion VP (geometry.motion_vp: false)
+    no_motion = manifest.model_copy(update={"geometry": manifest.geometry.model_copy(update={"motion_vp": False})})
     rows = []
     with tempfile.TemporaryDirectory() as out:
         for clip in args.clips:
             detector_alone(clip, detector)  # warm-up
             for _ in range(args.repeat):
-                for geometry in (False, True):
+                for stages, geometry, m in (("issue-2 stages", False, manifest), ("+geometry", True, manifest),
+                                            ("+geometry, no motion VP", True, no_motion)):
                     det_s, n = detector_alone(clip, detector)
                     t0 = time.perf_counter()
-                    result = run_clip(clip, manifest, out_root=out, detector=detector, tracker=args.tracker,
+                    result = run_clip(clip, m, out_root=out, detector=detector, tracker=args.tracker,
                                       geometry=geometry)
                     total = time.perf_counter() - t0
                     t = result.times
-                    rows.append({"clip": clip.stem[-11:], "stages": "+geometry" if geometry else "issue-2 stages",
+                    rows.append({"clip": clip.stem[-11:], "stages": stages,
                                  "frames": n, "detector_alone_fps": n / det_s, "pipeline_fps": n / total,
                                  "ratio": det_s / total, "decode_ms": 1e3 * t.decode_s / n,
                                  "detect_ms": 1e3 * t.detect_s / n, "track_ms": 1e3 * t.track_s / n,

@@ -35,8 +35,8 @@ MANIFEST = DEMO / "data_manifest.yaml"
 manifest = load_manifest(MANIFEST)
 clip = manifest.clip_paths()[0]
 CAMERA = camera_id_from_name(clip)
-frame, tracks = _frame_and_tracks(str(clip), manifest, None, with_tracks=True)
-geometry = estimate(frame, "auto", tracks=tracks)
+frame, tracks, motion = _frame_and_tracks(str(clip), manifest, None, with_tracks=True)
+geometry = estimate(frame, "auto", tracks=tracks, motion=motion)
 h, w = frame.shape[:2]
 print(CAMERA, "VP", geometry.vp.round(1))
 

@@ -37,6 +37,7 @@ from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
 from topview.camera.select import pick_vp2
 from topview.vp.lines import estimate_lines
+from topview.vp.types import ray_angle_deg
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT.parent / "shared" / "data"
@@ -274,6 +275,7 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
     from topview.geometry.observations import build_observations
     from topview.camera.view import clip_background
     from topview.synth import synth
+    from topview.vp.motion import trace_clip
 
     rows, pair_rows = [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -293,20 +295,25 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
             tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
             tracks[["x1", "y1", "x2", "y2"]] = boxes + rng.normal(0, 0.02, boxes.shape) * wh
             frame = clip_background(clip.video)  # as the pipeline calibrates
+            motion = trace_clip(clip.video, tracks=tracks)  # features seeded in the boxes, as the pipeline does
             c = truth["camera"]
             lens, size, scale = None, (c["width"], c["height"]), 1.0
             if lens_k:
                 lens = DivisionLens(lens_k, c["width"], c["height"])
                 corners = np.stack(objects["corners_px"].to_numpy()).reshape(-1, 8, 2)
                 frame, tracks = _through_lens(lens, frame, tracks, corners)
+                xy = lens.pinhole_to_frame(motion[["x", "y"]].to_numpy(float))
+                motion = motion.assign(x=xy[:, 0], y=xy[:, 1])
                 size, scale = lens.canvas_size, lens.pinhole_scale
-            metric, geometry = calibrate_clip(frame, tracks, mode="metric")
+            metric, geometry = calibrate_clip(frame, tracks, mode="metric", motion=motion)
+            boxes_only, boxes_geometry = calibrate_clip(frame, tracks, mode="metric")
             # the true camera on the canvas (the lens' own, when there is one)
             oracle = Calibration(PinholeCamera(*size, c["focal_px"] * scale, c["height_m"], c["tilt_deg"], 0.0,
                                                c["roll_deg"]), "oracle", 1.0, {"road_yaw_deg": -c["yaw_deg"]}, lens)
             paper, _ = calibrate_clip(frame, tracks, mode="paper")
             # (name, calibration, the x of the road VP it was built with: Algorithm 1's reference)
             modes = [("metric (automatic)", metric, geometry.vp[0]),
+                     ("metric (automatic), without the motion VP", boxes_only, boxes_geometry.vp[0]),
                      ("metric, true camera (upper bound)", oracle, geometry.vp[0]),
                      ("paper z=1 x=0, scale fitted to truth", paper, geometry.vp[0])]
             if lens_k:
@@ -325,6 +332,8 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                 err = np.hypot(*(est - t_xy).T)
                 if cal is metric:
                     seed_median = np.median(err[dist < 40])
+                if cal is boxes_only:
+                    boxes_median = np.median(err[dist < 40])
                 rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err}))
                 # pairwise distances between objects in the same frame, both within 40 m
                 near = objects.assign(ex=est[:, 0], ey=est[:, 1])[dist < 40]
@@ -339,12 +348,19 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                     pair_rows.append(pd.DataFrame({"mode": name, "abs_err_m": np.abs(ed - td),
                                                    "rel_err": np.abs(ed - td) / np.maximum(td, 0.5)}))
             found = metric.evidence.get("lens_estimate") or {}
+            if "motion" in geometry.extra:
+                print(f"    motion VP {np.round(geometry.extra['motion']['vp'], 1).tolist()} (confidence "
+                      f"{geometry.extra['motion']['confidence']:.2f}), line VPs "
+                      f"{np.round(geometry.extra['lines_result'].extra.get('vps', []), 1).tolist()}, chosen "
+                      f"{np.round(geometry.vp, 1).tolist()}, true {np.round(truth['vp_road_px'], 1).tolist()}")
             print(f"  seed {500 + k} ({weather}): lens k {found.get('k')} ({'applied' if metric.lens else 'not applied'}"
                   f"; true {lens_k:g}), "
                   f"f {metric.camera.focal_px / (metric.lens.pinhole_scale if metric.lens else 1):.0f} px (true {c['focal_px']:.0f}), "
                   f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), tilt "
                   f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
-                  f"median within 40 m {seed_median:.2f} m; "
+                  f"median within 40 m {seed_median:.2f} m (without the motion VP {boxes_median:.2f} m; VP "
+                  f"{ray_angle_deg(geometry.vp, truth['vp_road_px'], *size) if not lens_k else float('nan'):.2f} "
+                  f"deg vs {ray_angle_deg(boxes_geometry.vp, truth['vp_road_px'], *size) if not lens_k else float('nan'):.2f}); "
                   f"{metric.evidence['focal_source']}; {metric.evidence['scale_source']}")
     df = pd.concat(rows, ignore_index=True)
     df["range"] = pd.cut(df["distance_m"], [0, 20, 40, 80, 1000], labels=["0-20 m", "20-40 m", "40-80 m", ">80 m"])

@@ -74,7 +74,7 @@ def york(methods, cnn) -> pd.DataFrame:
         vps = np.array(m["vps_image_px_first3_orthogonal_then_yudplus_extra"][:3])
         through_vps = yud_vp_horizon(m)
         for method in methods:
-            if method == "tracks":
+            if method in ("tracks", "motion"):  # stills
                 continue
             # handheld photographs at eye level, often tilted up: no looking-down prior
             g = estimate(img, method, cnn=cnn, looks_down=False)
@@ -130,7 +130,7 @@ def brno(methods, cnn) -> pd.DataFrame:
         pp, v1, v2 = (np.array(cal[k]) for k in ("pp", "vp1", "vp2"))
         f = float(np.sqrt(max(-(v1 - pp) @ (v2 - pp), 1.0)))
         K = np.array([[f, 0, pp[0]], [0, f, pp[1]], [0, 0, 1]])
-        candidates = {m: estimate(img, m, cnn=cnn).vp for m in methods if m != "tracks"}
+        candidates = {m: estimate(img, m, cnn=cnn).vp for m in methods if m not in ("tracks", "motion")}
         candidates["dubska_bmvc14 (published)"] = v1
         for method, vp in candidates.items():
             rows.append({"method": method, "session": session, "angle_deg": ray_angle_deg(vp, true, w, h),
@@ -160,6 +160,12 @@ def reference_spread(gt: pd.DataFrame, ref, w: int, h: int, n: int = 200) -> tup
     return float(np.median(angles)), float(np.percentile(angles, 75)), float(np.median(dy))
 
 
+def whole_boxes(tracks: pd.DataFrame, w: int, h: int, border_px: float = 2.0) -> pd.DataFrame:
+    """The boxes not cut by the frame's edge: a cut box's bottom-centre stops following its vehicle."""
+    return tracks[(tracks["x1"] > border_px) & (tracks["y1"] > border_px) & (tracks["x2"] < w - border_px)
+                  & (tracks["y2"] < h - border_px)]
+
+
 def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.detect import make_detector
     from topview.camera.view import clip_background
@@ -167,6 +173,7 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.io.video import ClipReader
     from topview.pipeline import detect_and_track
     from topview.track import make_tracker
+    from topview.vp.motion import FeatureTracer, pool_motion
     from topview.vp.tracks import estimate_tracks, pool_tracks
 
     root = DATA / "jamcam_labelled"
@@ -178,32 +185,41 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
         frame = clip_background(video)  # as the pipeline calibrates
         h, w = frame.shape[:2]
         # human boxes are tight, so no margin below the trajectories' top is needed for the reference
-        ref = estimate_tracks(gt.assign(**{"class": "car"}), w, h, margin_frac=0.0).vp
-        spread = reference_spread(gt.assign(**{"class": "car"}), ref, w, h)
+        gt = gt.assign(**{"class": "car"})
+        ref = estimate_tracks(gt, w, h, margin_frac=0.0).vp
+        spread = reference_spread(gt, ref, w, h)
+        # the same without the boxes cut by the frame's edge (vehicles entering or leaving the view)
+        ref_whole = estimate_tracks(whole_boxes(gt, w, h), w, h, margin_frac=0.0).vp
         print(f"  {video.stem[-11:]}: reference VP {np.round(ref, 1).tolist()} from {gt['track_id'].nunique()} annotated "
               f"tracks; resampling the tracks moves it by {spread[0]:.1f} deg (median), {spread[1]:.1f} deg (75th "
-              f"percentile), {spread[2]:.1f} px vertically (median)")
+              f"percentile), {spread[2]:.1f} px vertically (median); without the {(~gt.index.isin(whole_boxes(gt, w, h).index)).sum()} "
+              f"boxes cut by the frame's edge: {np.round(ref_whole, 1).tolist()}, {ray_angle_deg(ref_whole, ref, w, h):.1f} deg away")
+        tracer = FeatureTracer()
         with ClipReader(video) as reader:
-            tracks, _, _ = detect_and_track(reader, make_detector(detector), make_tracker("bytetrack"))
+            tracks, _, _ = detect_and_track(reader, make_detector(detector), make_tracker("bytetrack"), tracer=tracer)
+        motion = tracer.points()
+
+        def row(method, g):
+            return {"method": method, "clip": video.stem[-11:], "angle_deg": ray_angle_deg(g.vp, ref, w, h),
+                    "dx_px": g.vp[0] - ref[0], "dy_px": g.vp[1] - ref[1],
+                    "angle_whole_deg": ray_angle_deg(g.vp, ref_whole, w, h),
+                    "vp": np.round(g.vp, 1).tolist(), "reference": np.round(ref, 1).tolist(),
+                    "confidence": round(g.confidence, 2)}
         for method in methods:
-            g = estimate(frame, method, tracks=tracks, cnn=cnn)
-            rows.append({"method": method, "clip": video.stem[-11:], "angle_deg": ray_angle_deg(g.vp, ref, w, h),
-                         "dx_px": g.vp[0] - ref[0], "dy_px": g.vp[1] - ref[1],
-                         "vp": np.round(g.vp, 1).tolist(), "reference": np.round(ref, 1).tolist(),
-                         "confidence": round(g.confidence, 2)})
+            rows.append(row(method, estimate(frame, method, tracks=tracks, cnn=cnn, motion=motion)))
+        if "auto" in methods:
+            rows.append(row("auto without motion", estimate(frame, "auto", tracks=tracks, cnn=cnn)))
         # pooling over clips of one camera: the clip cut into two 5-second clips (a track crossing the cut becomes
         # two), each alone and both pooled (topview vp CLIP --pool CLIP2)
         cut = tracks["frame"].max() / 2
         halves = [tracks[tracks["frame"] <= cut], tracks[tracks["frame"] > cut]]
-        for name, t in (("auto, first 5 s", halves[0]), ("auto, last 5 s", halves[1]),
-                        ("auto, both pooled", pool_tracks(halves))):
+        motion_halves = [motion[motion["frame"] <= cut], motion[motion["frame"] > cut]]
+        for name, t, m in (("auto, first 5 s", halves[0], motion_halves[0]),
+                           ("auto, last 5 s", halves[1], motion_halves[1]),
+                           ("auto, both pooled", pool_tracks(halves), pool_motion(halves, motion_halves))):
             if "auto" not in methods:
                 break
-            g = estimate(frame, "auto", tracks=t, cnn=cnn)
-            rows.append({"method": name, "clip": video.stem[-11:], "angle_deg": ray_angle_deg(g.vp, ref, w, h),
-                         "dx_px": g.vp[0] - ref[0], "dy_px": g.vp[1] - ref[1],
-                         "vp": np.round(g.vp, 1).tolist(), "reference": np.round(ref, 1).tolist(),
-                         "confidence": round(g.confidence, 2)})
+            rows.append(row(name, estimate(frame, "auto", tracks=t, cnn=cnn, motion=m)))
     return pd.DataFrame(rows)
 
 
@@ -223,7 +239,7 @@ def synthetic(methods, cnn, n: int = 40) -> pd.DataFrame:
         img = camera_look(img, weather, np.random.default_rng(k), ("", ""))
         true = cam.vanishing_point([0, 1, 0])
         for method in methods:
-            if method == "tracks":
+            if method in ("tracks", "motion"):  # stills
                 continue
             g = estimate(img, method, cnn=cnn)
             err = (g.vp - true) / [cam.width, cam.height]
@@ -236,7 +252,7 @@ def synthetic(methods, cnn, n: int = 40) -> pd.DataFrame:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--methods", nargs="+", default=["lines", "cnn", "tracks", "auto"])
+    ap.add_argument("--methods", nargs="+", default=["lines", "cnn", "tracks", "motion", "auto"])
     ap.add_argument("--only", nargs="+", default=["york", "brno", "jamcam", "synth"])
     ap.add_argument("--cnn-weights", type=Path, default=None,
                     help="the CNN's .pt (default: the shipped model), e.g. to compare a retrained one")

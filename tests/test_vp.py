@@ -122,7 +122,7 @@ def test_cli_json_is_in_input_pixels_for_any_size(tmp_path, capsys):
 
 
 def test_unknown_method_lists_choices():
-    with pytest.raises(ValueError, match="cnn, lines, tracks, auto"):
+    with pytest.raises(ValueError, match="cnn, lines, tracks, motion, auto"):
         estimate(np.zeros((10, 10, 3), np.uint8), "magic")
 
 
@@ -142,8 +142,8 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
     clip = render_clip(make_scene(seed, frames=250, weather=weather), tmp_path, pose, DEMO_START)
     truth = json.loads(clip.truth_json.read_text())
     manifest = parse_manifest({"detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}})
-    frame, tracks = _frame_and_tracks(str(clip.video), manifest, 50, with_tracks=True)
-    g = estimate_vp(frame, "auto", tracks=tracks)
+    frame, tracks, motion = _frame_and_tracks(str(clip.video), manifest, 50, with_tracks=True)
+    g = estimate_vp(frame, "auto", tracks=tracks, motion=motion)
     h, w = frame.shape[:2]
     a, b, c = g.horizon
     ta, tb, tc = truth["horizon"]
@@ -183,8 +183,9 @@ def test_auto_never_puts_the_horizon_below_a_street_camera(tmp_path):
     from topview.io.manifest import load_manifest
 
     clip = DATA / "jamcam_labelled" / "videos" / "2019-06-28_13-03-14.659770_00001.08926.mp4"
-    frame, tracks = _frame_and_tracks(str(clip), load_manifest(ROOT / "data_manifest.yaml"), 125, with_tracks=True)
-    g = estimate(frame, "auto", tracks=tracks)
+    frame, tracks, motion = _frame_and_tracks(str(clip), load_manifest(ROOT / "data_manifest.yaml"), 125,
+                                              with_tracks=True)
+    g = estimate(frame, "auto", tracks=tracks, motion=motion)
     h, w = frame.shape[:2]
     a, b, c = g.horizon
     assert a * w / 2 + b * h / 2 + c > 0, g.horizon  # the centre lies below the horizon

@@ -88,31 +88,34 @@ def _load_manifest_or_default(path: Path):
 
 def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False):
     """A still or a clip's median background (the scene without its traffic and noise, as the pipeline
-    calibrates on), and (for clips, when asked) its ByteTrack tracks; for a still, None, or
-    with ``detect_still`` its detected road users as one-frame tracks (their sizes help set a camera's scale)."""
+    calibrates on), and (for clips, when asked) its ByteTrack tracks and the features followed on its vehicles
+    (:class:`~topview.vp.motion.FeatureTracer`); for a still, no motion and no tracks, or with ``detect_still``
+    its detected road users as one-frame tracks (their sizes help set a camera's scale)."""
     from topview.io.images import read_image
     from topview.io.video import STILL_SUFFIXES, ClipReader
 
     if Path(path).suffix.lower() in STILL_SUFFIXES:
         image = read_image(path, allow_greyscale=True)
         if not (with_tracks and detect_still):
-            return image, None
+            return image, None, None
         from topview.detect.still import road_users_in_still
 
-        return image, road_users_in_still(image, manifest)
+        return image, road_users_in_still(image, manifest), None
     frame = _clip_background(path).copy()
     if not with_tracks:
-        return frame, None
+        return frame, None, None
     from topview.detect import make_detector
     from topview.detect.replay import for_clip as replay_for_clip
     from topview.pipeline import detect_and_track
     from topview.track import make_tracker
+    from topview.vp.motion import FeatureTracer
 
+    tracer = FeatureTracer()
     with ClipReader(path) as reader:
         detector = make_detector(replay_for_clip(manifest.detector.model, path), manifest)
         tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
-                                        max_frames=max_frames)
-    return frame, tracks
+                                        max_frames=max_frames, tracer=tracer)
+    return frame, tracks, tracer.points()
 
 
 @lru_cache(maxsize=16)
@@ -131,24 +134,26 @@ def _clip_signature(path: str):
 
 
 def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False):
-    """The first input's frame (a clip's median background) and the tracks of it and of every ``--pool`` clip
-    (one camera), ids kept apart."""
+    """The first input's frame (a clip's median background), and the tracks and feature tracks of it and of
+    every ``--pool`` clip (one camera), ids kept apart."""
     from topview.io.video import STILL_SUFFIXES
+    from topview.vp.motion import pool_motion
     from topview.vp.tracks import pool_tracks
 
     pool = getattr(args, "pool", None) or []
     if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
         raise ValueError(f"--pool pools the trajectories of clips; {args.input} is a still")
-    frame, tracks = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
-                                      detect_still=detect_still)
+    frame, tracks, motion = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
+                                              detect_still=detect_still)
     if not pool or not with_tracks:
-        return frame, tracks
+        return frame, tracks, motion
     from topview.camera.view import SAME_VIEW_MIN, view_similarity
 
     tables = [] if tracks is None else [tracks]
+    motions = [] if tracks is None else [motion]
     reference = _clip_signature(str(args.input))
     for clip in pool:
-        other, more = _frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True)
+        other, more, more_motion = _frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True)
         if other.shape != frame.shape:
             raise ValueError(f"{clip}: {other.shape[1]}x{other.shape[0]} frames, but {args.input} is "
                              f"{frame.shape[1]}x{frame.shape[0]}: pooled clips must share one view")
@@ -158,7 +163,8 @@ def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bo
                              f"{SAME_VIEW_MIN}: the camera was turned or zoomed); pool only clips of one view")
         if more is not None:
             tables.append(more)
-    return frame, pool_tracks(tables)
+            motions.append(more_motion)
+    return frame, pool_tracks(tables), pool_motion(tables, motions)
 
 
 def _cmd_vp(args: argparse.Namespace) -> int:
@@ -170,13 +176,14 @@ def _cmd_vp(args: argparse.Namespace) -> int:
     from topview.io.video import STILL_SUFFIXES, ClipError
     from topview.vp import estimate
 
-    if args.method == "tracks" and Path(args.input).suffix.lower() in STILL_SUFFIXES:
-        print("error: --method tracks needs a clip (vehicle trajectories), not a still", file=sys.stderr)
+    if args.method in ("tracks", "motion") and Path(args.input).suffix.lower() in STILL_SUFFIXES:
+        print(f"error: --method {args.method} needs a clip (vehicles moving), not a still", file=sys.stderr)
         return 2
     try:
-        manifest = _load_manifest_or_default(args.manifest) if args.method in ("tracks", "auto") else None
-        image, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=args.method in ("tracks", "auto"))
-        geometry = estimate(image, args.method, tracks=tracks)
+        with_tracks = args.method in ("tracks", "motion", "auto")
+        manifest = _load_manifest_or_default(args.manifest) if with_tracks else None
+        image, tracks, motion = _frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks)
+        geometry = estimate(image, args.method, tracks=tracks, motion=motion)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -209,7 +216,7 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     try:
         manifest = _load_manifest_or_default(args.manifest)
         camera = manifest.camera_table().get(args.camera or manifest.clip_camera_id(args.input) or "")
-        frame, tracks = _frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True)
+        frame, tracks, motion = _frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True)
         if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
@@ -219,7 +226,7 @@ def _cmd_camera(args: argparse.Namespace) -> int:
         if args.lane_width is not None:  # in range: checked above
             override = (override or CalibrationOverride()).model_copy(update={"lane_width_m": args.lane_width})
         calibration, geometry = calibrate_clip(frame, tracks, override, args.mode,
-                                               class_sizes=manifest.geometry.class_sizes_m)
+                                               class_sizes=manifest.geometry.class_sizes_m, motion=motion)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -445,13 +452,13 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                                   if manifest.clip_camera_id(c) == args.camera), None)
         if clip is None:
             raise ValueError(f"no clip of camera {args.camera} in the manifest's archive; give one with --clip")
-        frame, tracks = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True)
+        frame, tracks, motion = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True)
         old = camera.calibration if camera is not None and camera.calibration else CalibrationOverride()
         manual = args.z is not None or args.x is not None
         override = old.model_copy(update={"mode": "paper", "z": args.z if args.z is not None else (old.z or 1.0),
                                           "x": args.x if args.x is not None else (old.x or 0.0)}) if manual else old
         calibration, geometry = calibrate_clip(frame, tracks, override, "paper" if manual else None,
-                                               class_sizes=manifest.geometry.class_sizes_m)
+                                               class_sizes=manifest.geometry.class_sizes_m, motion=motion)
     except (ManifestError, ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -520,11 +527,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     vp = sub.add_parser("vp", help="estimate the road vanishing point and the horizon of a still or a clip")
     vp.add_argument("input", metavar="IMAGE_OR_CLIP")
-    vp.add_argument("--method", choices=["cnn", "lines", "tracks", "auto"], default="auto",
-                    help="cnn: the paper's regressor; lines: LSD + RANSAC; tracks: vehicle trajectories (clips); "
-                         "auto: all evidence combined (default)")
+    vp.add_argument("--method", choices=["cnn", "lines", "tracks", "motion", "auto"], default="auto",
+                    help="cnn: the paper's regressor; lines: LSD + RANSAC; tracks: vehicle box trajectories (clips); "
+                         "motion: features followed on the vehicles (clips); auto: all evidence combined (default)")
     vp.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
-    vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/auto")
+    vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/motion/auto")
     vp.add_argument("--pool", nargs="+", metavar="CLIP", default=None,
                     help="more clips of the same camera (same view): their trajectories are pooled with the input's")
     vp.add_argument("--json", action="store_true", help='print {"vp": [x, y], "horizon": [a, b, c], ...}')

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from topview.classes import VEHICLE_CLASS_IDS
 from topview.detect import Detector, make_detector
 from topview.detect.replay import for_clip as replay_for_clip
 from topview.io.manifest import Manifest, parse_manifest
@@ -25,6 +26,7 @@ from topview.outputs.rerun_log import recording_id, write_recording
 from topview.outputs.tables import write_tracks_mot, write_tracks_parquet
 from topview.track import make_tracker
 from topview.types import ClipInfo, Detections
+from topview.vp.motion import FeatureTracer
 
 log = logging.getLogger(__name__)
 
@@ -57,11 +59,13 @@ class ClipResult:
 
 def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames: int | None = None,
                      batch_size: int = 8, on_frames: Callable[[int], None] | None = None, stride: int = 1,
-                     ) -> tuple[pd.DataFrame, Detections, StageTimes]:
+                     tracer=None) -> tuple[pd.DataFrame, Detections, StageTimes]:
     """Stream a clip through a detector and a tracker; returns Tracks, all raw detections, timings.
 
     ``stride`` k: only every k-th frame is detected and tracked; the tracker's interpolation fills the frames
-    between (keep its ``interpolate_gap_frames`` >= k - 1), so Tracks still have every frame."""
+    between (keep its ``interpolate_gap_frames`` >= k - 1), so Tracks still have every frame.
+    ``tracer``: a :class:`~topview.vp.motion.FeatureTracer` that follows features on the detected vehicles in
+    the same frames (for the motion VP); its time counts as tracking."""
     times = StageTimes()
     found: list[Detections] = []
     frames = reader.frames(max_frames=max_frames, stride=stride)
@@ -76,7 +80,10 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
         times.detect_s += time.perf_counter() - t0
         t0 = time.perf_counter()
         for f in batch:
-            tracker.update(dets.for_frame(f.index), f.index, f.image_bgr)
+            here = dets.for_frame(f.index)
+            tracker.update(here, f.index, f.image_bgr)
+            if tracer is not None:  # features seeded on vehicles only: people walk every way
+                tracer.update(f.image_bgr, f.index, here.xyxy_px[np.isin(here.class_id, VEHICLE_CLASS_IDS)])
         times.track_s += time.perf_counter() - t0
         found.append(dets)
         covered = batch[-1].index + 1 - times.frames  # frames of the clip this batch stands for
@@ -90,12 +97,13 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
 
 
 def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mode: str | None = None,
-                   background: np.ndarray | None = None,
-                   class_sizes: dict | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
+                   background: np.ndarray | None = None, class_sizes: dict | None = None,
+                   motion: pd.DataFrame | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
     """VP -> camera model -> Observations (3D boxes, BEV metres, speed, map coordinates) for one clip.
 
     ``background``: the clip's :func:`~topview.camera.view.clip_background` when the caller has it already;
-    ``class_sizes``: the manifest's ``geometry.class_sizes_m``.
+    ``class_sizes``: the manifest's ``geometry.class_sizes_m``; ``motion``: the clip's feature tracks
+    (:class:`~topview.vp.motion.FeatureTracer`), for the road VP.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
     from topview.camera.select import calibrate_clip
@@ -107,7 +115,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     # the scene without its traffic and noise: see topview.camera.view
     frame = background if background is not None else clip_background(clip)
     override = camera.calibration if camera is not None else None
-    calibration, geometry = calibrate_clip(frame, tracks, override, mode, class_sizes=class_sizes)
+    calibration, geometry = calibrate_clip(frame, tracks, override, mode, class_sizes=class_sizes, motion=motion)
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes)
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None
@@ -228,9 +236,10 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
                    f"in the manifest; tracking runs, geographic outputs will be empty")
             log.warning(msg)
             warnings.append(msg)
+        tracer = FeatureTracer() if geometry and manifest.geometry.motion_vp else None
         tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
                                                batch_size=getattr(det, "batch_size", 8), on_frames=on_frames,
-                                               stride=stride)
+                                               stride=stride, tracer=tracer)
     calibration = None
     if geometry and len(tracks):
         t0 = time.perf_counter()
@@ -242,7 +251,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
             warnings += view_warnings
             tracks, calibration, geo_warnings = geometry_stage(info.path, tracks, info.fps, camera,
                                                                background=background,
-                                                               class_sizes=manifest.geometry.class_sizes_m)
+                                                               class_sizes=manifest.geometry.class_sizes_m,
+                                                               motion=tracer.points() if tracer else None)
             warnings += geo_warnings
         except (ValueError, np.linalg.LinAlgError) as err:  # ClipError is a ValueError
             msg = f"{info.path.name}: geometry stage failed, tracks kept without BEV columns: {err}"

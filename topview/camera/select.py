@@ -60,12 +60,14 @@ def saved_camera(override, width: int, height: int):
 
 
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
-                   vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto"):
+                   vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto",
+                   motion: pd.DataFrame | None = None):
     """The clip's camera and the scene geometry it came from.
 
     ``override`` is the manifest camera's ``calibration`` section (or None); ``mode`` forces a mode;
     ``class_sizes``: the manifest's ``geometry.class_sizes_m`` (the local fleet's sizes); ``lens``: "auto"
-    estimates the lens distortion of a metric camera (and corrects it when it is clear), "off" takes a pinhole.
+    estimates the lens distortion of a metric camera (and corrects it when it is clear), "off" takes a pinhole;
+    ``motion``: the clip's feature tracks (:meth:`topview.vp.motion.FeatureTracer.points`), for the road VP.
     """
     h, w = frame_bgr.shape[:2]
     mode = mode or (override.mode if override is not None and override.mode else None)
@@ -75,8 +77,8 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     if mode == "metric" and override is not None and override.has_metric_camera:
         return saved_camera(override, w, h)
     if mode == "metric" and lens != "off":
-        return _metric_through_lens(frame_bgr, tracks, override, vp_method, class_sizes)
-    geometry = estimate(frame_bgr, vp_method, tracks=tracks)
+        return _metric_through_lens(frame_bgr, tracks, override, vp_method, class_sizes, motion)
+    geometry = estimate(frame_bgr, vp_method, tracks=tracks, motion=motion)
     if mode == "metric":
         return _metric(frame_bgr, tracks, geometry, override, class_sizes)
     if mode == "explicit":
@@ -93,7 +95,7 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
 
 
 def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, vp_method: str,
-                         class_sizes: dict | None):
+                         class_sizes: dict | None, motion: pd.DataFrame | None = None):
     """The metric camera, on the undistorted canvas when the frame shows lens distortion
     (:func:`~topview.camera.lens.estimate_lens`, or the camera's ``calibration.lens_k`` in the manifest: 0 is a
     pinhole); the returned geometry (VP, horizon) is in canvas pixels then."""
@@ -110,8 +112,9 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
     mask = None
     if lens is not None:
         tracks = tracks_on_canvas(tracks, lens)
+        motion = points_on_canvas(motion, lens)
         mask = dark_surround_mask(frame_bgr)
-    geometry = estimate(frame_bgr, vp_method, tracks=tracks, lens=lens, mask=mask)
+    geometry = estimate(frame_bgr, vp_method, tracks=tracks, lens=lens, mask=mask, motion=motion)
     cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, lens, mask)
     cal.lens = lens
     cal.evidence["lens_estimate"] = found
@@ -131,6 +134,16 @@ def tracks_on_canvas(tracks: pd.DataFrame, lens, border_px: float = 2.0) -> pd.D
     c = lens.boxes_to_canvas(b[whole])
     out[["x1", "y1", "x2", "y2"]] = c
     return out[np.isfinite(c).all(1)]
+
+
+def points_on_canvas(points: pd.DataFrame | None, lens) -> pd.DataFrame | None:
+    """Feature tracks (id, frame, x, y) moved onto a lens' undistorted canvas, where a straight drive is a straight
+    track again; points the lens model cannot map are left out."""
+    if points is None or points.empty:
+        return points
+    xy = lens.to_canvas(points[["x", "y"]].to_numpy(float))
+    ok = np.isfinite(xy).all(1)
+    return points[ok].assign(x=xy[ok, 0], y=xy[ok, 1])
 
 
 def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry, override,

@@ -222,6 +222,9 @@ class Geometry(_Strict):
     class_sizes_m: dict[RoadUserClass, tuple[float, float, float]] = Field(
         default_factory=dict, description="length, width, height (m) per class over the defaults (car 4.5 x 1.8 "
                                           "x 1.5): a fleet's own means, e.g. KITTI's cars 3.88 x 1.63 x 1.53")
+    motion_vp: bool = Field(True, description="follow corner features on the detected vehicles while tracking "
+                                              "(optical flow), for the road VP (topview.vp.motion); costs about "
+                                              "1.3 ms a 352x288 frame")
 
     @field_validator("class_sizes_m")
     @classmethod

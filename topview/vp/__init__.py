@@ -1,4 +1,5 @@
-"""Vanishing point and horizon estimators: ``cnn`` (the paper's regressor), ``lines``, ``tracks`` and ``auto``.
+"""Vanishing point and horizon estimators: ``cnn`` (the paper's regressor), ``lines``, ``tracks`` (box
+trajectories), ``motion`` (features followed on the vehicles) and ``auto``.
 
 Each returns a :class:`~topview.vp.types.SceneGeometry` in pixels of its input.
 """
@@ -7,12 +8,13 @@ from __future__ import annotations
 
 from topview.vp.types import SceneGeometry
 
-METHODS = ("cnn", "lines", "tracks", "auto")
+METHODS = ("cnn", "lines", "tracks", "motion", "auto")
 
 
 def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, looks_down: bool = True,
-             lens=None) -> SceneGeometry:
+             lens=None, motion=None) -> SceneGeometry:
     """One entry point for every method; ``tracks`` is a Tracks table of the same camera (for tracks / auto);
+    ``motion`` its feature tracks (:meth:`topview.vp.motion.FeatureTracer.points`; for motion / auto);
     ``looks_down`` (lines / auto): the camera looks down at the ground, as street cameras do (False for handheld
     photographs); ``lens`` (lines / tracks / auto): a distorted view's lens (e.g.
     :class:`topview.camera.lens.DivisionLens`): the tracks are on its undistorted canvas and so is the result."""
@@ -28,6 +30,14 @@ def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, 
         if tracks is None or not len(tracks):
             return no_evidence(w, h, "tracks", "no tracks given")
         return estimate_tracks(tracks, w, h)
+    if method == "motion":
+        from topview.vp.motion import estimate_motion, motion_segments
+        from topview.vp.types import no_evidence
+
+        if motion is None or not len(motion):
+            return no_evidence(w, h, "motion", "no feature tracks given")
+        seg, vehicles = motion_segments(motion, tracks)
+        return estimate_motion(seg, w, h, vehicles if tracks is not None else None)
     if method == "cnn":
         from topview.vp.cnn import CnnVP
 
@@ -38,7 +48,8 @@ def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, 
 
         if cnn is None and WEIGHTS.exists():
             cnn = CnnVP  # constructed only if auto needs it
-        return estimate_auto(image_bgr, tracks=tracks, cnn=cnn, mask=mask, looks_down=looks_down, lens=lens)
+        return estimate_auto(image_bgr, tracks=tracks, cnn=cnn, mask=mask, looks_down=looks_down, lens=lens,
+                             motion=motion)
     raise ValueError(f"unknown VP method {method!r}; choose one of: {', '.join(METHODS)}")
 
 

@@ -1,7 +1,8 @@
-"""``auto``: combine the CNN, line and track evidence, preferring agreement.
+"""``auto``: combine the CNN, line, motion and track evidence, preferring agreement.
 
-Tracks say which way the traffic goes; lines pin it down to a fraction of a degree when a line VP agrees with
-them; the CNN is the fallback for frames with neither.
+The motion of features on the vehicles (:mod:`topview.vp.motion`) says which line VP is the road's, within a few
+degrees; the lines pin it down. Where no line VP agrees with the motion, the box trajectories vote among the line
+VPs as before; the CNN is the fallback for frames with neither.
 """
 
 from __future__ import annotations
@@ -14,6 +15,11 @@ from topview.vp.tracks import estimate_tracks
 from topview.vp.types import SceneGeometry, is_far_vp, normalise_line, ray_angle_deg  # noqa: F401 (re-exported)
 
 AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
+#: a line VP this close to the motion VP is the same direction, found more precisely; a farther one is another
+#: family. The motion VP is 0.03-1.7 deg off on the synthetic clips (flat-shaded vehicles, a handful in 4 s) where
+#: the lines are within 0.4 deg, and 1.8 deg off the annotated traffic of JamCam 07355 where the lines are 0.3
+MOTION_AGREE_DEG = 5.0
+MIN_MOTION_CONFIDENCE = 0.2
 
 
 def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -43,17 +49,53 @@ def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) ->
     return best, float(share[best])
 
 
+def _with_motion(from_lines: SceneGeometry, from_motion: SceneGeometry, w: int, h: int) -> SceneGeometry | None:
+    """The lines' road VP where the motion VP agrees with it (the lines are the more precise), the motion VP
+    itself where there are no lines, else None: the motion alone does not set the road VP where the lines
+    disagree with it, and the box trajectories vote among the line VPs as before.
+
+    Why not: on JamCam 03601 (Blackfriars Rd, rising to the bridge) the features' VP is the near road's
+    direction, 40-60 px below where the far traffic is still seen; a level horizon through it put a bus 294 m
+    away at 69 m/s. The features' VP also sits a few pixels low on the synthetic clips (median +5 px, 9 of 11)."""
+    evidence = {"lines": from_lines.as_json(), "motion": from_motion.as_json()}
+    if from_lines.confidence <= 0:
+        evidence["lines_result"] = from_lines
+        return SceneGeometry(from_motion.vp, from_motion.horizon, "auto", float(from_motion.confidence * 0.9),
+                             evidence)
+    # only the lines' own road VP: letting the motion pick another line VP went wrong on synthetic seed 502, where
+    # a motion VP 5 deg off the truth lay 1.6 deg from a line VP 3.6 deg off it (the lines' own: 0.2 deg)
+    gap = ray_angle_deg(from_lines.vp, from_motion.vp, w, h)
+    if gap > MOTION_AGREE_DEG:
+        return None
+    evidence["lines_vs_motion_deg"] = float(gap)
+    evidence["lines_result"] = from_lines
+    conf = 1 - (1 - from_lines.confidence) * (1 - from_motion.confidence) + 0.2  # as when the tracks agree
+    return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", float(np.clip(conf, 0, 1)), evidence)
+
+
 def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn=None,
-                  mask: np.ndarray | None = None, looks_down: bool = True, lens=None) -> SceneGeometry:
+                  mask: np.ndarray | None = None, looks_down: bool = True, lens=None,
+                  motion: pd.DataFrame | None = None) -> SceneGeometry:
     """``cnn`` is a CnnVP or a callable returning one; it is only run when tracks give no VP (it is the weakest
     evidence and the slowest to load). ``looks_down``: see :func:`~topview.vp.lines.estimate_lines`.
-    ``lens``: a distorted view's lens; ``tracks`` are then on its undistorted canvas, and so is the result (the
-    CNN, trained on pinhole views, is not asked)."""
+    ``lens``: a distorted view's lens; ``tracks`` and ``motion`` are then on its undistorted canvas, and so is
+    the result (the CNN, trained on pinhole views, is not asked). ``motion``: the clip's feature tracks
+    (:meth:`topview.vp.motion.FeatureTracer.points`): where their VP agrees with the lines', it confirms it
+    (before the box tracks are asked); with no line evidence it stands alone."""
     h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
+    from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down, lens=lens)
+    if motion is not None and len(motion):
+        from topview.vp.motion import estimate_motion, motion_segments
+
+        seg, vehicles = motion_segments(motion, tracks)
+        from_motion = estimate_motion(seg, w, h, vehicles if tracks is not None else None)
+        chosen = _with_motion(from_lines, from_motion, w, h) if from_motion.confidence >= MIN_MOTION_CONFIDENCE \
+            else None
+        if chosen is not None:
+            return chosen
     from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
     from_cnn = None
     hint = None
-    from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down, lens=lens)
     if from_tracks is not None and from_tracks.confidence > 0.15:
         hint = from_tracks.vp
     elif cnn is not None and lens is None and from_lines.confidence < 0.3:

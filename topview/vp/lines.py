@@ -90,18 +90,24 @@ def refine_vp(lines: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, threshold_deg: float = 1.5,
-              candidate: np.ndarray | None = None, max_y: float | None = None, min_y: float | None = None
-              ) -> tuple[np.ndarray, np.ndarray, float]:
+              candidate: np.ndarray | None = None, max_y: float | None = None, min_y: float | None = None,
+              votes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float]:
     """Best-supported VP of the segments: (homogeneous VP, inlier mask, supporting length).
 
     ``max_y``: only VPs above this image row (or at infinity) are considered, e.g. a road VP must lie above
     every point of the road seen by a camera looking down; ``min_y``: only VPs below it (or at infinity), e.g.
-    that camera's zenith.
+    that camera's zenith. ``votes``: each segment's weight in the vote instead of its length (e.g. one vote per
+    vehicle shared by its features: the vote picks the family); the support returned is then the inliers' votes,
+    and the refit on the inliers still weights each segment by its length alone (for precision every segment
+    counts).
     """
     n = len(seg)
     if n < 2:
         return np.array([0.0, 0.0, 0.0]), np.zeros(n, bool), 0.0
     length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    fit_weight = length
+    if votes is not None:
+        length = np.asarray(votes, float)
     lines = segment_lines(seg)
     p = length / length.sum()
     i = rng.choice(n, iterations, p=p)
@@ -128,7 +134,7 @@ def ransac_vp(seg: np.ndarray, rng: np.random.Generator, iterations: int = 600, 
     for _ in range(3):  # refine on inliers, re-select
         if inliers.sum() < 2:
             break
-        best = refine_vp(lines[inliers], length[inliers])
+        best = refine_vp(lines[inliers], fit_weight[inliers])
         inliers = angular_residual(seg, best[None])[0] < thr
     return best, inliers, float(length[inliers].sum())
 
