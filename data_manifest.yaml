@@ -69,8 +69,11 @@ analytics:
 # Sizes the metric scale and the 3D boxes assume (length, width, height in m) over the defaults (car 4.5 x 1.8 x 1.5,
 # bus 11 x 2.55 x 4.2, person 0.3 x 0.5 x 1.7, ...). A fleet's own means, where known, e.g. KITTI's cars:
 #   class_sizes_m: {car: [3.88, 1.63, 1.53]}
+# motion_vp: follow corner features on the detected vehicles while tracking (optical flow), for the motion VP
+# (topview/vp/motion.py); about 1.3 ms a 352x288 frame.
 geometry:
   class_sizes_m: {}
+  motion_vp: true
 
 # VP training data (pipelines/train_vp.py): our synthetic frames, real JamCam clips labelled by the geometric
 # estimators (cameras other than the labelled clips it is evaluated on), and the paper's six datasets (Table

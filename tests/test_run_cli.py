@@ -56,6 +56,10 @@ def test_geometry_columns_and_calibration(run_dir):
     assert len(tracks["corners_px"].iloc[0]) == 16 and len(tracks["footprint_m"].iloc[0]) == 8
     assert tracks["easting"].isna().all()  # no heading, no map position (not a made-up one)
     cal = json.loads((run_dir / "calibration.json").read_text())
+    # what each VP estimator said is kept beside what auto made of it
+    evidence = cal["scene"]["evidence"]
+    assert evidence["lines"]["method"] == "lines" and evidence["motion"]["method"] == "motion"
+    assert 0 <= evidence["motion"]["confidence"] <= 1
     assert cal["mode"] == "metric" and 2 <= cal["camera_height_m"] <= 30 and 0 < cal["confidence"] <= 1
     # slow, queued traffic on Blackfriars Rd (over the whole clip cars median 2.3 m/s): nothing at motorway speed
     assert tracks["speed_mps"].median() < 8 and tracks["speed_mps"].quantile(0.95) < 30

@@ -136,7 +136,10 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
 
     area = visible_ground_polygon(calibration, frame.shape[1], frame.shape[0]) if mode != "paper" and \
         getattr(calibration, "mode", "") != "paper" else np.zeros((0, 2))
-    record = {**calibration.as_json(), "scene": geometry.as_json(), "heading_deg": heading,
+    # what each VP estimator said, beside what auto made of it (a user checking a camera wants both)
+    evidence = {k: geometry.extra[k] for k in ("lines", "motion", "tracks", "cnn", "lines_vs_motion_deg",
+                                               "track_vote_share", "lines_vs_hint_deg") if k in geometry.extra}
+    record = {**calibration.as_json(), "scene": {**geometry.as_json(), "evidence": evidence}, "heading_deg": heading,
               "visible_area_bev_m": np.round(area, 3).tolist(),
               "heading_source": heading_source,
               "camera_lat": camera.lat if camera else None, "camera_lon": camera.lon if camera else None}

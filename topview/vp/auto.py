@@ -84,6 +84,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     (before the box tracks are asked); with no line evidence it stands alone."""
     h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
     from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down, lens=lens)
+    from_motion = None
     if motion is not None and len(motion):
         from topview.vp.motion import estimate_motion, motion_segments
 
@@ -110,6 +111,8 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         evidence["tracks"] = from_tracks.as_json()
     if from_cnn is not None:
         evidence["cnn"] = from_cnn.as_json()
+    if from_motion is not None:  # asked, but it did not agree with the lines (or was unsure)
+        evidence["motion"] = from_motion.as_json()
     if from_tracks is not None and from_lines.confidence > 0:
         # the traffic votes among the line VPs: lines are precise, trajectories say which one is the road
         candidates = from_lines.extra.get("vps", [])
