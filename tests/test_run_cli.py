@@ -92,6 +92,9 @@ def test_recording_reads_back_with_rerun(run_dir):
     labels = sorted(row["/camera/boxes:Boxes2D:labels"])
     expected = sorted(f"{c} #{i}" for c, i in tracks[tracks["frame"] == 5][["class", "track_id"]].itertuples(index=False))
     assert labels == expected
+    # each VP estimator's own VP is drawn beside auto's
+    evidence = [np.asarray(v).tolist() for v in df["/camera/vp_evidence:Points2D:labels"].dropna()]
+    assert evidence and "lines VP" in evidence[0], evidence[:1]
     # frame references step at the clip's 25 fps
     ts = [int(np.asarray(v)[0]) for v in df.sort_values("frame")["/camera/video:VideoFrameReference:timestamp"]]
     assert ts[:3] == [0, 40_000_000, 80_000_000]

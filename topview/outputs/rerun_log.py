@@ -3,7 +3,8 @@
 Entities (all on the ``frame`` and ``time`` timelines):
   ``camera/video``        the source clip as an AssetVideo + frame references (not re-encoded), or a blurred copy
   ``camera/boxes``        2D boxes labelled ``class #id``        ``camera/boxes3d``  3D box wireframes in the image
-  ``camera/vp``, ``camera/horizon``  the road vanishing point and the horizon (static)
+  ``camera/vp``, ``camera/horizon``  the road vanishing point and the horizon (static); ``camera/vp_evidence``
+                          each VP estimator's own VP (lines, motion, tracks, cnn) where it found one
   ``bev/road_users``      positions in BEV metres (x right, forward drawn up)   ``bev/footprints``, ``bev/trajectories``
   ``bev/contacts``        segments between people closer than the threshold
   ``map/road_users``, ``map/tracks``, ``map/camera``   GeoPoints / GeoLineStrings (WGS84) for the map view
@@ -152,6 +153,18 @@ def _send_scene(rec, calibration: dict, size: tuple[int, int] | None) -> None:
         vp = lens.to_frame(vp)[0].tolist()  # the camera's VP is on its undistorted canvas
     if vp is not None and np.isfinite(vp).all():
         rec.log("camera/vp", rr.Points2D([vp], radii=4, colors=[(255, 0, 255)], labels=["road VP"]), static=True)
+    # each estimator's own VP beside it, where it said one: a disagreement is what a reviewer looks for
+    evidence = (calibration.get("scene") or {}).get("evidence") or {}
+    found = [(name, e["vp"]) for name, e in evidence.items() if isinstance(e, dict) and e.get("confidence", 0) > 0]
+    if found:
+        pts = np.array([v for _, v in found], float)
+        if lens is not None:
+            pts = lens.to_frame(pts)
+        ok = np.isfinite(pts).all(1)
+        if ok.any():
+            rec.log("camera/vp_evidence", rr.Points2D(pts[ok], radii=2, colors=[(255, 200, 0)],
+                                                      labels=[f"{n} VP" for (n, _), k in zip(found, ok) if k]),
+                    static=True)
     horizon = calibration.get("horizon") or (calibration.get("scene") or {}).get("horizon")
     if horizon is not None and size is not None:
         a, b, c = horizon
