@@ -277,7 +277,7 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
     from topview.synth import synth
     from topview.vp.motion import trace_clip
 
-    rows, pair_rows = [], []
+    rows, pair_rows, vp_rows = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         # each clip rendered in a fresh process: x264 through PyAV encodes the same frames to slightly different
         # bytes on later calls in one process (seen here: frames 5-7 of a clip differ by up to 67 grey levels),
@@ -347,6 +347,17 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                                   grp["ey"].to_numpy()[i] - grp["ey"].to_numpy()[j])
                     pair_rows.append(pd.DataFrame({"mode": name, "abs_err_m": np.abs(ed - td),
                                                    "rel_err": np.abs(ed - td) / np.maximum(td, 0.5)}))
+            if not lens_k:  # each VP estimator on this clip, against the true road VP
+                from topview.vp import estimate
+                from topview.vp.tracks import estimate_tracks
+
+                vps = {"auto (the metric camera's)": geometry.vp, "lines": estimate(frame, "lines").vp,
+                       "tracks": estimate(frame, "tracks", tracks=tracks).vp,
+                       "tracks, edge-cut boxes kept": estimate_tracks(tracks, *size, edge_cut=True).vp,
+                       "motion": estimate(frame, "motion", tracks=tracks, motion=motion)}
+                vps["motion"] = vps["motion"].vp if vps["motion"].confidence > 0 else None
+                vp_rows += [{"method": m, "seed": 500 + k, "angle_deg": np.nan if v is None else
+                             ray_angle_deg(v, truth["vp_road_px"], *size)} for m, v in vps.items()]
             found = metric.evidence.get("lens_estimate") or {}
             if "motion" in geometry.extra:
                 print(f"    motion VP {np.round(geometry.extra['motion']['vp'], 1).tolist()} (confidence "
@@ -362,6 +373,11 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                   f"{ray_angle_deg(geometry.vp, truth['vp_road_px'], *size) if not lens_k else float('nan'):.2f} "
                   f"deg vs {ray_angle_deg(boxes_geometry.vp, truth['vp_road_px'], *size) if not lens_k else float('nan'):.2f}); "
                   f"{metric.evidence['focal_source']}; {metric.evidence['scale_source']}")
+    if vp_rows:
+        vp = pd.DataFrame(vp_rows).groupby("method", sort=False)["angle_deg"]
+        print("  road VP error (deg at the bottom centre) over the clips, per estimator (motion: where it found one):")
+        print(pd.DataFrame({"median": vp.median(), "mean": vp.mean(), "max": vp.max(), "found": vp.count()})
+              .round(2).to_string())
     df = pd.concat(rows, ignore_index=True)
     df["range"] = pd.cut(df["distance_m"], [0, 20, 40, 80, 1000], labels=["0-20 m", "20-40 m", "40-80 m", ">80 m"])
     table = df.groupby(["mode", "range"], observed=True)["error_m"].agg(

@@ -153,17 +153,11 @@ def reference_spread(gt: pd.DataFrame, ref, w: int, h: int, n: int = 200) -> tup
     for _ in range(n):
         pick = rng.integers(0, len(groups), len(groups))
         sample = pd.concat([groups[i].assign(track_id=j) for j, i in enumerate(pick)], ignore_index=True)
-        g = estimate_tracks(sample, w, h, margin_frac=0.0)
+        g = estimate_tracks(sample, w, h, margin_frac=0.0, edge_cut=True)
         if g.confidence > 0:
             angles.append(ray_angle_deg(g.vp, ref, w, h))
             dy.append(abs(g.vp[1] - ref[1]))
     return float(np.median(angles)), float(np.percentile(angles, 75)), float(np.median(dy))
-
-
-def whole_boxes(tracks: pd.DataFrame, w: int, h: int, border_px: float = 2.0) -> pd.DataFrame:
-    """The boxes not cut by the frame's edge: a cut box's bottom-centre stops following its vehicle."""
-    return tracks[(tracks["x1"] > border_px) & (tracks["y1"] > border_px) & (tracks["x2"] < w - border_px)
-                  & (tracks["y2"] < h - border_px)]
 
 
 def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
@@ -174,7 +168,7 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.pipeline import detect_and_track
     from topview.track import make_tracker
     from topview.vp.motion import FeatureTracer, pool_motion
-    from topview.vp.tracks import estimate_tracks, pool_tracks
+    from topview.vp.tracks import estimate_tracks, pool_tracks, whole_boxes
 
     root = DATA / "jamcam_labelled"
     rows = []
@@ -186,10 +180,10 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
         h, w = frame.shape[:2]
         # human boxes are tight, so no margin below the trajectories' top is needed for the reference
         gt = gt.assign(**{"class": "car"})
-        ref = estimate_tracks(gt, w, h, margin_frac=0.0).vp
+        ref = estimate_tracks(gt, w, h, margin_frac=0.0, edge_cut=True).vp
         spread = reference_spread(gt, ref, w, h)
         # the same without the boxes cut by the frame's edge (vehicles entering or leaving the view)
-        ref_whole = estimate_tracks(whole_boxes(gt, w, h), w, h, margin_frac=0.0).vp
+        ref_whole = estimate_tracks(gt, w, h, margin_frac=0.0).vp
         print(f"  {video.stem[-11:]}: reference VP {np.round(ref, 1).tolist()} from {gt['track_id'].nunique()} annotated "
               f"tracks; resampling the tracks moves it by {spread[0]:.1f} deg (median), {spread[1]:.1f} deg (75th "
               f"percentile), {spread[2]:.1f} px vertically (median); without the {(~gt.index.isin(whole_boxes(gt, w, h).index)).sum()} "

@@ -154,7 +154,7 @@ def test_motion_and_auto_agree_with_the_annotated_traffic_of_a_real_clip(jamcam_
 
     clip, frame, tracks, motion = jamcam_07355
     gt = read_mot(LABELLED / "mot_gt" / f"{clip.stem}.txt").assign(**{"class": "car"})
-    reference = estimate_tracks(gt, W, H, margin_frac=0.0).vp
+    reference = estimate_tracks(gt, W, H, margin_frac=0.0, edge_cut=True).vp
     m = estimate(frame, "motion", tracks=tracks, motion=motion)
     a = estimate(frame, "auto", tracks=tracks, motion=motion)
     assert ray_angle_deg(m.vp, reference, W, H) < 3.0, (m.vp, reference, m.extra)

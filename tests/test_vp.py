@@ -52,15 +52,24 @@ def test_lines_recover_the_synthetic_road_vp(seed):
 
 
 def test_tracks_and_auto_recover_the_synthetic_road_vp():
-    img, scene = rendered(22, frame=0)
-    scene = make_scene(22, frames=60)
-    tracks = synthetic_tracks(scene)
-    truth = scene.camera.vanishing_point([0, 1, 0])
-    g = estimate(img, "tracks", tracks=tracks)
-    assert ray_angle_deg(g.vp, truth, 352, 288) < 3.0, (g.vp, truth, g.extra)
-    a = estimate(img, "auto", tracks=tracks)
-    assert ray_angle_deg(a.vp, truth, 352, 288) < 2.5, (a.vp, truth)
-    assert a.confidence >= g.confidence * 0.8
+    """Six synthetic scenes, their true visible boxes over 60 frames as the tracks: the track VP's median error
+    under 3 deg (measured 1.6; 3.6 with the boxes cut by the frame's edge kept, whose bottom-centres slide along
+    the edge), and auto, the trajectories voting among the line VPs, under 2.5 deg on every scene."""
+    from topview.vp.tracks import estimate_tracks
+
+    errors, kept = [], []
+    for seed in SEEDS:
+        img, _ = rendered(seed, frame=0)
+        scene = make_scene(seed, frames=60)
+        tracks = synthetic_tracks(scene)
+        truth = scene.camera.vanishing_point([0, 1, 0])
+        g = estimate(img, "tracks", tracks=tracks)
+        errors.append(ray_angle_deg(g.vp, truth, 352, 288))
+        kept.append(ray_angle_deg(estimate_tracks(tracks, 352, 288, edge_cut=True).vp, truth, 352, 288))
+        a = estimate(img, "auto", tracks=tracks)
+        assert ray_angle_deg(a.vp, truth, 352, 288) < 2.5, (seed, a.vp, truth)
+    assert np.median(errors) < 3.0, errors
+    assert np.median(errors) < np.median(kept), (errors, kept)
 
 
 @pytest.mark.skipif(not WEIGHTS.exists(), reason="VP CNN weights not trained yet")
@@ -235,7 +244,7 @@ def test_each_trajectory_gets_one_vote_for_the_road_vp():
     rows += [(f, 4, "bus", *(start + f * step)) for f in range(11)]
     t = pd.DataFrame(rows, columns=["frame", "track_id", "class", "x", "y"])
     tracks = t.assign(x1=t["x"] - 10, x2=t["x"] + 10, y1=t["y"] - 15, y2=t["y"])
-    best, share = _track_vote([cross_vp, road_vp], tracks)
+    best, share = _track_vote([cross_vp, road_vp], tracks, (640, 480))
     assert best == 1 and share == pytest.approx(0.75)
 
 

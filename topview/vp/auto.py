@@ -28,7 +28,8 @@ def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
     return normalise_line([a, b, -(a * point[0] + b * point[1])])
 
 
-def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) -> tuple[int | None, float]:
+def _track_vote(candidates, tracks: pd.DataFrame, frame_size: tuple[int, int],
+                threshold_deg: float = 5.0) -> tuple[int | None, float]:
     """The line VP the vehicle trajectories agree with most: (index, share of the trajectories supporting it).
 
     One vote per trajectory; a tie goes to the candidate with the most line support (the lines find them in that
@@ -39,7 +40,7 @@ def _track_vote(candidates, tracks: pd.DataFrame, threshold_deg: float = 5.0) ->
     from topview.vp.lines import angular_residual
     from topview.vp.tracks import trajectory_segments
 
-    seg = trajectory_segments(tracks)
+    seg = trajectory_segments(tracks, frame_size=frame_size)
     if len(seg) < 2 or not candidates:
         return None, 0.0
     vps = np.array([[v[0], v[1], 1.0] for v in candidates])
@@ -121,7 +122,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
             # lines' direction through it) passes below the centre is not a ground direction
             a, b, _ = from_lines.horizon
             candidates = [v for v in candidates if a * (v[0] - w / 2) + b * (v[1] - h / 2) < 0]
-        best, share = _track_vote(candidates, tracks)
+        best, share = _track_vote(candidates, tracks, (w, h))
         evidence["track_vote_share"] = share
         if best is not None and share >= 0.4:
             vp = np.asarray(candidates[best], float)

@@ -169,6 +169,10 @@ def estimate_motion(segments: np.ndarray, width: int, height: int, vehicles: np.
         travel = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
         share, agreeing = float(support / travel.sum()), float(inl.sum())
     confidence = float(np.clip(share * min(1.0, agreeing / needed), 0, 1))
+    if vehicles is not None and votes is not None and len(np.unique(inverse[inl])) < 2:
+        # one vehicle's features run side by side: where they meet is noise (a synthetic clip's single car put
+        # the VP 156 deg off, below the image)
+        return no_evidence(width, height, "motion", "the features of fewer than two vehicles agree on a VP")
     xy = vp[:2] / vp[2]
     if xy[1] > top and not is_far_vp(xy, width, height):
         # the refit on the inliers left the search's bound: the lines meet among the features themselves (seen on

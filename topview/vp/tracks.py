@@ -33,13 +33,31 @@ def track_axes(track_id, x, y) -> pd.DataFrame:
                          "curvature": np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-12))})
 
 
-def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_curvature: float = 0.08
-                        ) -> np.ndarray:
+#: a box within this many pixels of the frame's edge is cut by it
+EDGE_PX = 2.0
+
+
+def whole_boxes(tracks: pd.DataFrame, width: int, height: int, border_px: float = EDGE_PX) -> pd.DataFrame:
+    """The boxes the frame's edge does not cut."""
+    return tracks[(tracks["x1"] > border_px) & (tracks["y1"] > border_px) & (tracks["x2"] < width - border_px)
+                  & (tracks["y2"] < height - border_px)]
+
+
+def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_curvature: float = 0.08,
+                        frame_size: tuple[int, int] | None = None) -> np.ndarray:
     """One segment (x1, y1, x2, y2) per moving, roughly straight vehicle track: the total-least-squares line
-    through its box bottom-centres (the bottom-centre is what moves along the lane), spanning its travel."""
+    through its box bottom-centres (the bottom-centre is what moves along the lane), spanning its travel.
+
+    ``frame_size`` (width, height): boxes cut by the frame's edge are left out first. A vehicle entering or
+    leaving the view has its box clamped to the edge, and the clamped box's bottom-centre slides along the edge
+    instead of following the vehicle: on the 12 synthetic clips of ``pipelines/evaluate_geometry.py`` (true
+    boxes, 2% jitter) the track VP's median error fell from 10.2 to 2.6 deg without them; on the annotated
+    JamCam 03601 clip they move the reference VP 15 deg (``pipelines/evaluate_vp.py``)."""
     t = tracks
     if "class" in t:
         t = t[t["class"].isin(VEHICLES)]
+    if frame_size is not None:
+        t = whole_boxes(t, *frame_size)
     if t.empty:
         return np.zeros((0, 4))
     a = track_axes(t["track_id"], (t["x1"] + t["x2"]) / 2, t["y2"])
@@ -49,9 +67,11 @@ def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_c
 
 
 def estimate_tracks(tracks: pd.DataFrame, width: int, height: int, seed: int = 0,
-                    threshold_deg: float = 3.0, margin_frac: float = 0.1) -> SceneGeometry:
-    """Road VP from the trajectories of one clip, or of several clips of one camera (see :func:`pool_tracks`)."""
-    seg = trajectory_segments(tracks)
+                    threshold_deg: float = 3.0, margin_frac: float = 0.1, edge_cut: bool = False) -> SceneGeometry:
+    """Road VP from the trajectories of one clip, or of several clips of one camera (see :func:`pool_tracks`).
+    ``edge_cut``: keep the boxes cut by the frame's edge (see :func:`trajectory_segments`; for the reference VP
+    of the annotated clips, which is defined with them)."""
+    seg = trajectory_segments(tracks, frame_size=None if edge_cut else (width, height))
     if len(seg) < 2:
         return no_evidence(width, height, "tracks", f"{len(seg)} usable straight vehicle trajectories")
     # a camera looking down sees the whole road below the horizon, so the road VP is above every trajectory
