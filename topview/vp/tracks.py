@@ -51,7 +51,7 @@ def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_c
     ``frame_size`` (width, height): boxes cut by the frame's edge are left out first. A vehicle entering or
     leaving the view has its box clamped to the edge, and the clamped box's bottom-centre slides along the edge
     instead of following the vehicle: on the 12 synthetic clips of ``pipelines/evaluate_geometry.py`` (true
-    boxes, 2% jitter) the track VP's median error fell from 10.2 to 2.6 deg without them; on the annotated
+    boxes, 2% jitter) the track VP's median error fell from 10.2 to 4.3 deg without them; on the annotated
     JamCam 03601 clip they move the reference VP 15 deg (``pipelines/evaluate_vp.py``)."""
     t = tracks
     if "class" in t:
