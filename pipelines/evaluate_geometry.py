@@ -358,6 +358,9 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                 vps["motion"] = vps["motion"].vp if vps["motion"].confidence > 0 else None
                 vp_rows += [{"method": m, "seed": 500 + k, "angle_deg": np.nan if v is None else
                              ray_angle_deg(v, truth["vp_road_px"], *size)} for m, v in vps.items()]
+            def vp_error(vp):  # the true road VP is a pinhole's: with a lens, the canvas is another image
+                return ray_angle_deg(vp, truth["vp_road_px"], *size) if not lens_k else float("nan")
+
             found = metric.evidence.get("lens_estimate") or {}
             if "motion" in geometry.extra:
                 print(f"    motion VP {np.round(geometry.extra['motion']['vp'], 1).tolist()} (confidence "
@@ -370,8 +373,7 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                   f"height {metric.camera.height_m:.1f} m (true {c['height_m']:.1f}), tilt "
                   f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
                   f"median within 40 m {seed_median:.2f} m (without the motion VP {boxes_median:.2f} m; VP "
-                  f"{ray_angle_deg(geometry.vp, truth['vp_road_px'], *size) if not lens_k else float('nan'):.2f} "
-                  f"deg vs {ray_angle_deg(boxes_geometry.vp, truth['vp_road_px'], *size) if not lens_k else float('nan'):.2f}); "
+                  f"{vp_error(geometry.vp):.2f} deg vs {vp_error(boxes_geometry.vp):.2f}); "
                   f"{metric.evidence['focal_source']}; {metric.evidence['scale_source']}")
     if vp_rows:
         vp = pd.DataFrame(vp_rows).groupby("method", sort=False)["angle_deg"]

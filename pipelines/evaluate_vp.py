@@ -184,10 +184,12 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
         spread = reference_spread(gt, ref, w, h)
         # the same without the boxes cut by the frame's edge (vehicles entering or leaving the view)
         ref_whole = estimate_tracks(gt, w, h, margin_frac=0.0).vp
-        print(f"  {video.stem[-11:]}: reference VP {np.round(ref, 1).tolist()} from {gt['track_id'].nunique()} annotated "
-              f"tracks; resampling the tracks moves it by {spread[0]:.1f} deg (median), {spread[1]:.1f} deg (75th "
-              f"percentile), {spread[2]:.1f} px vertically (median); without the {(~gt.index.isin(whole_boxes(gt, w, h).index)).sum()} "
-              f"boxes cut by the frame's edge: {np.round(ref_whole, 1).tolist()}, {ray_angle_deg(ref_whole, ref, w, h):.1f} deg away")
+        cut = len(gt) - len(whole_boxes(gt, w, h))
+        print(f"  {video.stem[-11:]}: reference VP {np.round(ref, 1).tolist()} from {gt['track_id'].nunique()} "
+              f"annotated tracks; resampling the tracks moves it by {spread[0]:.1f} deg (median), {spread[1]:.1f} "
+              f"deg (75th percentile), {spread[2]:.1f} px vertically (median); without the {cut} of {len(gt)} boxes "
+              f"cut by the frame's edge: {np.round(ref_whole, 1).tolist()}, "
+              f"{ray_angle_deg(ref_whole, ref, w, h):.1f} deg away")
         tracer = FeatureTracer()
         with ClipReader(video) as reader:
             tracks, _, _ = detect_and_track(reader, make_detector(detector), make_tracker("bytetrack"), tracer=tracer)

@@ -21,9 +21,9 @@ from topview.vp.tracks import VEHICLES, track_axes
 from topview.vp.types import SceneGeometry, horizontal_line_through, is_far_vp, no_evidence, ray_angle_deg
 
 #: pyramidal Lucas-Kanade settings: an 11 px window over 3 pyramid levels follows ~20 px a frame (a car at 50 km/h
-#: 10 m from a 352x288 camera moves ~10 px a frame at 25 fps). With 150 features it costs 1.3 ms a frame here, a
-#: 15 px window over 4 levels with 300 features 4.1 ms; on the 12 synthetic clips the motion VP's median error was
-#: 0.57 and 0.89 deg, on JamCam 07355 1.3 and 2.4 deg (pipelines/evaluate_vp.py)
+#: 10 m from a 352x288 camera moves ~10 px a frame at 25 fps). Measured here while choosing them: with 150 features
+#: 1.3 ms a frame, against 4.1 ms for a 15 px window over 4 levels and 300 features, whose motion VP was no better
+#: (median 0.89 against 0.57 deg on the 12 synthetic clips, 2.4 against 1.3 deg on JamCam 07355)
 LK_PARAMS = dict(winSize=(11, 11), maxLevel=2,
                  criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.03))
 MAX_BACKTRACK_PX = 0.5  # forward-backward check: a feature that does not come back to itself was lost
@@ -79,8 +79,13 @@ class FeatureTracer:
             b[:, [1, 3]] = np.clip(b[:, [1, 3]], 0, gray.shape[0])
             for x1, y1, x2, y2 in b:  # a few boxes a frame
                 mask[y1:y2, x1:x2] = 255
-        for x, y in self._pts.reshape(-1, 2).astype(int):  # no new feature on top of a followed one
-            cv2.circle(mask, (int(x), int(y)), int(self.min_distance_px), 0, -1)
+        if len(self._pts):  # no new feature on top of a followed one: their pixels, dilated by the spacing
+            followed = np.zeros(gray.shape, np.uint8)
+            xy = np.clip(np.round(self._pts.reshape(-1, 2)).astype(int), 0, [gray.shape[1] - 1, gray.shape[0] - 1])
+            followed[xy[:, 1], xy[:, 0]] = 1
+            r = int(self.min_distance_px)
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+            mask[cv2.dilate(followed, disk) > 0] = 0
         new = cv2.goodFeaturesToTrack(gray, room, self.quality, self.min_distance_px, mask=mask)
         if new is None:
             return
@@ -100,9 +105,9 @@ class FeatureTracer:
 def motion_segments(points: pd.DataFrame, tracks: pd.DataFrame | None = None, min_points: int = 12,
                     min_travel_px: float = 15.0, max_curvature: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """One segment (x1, y1, x2, y2) per feature that moved far and straight (the total-least-squares line through
-    its positions, spanning its travel), and the vehicle carrying it (:func:`carried_by`), -1 without ``tracks``. Features on no track's box are left out when
-    ``tracks`` are given (they were on a detection the tracker did not confirm). Parked vehicles' and the
-    background's features do not move; turning ones are not straight."""
+    its positions, spanning its travel), and the vehicle carrying it (:func:`carried_by`; -1 without ``tracks``).
+    With ``tracks``, features on no track's box are left out (they were on a detection the tracker did not
+    confirm). Parked vehicles' and the background's features do not move; turning ones are not straight."""
     if points.empty:
         return np.zeros((0, 4)), np.zeros(0, np.int64)
     a = track_axes(points["id"], points["x"], points["y"])
