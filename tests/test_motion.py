@@ -175,3 +175,31 @@ def test_cli_motion_vp_of_a_clip_and_a_clear_error_for_a_still(tmp_path, capsys)
     cv2.imwrite(str(still), np.full((H, W, 3), 128, np.uint8))
     assert main(["vp", str(still), "--method", "motion"]) == 2
     assert "needs a clip" in capsys.readouterr().err
+
+
+def test_features_seen_through_a_lens_are_straight_again_on_its_canvas():
+    """Features driving straight toward a VP on a barrel lens' undistorted canvas run bent on the frame; moved
+    back onto the canvas (points_on_canvas, as the metric calibration does) they meet at that VP again."""
+    from topview.camera.lens import DivisionLens
+    from topview.camera.select import points_on_canvas
+
+    lens = DivisionLens(-0.5, W, H)
+    cw, ch = lens.canvas_size
+    vp = np.array([cw * 0.55, ch * 0.1])
+    rows = []
+    for fid, x0 in enumerate(np.linspace(cw * 0.15, cw * 0.85, 24)):
+        start = np.array([x0, ch * 0.9])
+        path = start + np.linspace(0, 0.6, 20)[:, None] * (vp - start)
+        rows.append(pd.DataFrame({"id": fid, "frame": np.arange(20), "x": path[:, 0], "y": path[:, 1]}))
+    canvas = pd.concat(rows, ignore_index=True)
+    xy = lens.to_frame(canvas[["x", "y"]].to_numpy())
+    on_frame = canvas.assign(x=xy[:, 0], y=xy[:, 1])
+    back = points_on_canvas(on_frame, lens)
+    np.testing.assert_allclose(back[["x", "y"]].to_numpy(), canvas[["x", "y"]].to_numpy(), atol=1e-3)
+    seg, _ = motion_segments(back)
+    g = estimate_motion(seg, cw, ch)
+    assert ray_angle_deg(g.vp, vp, cw, ch) < 0.2, (g.vp, vp)
+    # fitted on the frame, where the same tracks curve, their VP taken to the canvas misses
+    bent, _ = motion_segments(on_frame, max_curvature=1.0)
+    missed = lens.to_canvas(estimate_motion(bent, W, H).vp[None])[0]
+    assert ray_angle_deg(missed, vp, cw, ch) > 1.0, missed
