@@ -1,8 +1,8 @@
 """``auto``: combine the CNN, line, motion and track evidence, preferring agreement.
 
-The motion of features on the vehicles (:mod:`topview.vp.motion`) says which line VP is the road's, within a few
-degrees; the lines pin it down. Where no line VP agrees with the motion, the box trajectories vote among the line
-VPs as before; the CNN is the fallback for frames with neither.
+The motion of features on the vehicles (:mod:`topview.vp.motion`) confirms the lines' road VP where it agrees with
+it (the lines are the more precise). Otherwise the box trajectories say which line VP is the road's, and the lines
+pin it down; the CNN is the fallback for frames with neither.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from topview.vp.types import SceneGeometry, is_far_vp, normalise_line, ray_angle
 
 AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
 #: a line VP this close to the motion VP is the same direction, found more precisely; a farther one is another
-#: family. The motion VP is 0.03-1.7 deg off on the synthetic clips (flat-shaded vehicles, a handful in 4 s) where
-#: the lines are within 0.4 deg, and 1.8 deg off the annotated traffic of JamCam 07355 where the lines are 0.3
+#: family. The motion VP is 0.4 deg off in the median on the synthetic clips (flat-shaded vehicles, a handful in
+#: 4 s) but up to 3-6 deg, where the lines are within 0.4; and 1.4 deg off the annotated traffic of JamCam 07355
 MOTION_AGREE_DEG = 5.0
 MIN_MOTION_CONFIDENCE = 0.2
 
@@ -57,7 +57,7 @@ def _with_motion(from_lines: SceneGeometry, from_motion: SceneGeometry, w: int, 
 
     Why not: on JamCam 03601 (Blackfriars Rd, rising to the bridge) the features' VP is the near road's
     direction, 40-60 px below where the far traffic is still seen; a level horizon through it put a bus 294 m
-    away at 69 m/s. The features' VP also sits a few pixels low on the synthetic clips (median +5 px, 9 of 11)."""
+    away at 69 m/s."""
     evidence = {"lines": from_lines.as_json(), "motion": from_motion.as_json()}
     if from_lines.confidence <= 0:
         evidence["lines_result"] = from_lines
