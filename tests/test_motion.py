@@ -50,6 +50,16 @@ def test_the_tracer_follows_a_moving_textured_patch_inside_its_box():
     assert (first["x"] >= 99).all() and (first["x"] <= 141).all()  # seeded in the box only
 
 
+def test_the_tracer_stops_at_its_memory_cap_and_says_where():
+    rng = np.random.default_rng(1)
+    tracer = FeatureTracer(max_points=500)
+    frame = (rng.random((H, W)) * 255).astype(np.uint8)
+    for f in range(40):
+        tracer.update(np.roll(frame, f, axis=1), f)
+    held = len(tracer.points())
+    assert 500 <= held < 500 + 150 and tracer.stopped_at is not None and tracer.stopped_at < 40
+
+
 def test_one_vote_per_vehicle_keeps_a_crossing_bus_from_outvoting_the_road():
     """Six cars drive to the road VP, three features each; one bus crosses with forty features toward another
     VP. Feature by feature the bus wins; one vote per vehicle finds the road."""

@@ -243,6 +243,10 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
         tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
                                                batch_size=getattr(det, "batch_size", 8), on_frames=on_frames,
                                                stride=stride, tracer=tracer)
+        if tracer is not None and tracer.stopped_at is not None:
+            warnings.append(f"{info.path.name}: the motion VP's features were followed up to frame "
+                            f"{tracer.stopped_at} only (geometry.motion_vp holds at most {tracer.max_points:,} "
+                            f"positions)")
     calibration = None
     if geometry and len(tracks):
         t0 = time.perf_counter()

@@ -34,12 +34,17 @@ class FeatureTracer:
 
     Call :meth:`update` with each decoded frame in order (a frame stride is fine) and, where known, that frame's
     vehicle boxes (N, 4): new features are only seeded inside them. Without boxes they are seeded anywhere.
+    ``max_points``: it stops once it holds this many positions (32 bytes each; the default, 64 MB, is about 9
+    minutes of 25 fps video at 150 features), so a long clip does not grow without bound; ``stopped_at`` then
+    says at which frame. A 10-second JamCam clip holds about 37,000.
     """
 
     def __init__(self, max_features: int = 150, seed_every: int = 5, min_distance_px: float = 5.0,
-                 quality: float = 0.01):
+                 quality: float = 0.01, max_points: int = 2_000_000):
         self.max_features, self.seed_every = max_features, seed_every
         self.min_distance_px, self.quality = min_distance_px, quality
+        self.max_points, self.stopped_at = max_points, None
+        self._held = 0
         self._prev: np.ndarray | None = None
         self._pts = np.zeros((0, 1, 2), np.float32)
         self._ids = np.zeros(0, np.int64)
@@ -48,6 +53,11 @@ class FeatureTracer:
         self._rows: list[np.ndarray] = []  # per frame (k, 4): id, frame, x, y
 
     def update(self, image: np.ndarray, frame: int, boxes: np.ndarray | None = None) -> None:
+        if self.stopped_at is not None:
+            return
+        if self._held >= self.max_points:
+            self.stopped_at = frame
+            return
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         if self._prev is not None and len(self._pts):
             nxt, ok, _ = cv2.calcOpticalFlowPyrLK(self._prev, gray, self._pts, None, **LK_PARAMS)
@@ -65,6 +75,7 @@ class FeatureTracer:
         if len(self._ids):
             p = self._pts.reshape(-1, 2)
             self._rows.append(np.column_stack([self._ids, np.full(len(p), frame), p[:, 0], p[:, 1]]))
+            self._held += len(p)
 
     def _seed(self, gray: np.ndarray, boxes: np.ndarray | None) -> None:
         room = self.max_features - len(self._ids)
