@@ -275,7 +275,9 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
     from topview.geometry.observations import build_observations
     from topview.camera.view import clip_background
     from topview.synth import synth
+    from topview.vp import estimate
     from topview.vp.motion import trace_clip
+    from topview.vp.tracks import estimate_tracks
 
     rows, pair_rows, vp_rows = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
@@ -347,20 +349,17 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                                   grp["ey"].to_numpy()[i] - grp["ey"].to_numpy()[j])
                     pair_rows.append(pd.DataFrame({"mode": name, "abs_err_m": np.abs(ed - td),
                                                    "rel_err": np.abs(ed - td) / np.maximum(td, 0.5)}))
-            if not lens_k:  # each VP estimator on this clip, against the true road VP
-                from topview.vp import estimate
-                from topview.vp.tracks import estimate_tracks
+            def vp_error(vp):  # the true road VP is a pinhole's: with a lens, the canvas is another image
+                return ray_angle_deg(vp, truth["vp_road_px"], *size) if not lens_k else float("nan")
 
+            if not lens_k:  # each VP estimator on this clip, against the true road VP
                 vps = {"auto (the metric camera's)": geometry.vp, "lines": estimate(frame, "lines").vp,
                        "tracks": estimate(frame, "tracks", tracks=tracks).vp,
                        "tracks, edge-cut boxes kept": estimate_tracks(tracks, *size, edge_cut=True).vp,
                        "motion": estimate(frame, "motion", tracks=tracks, motion=motion)}
                 vps["motion"] = vps["motion"].vp if vps["motion"].confidence > 0 else None
-                vp_rows += [{"method": m, "seed": 500 + k, "angle_deg": np.nan if v is None else
-                             ray_angle_deg(v, truth["vp_road_px"], *size)} for m, v in vps.items()]
-            def vp_error(vp):  # the true road VP is a pinhole's: with a lens, the canvas is another image
-                return ray_angle_deg(vp, truth["vp_road_px"], *size) if not lens_k else float("nan")
-
+                vp_rows += [{"method": m, "seed": 500 + k, "angle_deg": np.nan if v is None else vp_error(v)}
+                            for m, v in vps.items()]
             found = metric.evidence.get("lens_estimate") or {}
             if "motion" in geometry.extra:
                 print(f"    motion VP {np.round(geometry.extra['motion']['vp'], 1).tolist()} (confidence "

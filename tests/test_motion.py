@@ -119,7 +119,7 @@ def test_pooled_features_meet_the_boxes_of_their_own_clip():
 
 def test_motion_recovers_the_synthetic_road_vp(tmp_path):
     """A rendered 4-second clip (synthetic seed 509), features seeded in its ground-truth boxes: the motion VP
-    within 1.5 deg of the true one (0.57 deg median over the 12 clips of ``pipelines/evaluate_geometry.py``), and
+    within 1.5 deg of the true one (0.4-0.5 deg median over the 12 clips of ``pipelines/evaluate_geometry.py``), and
     auto, which keeps the lines' VP it agrees with, within 0.5 deg (measured 0.17)."""
     from topview.camera.view import clip_background
     from topview.synth import synth
@@ -157,7 +157,7 @@ def jamcam_07355():
 @needs_models
 def test_motion_and_auto_agree_with_the_annotated_traffic_of_a_real_clip(jamcam_07355):
     """JamCam 07355 (Pentonville Road): against the VP of the 18 human-annotated tracks (whose own resampling
-    spread is 0.9 deg), the motion VP within 3 deg (measured 1.4) and auto, which keeps the line VP agreeing
+    spread is 0.9 deg), the motion VP within 3 deg (measured 1.5) and auto, which keeps the line VP agreeing
     with it, within 1 deg (measured 0.3); the box trajectories alone are 8 deg off."""
     from topview.io.mot import read_mot
     from topview.vp.tracks import estimate_tracks

@@ -86,11 +86,12 @@ def _load_manifest_or_default(path: Path):
     return load_manifest(path)
 
 
-def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False):
+def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False,
+                      with_motion: bool = True):
     """A still or a clip's median background (the scene without its traffic and noise, as the pipeline
-    calibrates on), and (for clips, when asked) its ByteTrack tracks and the features followed on its vehicles
-    (:class:`~topview.vp.motion.FeatureTracer`); for a still, no motion and no tracks, or with ``detect_still``
-    its detected road users as one-frame tracks (their sizes help set a camera's scale)."""
+    calibrates on), and (for clips, when asked) its ByteTrack tracks and, with ``with_motion``, the features
+    followed on its vehicles (:class:`~topview.vp.motion.FeatureTracer`), else None; for a still, no motion and no tracks, or with ``detect_still`` its detected road users as
+    one-frame tracks (their sizes help set a camera's scale)."""
     from topview.io.images import read_image
     from topview.io.video import STILL_SUFFIXES, ClipReader
 
@@ -110,12 +111,12 @@ def _frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: 
     from topview.track import make_tracker
     from topview.vp.motion import FeatureTracer
 
-    tracer = FeatureTracer()
+    tracer = FeatureTracer() if with_motion else None
     with ClipReader(path) as reader:
         detector = make_detector(replay_for_clip(manifest.detector.model, path), manifest)
         tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
                                         max_frames=max_frames, tracer=tracer)
-    return frame, tracks, tracer.points()
+    return frame, tracks, tracer.points() if tracer is not None else None
 
 
 @lru_cache(maxsize=16)
@@ -133,7 +134,8 @@ def _clip_signature(path: str):
     return background_signature(_clip_background(path))
 
 
-def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False):
+def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False,
+                             with_motion: bool = True):
     """The first input's frame (a clip's median background), and the tracks and feature tracks of it and of
     every ``--pool`` clip (one camera), ids kept apart."""
     from topview.io.video import STILL_SUFFIXES
@@ -144,7 +146,7 @@ def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bo
     if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
         raise ValueError(f"--pool pools the trajectories of clips; {args.input} is a still")
     frame, tracks, motion = _frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
-                                              detect_still=detect_still)
+                                              detect_still=detect_still, with_motion=with_motion)
     if not pool or not with_tracks:
         return frame, tracks, motion
     from topview.camera.view import SAME_VIEW_MIN, view_similarity
@@ -153,7 +155,8 @@ def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bo
     motions = [] if tracks is None else [motion]
     reference = _clip_signature(str(args.input))
     for clip in pool:
-        other, more, more_motion = _frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True)
+        other, more, more_motion = _frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True,
+                                                     with_motion=with_motion)
         if other.shape != frame.shape:
             raise ValueError(f"{clip}: {other.shape[1]}x{other.shape[0]} frames, but {args.input} is "
                              f"{frame.shape[1]}x{frame.shape[0]}: pooled clips must share one view")
@@ -164,7 +167,8 @@ def _frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bo
         if more is not None:
             tables.append(more)
             motions.append(more_motion)
-    return frame, pool_tracks(tables), pool_motion(tables, motions)
+    pooled_motion = pool_motion(tables, motions) if motion is not None else None
+    return frame, pool_tracks(tables), pooled_motion
 
 
 def _cmd_vp(args: argparse.Namespace) -> int:
@@ -182,7 +186,10 @@ def _cmd_vp(args: argparse.Namespace) -> int:
     try:
         with_tracks = args.method in ("tracks", "motion", "auto")
         manifest = _load_manifest_or_default(args.manifest) if with_tracks else None
-        image, tracks, motion = _frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks)
+        # asked for by name, the motion is traced whatever the manifest says; for auto, as the pipeline does
+        with_motion = args.method == "motion" or (args.method == "auto" and manifest.geometry.motion_vp)
+        image, tracks, motion = _frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks,
+                                                         with_motion=with_motion)
         geometry = estimate(image, args.method, tracks=tracks, motion=motion)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -216,7 +223,8 @@ def _cmd_camera(args: argparse.Namespace) -> int:
     try:
         manifest = _load_manifest_or_default(args.manifest)
         camera = manifest.camera_table().get(args.camera or manifest.clip_camera_id(args.input) or "")
-        frame, tracks, motion = _frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True)
+        frame, tracks, motion = _frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True,
+                                                         with_motion=manifest.geometry.motion_vp)
         if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
@@ -452,7 +460,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
                                   if manifest.clip_camera_id(c) == args.camera), None)
         if clip is None:
             raise ValueError(f"no clip of camera {args.camera} in the manifest's archive; give one with --clip")
-        frame, tracks, motion = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True)
+        frame, tracks, motion = _frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True,
+                                                  with_motion=manifest.geometry.motion_vp)
         old = camera.calibration if camera is not None and camera.calibration else CalibrationOverride()
         manual = args.z is not None or args.x is not None
         override = old.model_copy(update={"mode": "paper", "z": args.z if args.z is not None else (old.z or 1.0),

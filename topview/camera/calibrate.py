@@ -185,11 +185,10 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     bus in view for the whole clip does not outvote four cars seen briefly. ``sizes``: class sizes over the
     defaults (:func:`~topview.geometry.box3d.class_sizes`)."""
     from topview.geometry.box3d import SCALE_RANGE, class_sizes, fit_boxes
+    from topview.vp.tracks import whole_boxes
 
     v = tracks[tracks["class"].isin(classes) & unoccluded(tracks)]
-    # boxes cut by the frame edge do not show the whole vehicle
-    v = v[(v["x1"] > border_px) & (v["y1"] > border_px) & (v["x2"] < cam.width - border_px)
-          & (v["y2"] < cam.height - border_px)]
+    v = whole_boxes(v, cam.width, cam.height, border_px)  # a box cut by the frame edge shows part of a vehicle
     xy0 = cam.ground_from_image(np.column_stack([((v["x1"] + v["x2"]) / 2).to_numpy(), v["y2"].to_numpy()]))
     ok = np.isfinite(xy0).all(1)
     v, xy0 = v[ok], xy0[ok]

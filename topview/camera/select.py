@@ -9,6 +9,7 @@ from topview.camera.calibrate import calibrate_metric, focal_from_vps
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.vp import estimate
+from topview.vp.tracks import EDGE_PX
 from topview.vp.types import SceneGeometry, is_far_vp
 
 
@@ -121,17 +122,16 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
     return cal, geometry
 
 
-def tracks_on_canvas(tracks: pd.DataFrame, lens, border_px: float = 2.0) -> pd.DataFrame:
+def tracks_on_canvas(tracks: pd.DataFrame, lens, border_px: float = EDGE_PX) -> pd.DataFrame:
     """Tracks with their boxes moved onto a lens' undistorted canvas (the boxes bounding the bent edges). Boxes
     cut by the frame's edge are left out first: on the canvas the frame's edge is no longer the image's, so the
     size fits could not tell them from whole ones; so are boxes the lens model cannot map (a fisheye's rim)."""
     if tracks is None or tracks.empty:
         return tracks
-    b = tracks[["x1", "y1", "x2", "y2"]].to_numpy(float)
-    whole = (b[:, 0] > border_px) & (b[:, 1] > border_px) & (b[:, 2] < lens.width - border_px) \
-        & (b[:, 3] < lens.height - border_px)
-    out = tracks[whole].copy()
-    c = lens.boxes_to_canvas(b[whole])
+    from topview.vp.tracks import whole_boxes
+
+    out = whole_boxes(tracks, lens.width, lens.height, border_px).copy()
+    c = lens.boxes_to_canvas(out[["x1", "y1", "x2", "y2"]].to_numpy(float))
     out[["x1", "y1", "x2", "y2"]] = c
     return out[np.isfinite(c).all(1)]
 

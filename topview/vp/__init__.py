@@ -31,13 +31,9 @@ def estimate(image_bgr, method: str = "auto", tracks=None, cnn=None, mask=None, 
             return no_evidence(w, h, "tracks", "no tracks given")
         return estimate_tracks(tracks, w, h)
     if method == "motion":
-        from topview.vp.motion import estimate_motion, motion_segments
-        from topview.vp.types import no_evidence
+        from topview.vp.motion import motion_vp
 
-        if motion is None or not len(motion):
-            return no_evidence(w, h, "motion", "no feature tracks given")
-        seg, vehicles = motion_segments(motion, tracks)
-        return estimate_motion(seg, w, h, vehicles if tracks is not None else None)
+        return motion_vp(motion, w, h, tracks)
     if method == "cnn":
         from topview.vp.cnn import CnnVP
 

@@ -17,7 +17,7 @@ from topview.vp.types import SceneGeometry, is_far_vp, normalise_line, ray_angle
 AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector tracks are off by several degrees
 #: a line VP this close to the motion VP is the same direction, found more precisely; a farther one is another
 #: family. The motion VP is 0.4 deg off in the median on the synthetic clips (flat-shaded vehicles, a handful in
-#: 4 s) but up to 3-6 deg, where the lines are within 0.4; and 1.4 deg off the annotated traffic of JamCam 07355
+#: 4 s) but up to 3-6 deg, where the lines are within 0.4; and 1.5 deg off the annotated traffic of JamCam 07355
 MOTION_AGREE_DEG = 5.0
 MIN_MOTION_CONFIDENCE = 0.2
 
@@ -87,10 +87,9 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     from_lines = estimate_lines(image_bgr, mask=mask, looks_down=looks_down, lens=lens)
     from_motion = None
     if motion is not None and len(motion):
-        from topview.vp.motion import estimate_motion, motion_segments
+        from topview.vp.motion import motion_vp
 
-        seg, vehicles = motion_segments(motion, tracks)
-        from_motion = estimate_motion(seg, w, h, vehicles if tracks is not None else None)
+        from_motion = motion_vp(motion, w, h, tracks)
         chosen = _with_motion(from_lines, from_motion, w, h) if from_motion.confidence >= MIN_MOTION_CONFIDENCE \
             else None
         if chosen is not None:

@@ -18,7 +18,7 @@ import pandas as pd
 
 from topview.vp.lines import ransac_vp
 from topview.vp.tracks import VEHICLES, track_axes
-from topview.vp.types import SceneGeometry, horizontal_line_through, is_far_vp, no_evidence, ray_angle_deg
+from topview.vp.types import SceneGeometry, horizontal_line_through, is_far_vp, no_evidence
 
 #: pyramidal Lucas-Kanade settings: an 11 px window over 3 pyramid levels follows ~20 px a frame (a car at 50 km/h
 #: 10 m from a 352x288 camera moves ~10 px a frame at 25 fps). Measured here while choosing them: with 150 features
@@ -152,9 +152,10 @@ def carried_by(points: pd.DataFrame, tracks: pd.DataFrame) -> pd.Series:
 def estimate_motion(segments: np.ndarray, width: int, height: int, vehicles: np.ndarray | None = None,
                     seed: int = 0, threshold_deg: float = 3.0, min_vehicles: int = 6) -> SceneGeometry:
     """Road VP as the best-supported intersection of the motion segments (RANSAC; a feature agrees within
-    ``threshold_deg``: at 352x288 a corner followed over a few dozen pixels wanders by a pixel or two. On the 12
-    synthetic clips of ``pipelines/evaluate_geometry.py`` 3 deg gave a median error of 0.57 deg (worst 3.2),
-    1.5 deg 0.82 (worst 12.7); one vote per feature instead of per vehicle, 0.74 (worst 110)).
+    ``threshold_deg``: at 352x288 a corner followed over a few dozen pixels wanders by a pixel or two. Measured
+    while choosing, on the 12 synthetic clips of ``pipelines/evaluate_geometry.py``: 3 deg gave a median error
+    of 0.57 deg (worst 3.2), 1.5 deg 0.82 (worst 12.7); one vote per feature instead of per vehicle, 0.74 (worst
+    110)).
 
     With ``vehicles`` (each segment's vehicle, from :func:`motion_segments`) every vehicle has one vote, shared by
     its features: a bus carries dozens of corners, a car a handful, and one bus crossing the view must not
@@ -179,13 +180,7 @@ def estimate_motion(segments: np.ndarray, width: int, height: int, vehicles: np.
                                                     "camera looking down sees the road VP above the road)")
     if abs(vp[2]) < 1e-12:
         return no_evidence(width, height, "motion", "the feature tracks are parallel in the image")
-    if votes is not None:
-        share, agreeing = float(support / len(ids)), float(support)
-    else:
-        travel = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
-        share, agreeing = float(support / travel.sum()), float(inl.sum())
-    confidence = float(np.clip(share * min(1.0, agreeing / needed), 0, 1))
-    if vehicles is not None and votes is not None and len(np.unique(inverse[inl])) < 2:
+    if votes is not None and len(np.unique(inverse[inl])) < 2:
         # one vehicle's features run side by side: where they meet is noise (a synthetic clip's single car put
         # the VP 156 deg off, below the image)
         return no_evidence(width, height, "motion", "the features of fewer than two vehicles agree on a VP")
@@ -195,30 +190,26 @@ def estimate_motion(segments: np.ndarray, width: int, height: int, vehicles: np.
         # a synthetic clip whose features were all on far vehicles near the VP: 12.7 deg off)
         return no_evidence(width, height, "motion", f"the feature tracks meet at y = {xy[1]:.0f} px, among the "
                                                     f"moving features (top {top:.0f} px), not above them")
-    extra = {"features": int(len(seg)), "inliers": int(inl.sum()),
-             "spread_deg": _bootstrap_spread(seg, votes, inverse, xy, width, height, threshold_deg, top)}
+    if votes is not None:
+        share, agreeing = float(support / len(ids)), float(support)
+    else:
+        travel = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+        share, agreeing = float(support / travel.sum()), float(inl.sum())
+    confidence = float(np.clip(share * min(1.0, agreeing / needed), 0, 1))
+    extra = {"features": int(len(seg)), "inliers": int(inl.sum())}
     if votes is not None:
         extra.update(vehicles=int(len(ids)), agreeing_vehicles=round(agreeing, 2))
     return SceneGeometry(xy, horizontal_line_through(xy), "motion", confidence, extra)
 
 
-def _bootstrap_spread(seg, votes, inverse, vp, width, height, threshold_deg, top, draws: int = 40) -> float:
-    """Median angle (deg, at the bottom centre) between the VP and the VPs of the vehicles (or, without vehicles,
-    the features) resampled with replacement: how far the VP would move with other traffic in view."""
-    rng = np.random.default_rng(1)
-    groups = inverse if inverse is not None else np.arange(len(seg))
-    n = int(groups.max()) + 1
-    angles = []
-    for _ in range(draws):  # a few dozen RANSAC runs on at most a few hundred segments
-        weight = np.bincount(rng.integers(0, n, n), minlength=n)[groups].astype(float)
-        keep = weight > 0
-        if keep.sum() < 2:
-            continue
-        v = weight[keep] if votes is None else (votes * weight)[keep]
-        h, _, _ = ransac_vp(seg[keep], rng, threshold_deg=threshold_deg, max_y=top, votes=v)
-        if abs(h[2]) > 1e-12:
-            angles.append(ray_angle_deg(h[:2] / h[2], vp, width, height))
-    return float(np.median(angles)) if angles else float("inf")
+def motion_vp(points: pd.DataFrame | None, width: int, height: int,
+              tracks: pd.DataFrame | None = None) -> SceneGeometry:
+    """The motion VP of a clip's feature tracks: one vote per vehicle of ``tracks`` when given, else per
+    feature (:func:`motion_segments`, :func:`estimate_motion`)."""
+    if points is None or not len(points):
+        return no_evidence(width, height, "motion", "no feature tracks given")
+    seg, vehicles = motion_segments(points, tracks)
+    return estimate_motion(seg, width, height, vehicles if tracks is not None else None)
 
 
 def trace_clip(path, tracks: pd.DataFrame | None = None, max_frames: int | None = None, stride: int = 1,
