@@ -32,12 +32,11 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, focal_from_vps, unit_camera
+from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, unit_camera
 from topview.camera.dashes import dashed_lines, pattern_duties
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
-from topview.camera.select import pick_vp2
 from topview.vp.lines import estimate_lines
 from topview.vp.types import ray_angle_deg
 

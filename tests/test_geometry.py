@@ -136,7 +136,7 @@ def test_steep_real_views_keep_their_ground_shape(seq, max_err):
     import cv2
 
     from topview.camera.calibrate import unit_camera
-    from topview.camera.select import pick_vp2
+    from topview.camera.calibrate import pick_vp2
     from topview.vp.lines import estimate_lines
 
     root = DATA / "opentraj_eth" / seq
@@ -366,7 +366,7 @@ def test_a_second_vp_far_outside_the_image_does_not_set_the_focal_length():
     """A cross-road VP 27 image widths away (BrnoCompSpeed session3_right) is a direction, not a position: it is
     not used for f^2 = -(v1 - c).(v2 - c); a nearer orthogonal VP is."""
     from topview.camera.calibrate import focal_from_vps
-    from topview.camera.select import pick_vp2
+    from topview.camera.calibrate import pick_vp2
     from topview.vp.types import SceneGeometry
 
     road = np.radians(20.0)

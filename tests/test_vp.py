@@ -420,3 +420,38 @@ def test_vp_training_features_are_cached_by_content(tmp_path, capsys):
     other = frozen_features(model, edges, 11, cache=tmp_path)
     assert "computed" in capsys.readouterr().out and len(list(tmp_path.glob("*.npy"))) == 2
     assert torch.equal(other[1:], first[1:]) and not torch.equal(other[0], first[0])
+
+
+def test_elevation_of_vps_against_a_known_camera():
+    """A ground direction's VP lies on the horizon (0 deg), whatever its distance, even at infinity; a direction
+    10 deg below the ground plane measures 10 deg under the true focal length."""
+    from topview.camera.pinhole import PinholeCamera
+    from topview.vp.lines import elevation_deg
+
+    cam = PinholeCamera(352, 288, 383.0, 10.0, 11.7, -16.0, 1.6)
+    horizon = cam.horizon()
+    for yaw in (0.0, 40.0, 89.9):
+        d = [np.sin(np.radians(yaw)), np.cos(np.radians(yaw)), 0.0]
+        assert elevation_deg(cam.vanishing_point(d), horizon, 352, 288, cam.focal_px) < 1e-6
+    far = cam.K @ cam.R @ np.array([1.0, 0.0, 0.0])  # the homogeneous VP of the X axis (third coordinate ~0)
+    assert elevation_deg(far, horizon, 352, 288, cam.focal_px) < 1e-6
+    down = [0.0, np.cos(np.radians(10)), -np.sin(np.radians(10))]
+    assert elevation_deg(cam.vanishing_point(down), horizon, 352, 288, cam.focal_px) == pytest.approx(10, abs=1e-6)
+
+
+@needs_data
+def test_the_road_vp_is_chosen_on_the_horizon():
+    """JamCam 07458 (Shaftesbury Ave, a street running away to the upper left, buses and a truck parked along
+    it): the best-supported line VP in the lower half is 9 deg below the horizon of the same lines (parked
+    vehicles' roof edges), and chosen as the road VP it gave a road across the view and no focal length (the
+    zenith and that VP are not orthogonal). Only VPs on the horizon are ground directions."""
+    from topview.camera.view import clip_background
+    from topview.vp.lines import ON_HORIZON_DEG, elevation_deg, estimate_lines
+
+    frame = clip_background(DATA / "jamcam_clips" / "00001.07458-clip8.mp4")
+    h, w = frame.shape[:2]
+    g = estimate_lines(frame)
+    elevations = [elevation_deg(v, g.horizon, w, h) for v in g.extra["vps"]]
+    assert max(elevations) > 6  # the off-horizon family is there...
+    assert elevation_deg(g.vp, g.horizon, w, h) <= ON_HORIZON_DEG  # ...and not chosen
+    assert g.vp[0] < w / 2 and g.vp[1] < h / 2, g.vp  # the street runs to the upper left

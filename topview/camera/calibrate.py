@@ -17,6 +17,8 @@ import pandas as pd
 from topview.camera.dashes import height_from_dashes
 from topview.camera.lens import DivisionLens
 from topview.camera.pinhole import PinholeCamera
+from topview.vp.lines import ground_candidates
+from topview.vp.types import SceneGeometry, is_far_vp
 
 LANE_WIDTH_M = 3.5  # the default lane width; set per camera where the road's standard is known
 DEFAULT_HFOV_DEG = 60.0
@@ -67,7 +69,8 @@ class Calibration:
                 "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg, "roll_deg": c.roll_deg,
                 "road_yaw_deg": self.evidence.get("road_yaw_deg"), "scale_source": self.evidence.get("scale_source"),
                 "confidence": self.confidence,
-                **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate")}}
+                **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
+                                                         "stability")}}
 
 
 def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:
@@ -90,6 +93,25 @@ def focal_from_vps(vp1, vp2, width, height) -> float | None:
         return None
     f = float(np.sqrt(f2))
     return f if 0.3 * width < f < 5 * width else None
+
+
+def pick_vp2(geometry: SceneGeometry, width: int, height: int):
+    """Among the line VPs other than the road VP, the one giving the most ordinary focal length with it (the two
+    must be orthogonal directions for f^2 = -(v1 - c).(v2 - c) to hold), or None.
+
+    A VP more than ``FAR_VP_SIZES`` (:mod:`topview.vp.types`) image sizes from the centre is a direction, not a
+    position: its lines are nearly parallel, so a small angular error moves it a long way, and f^2 grows with its
+    distance (BrnoCompSpeed session3_right: a VP2 27 widths away gave f = 5041 px against 2738 px; its distance error
+    55%; with the field-of-view prior instead, 24%)."""
+    best = None
+    vps = geometry.extra.get("vps") or []
+    for v in (vps[i] for i in ground_candidates(geometry)):
+        if np.allclose(v, geometry.vp) or is_far_vp(v, width, height):
+            continue
+        f = focal_from_vps(geometry.vp, v, width, height)
+        if f is not None and (best is None or abs(np.log(f / width)) < abs(np.log(best[1] / width))):
+            best = (v, f)
+    return None if best is None else best[0]
 
 
 def _zenith_fits_horizon(zenith, horizon, width, height, max_deg: float = 3.0) -> bool:

@@ -5,31 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, focal_from_vps
+from topview.camera.calibrate import calibrate_metric, pick_vp2
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
 from topview.camera.lanes import lane_marking_offsets
 from topview.vp import estimate
 from topview.vp.tracks import EDGE_PX
-from topview.vp.types import SceneGeometry, is_far_vp
-
-
-def pick_vp2(geometry: SceneGeometry, width: int, height: int):
-    """Among the line VPs other than the road VP, the one giving the most ordinary focal length with it (the two
-    must be orthogonal directions for f^2 = -(v1 - c).(v2 - c) to hold), or None.
-
-    A VP more than ``FAR_VP_SIZES`` (:mod:`topview.vp.types`) image sizes from the centre is a direction, not a
-    position: its lines are nearly parallel, so a small angular error moves it a long way, and f^2 grows with its
-    distance (BrnoCompSpeed session3_right: a VP2 27 widths away gave f = 5041 px against 2738 px; its distance error
-    55%; with the field-of-view prior instead, 24%)."""
-    best = None
-    for v in geometry.extra.get("vps") or []:
-        if np.allclose(v, geometry.vp) or is_far_vp(v, width, height):
-            continue
-        f = focal_from_vps(geometry.vp, v, width, height)
-        if f is not None and (best is None or abs(np.log(f / width)) < abs(np.log(best[1] / width))):
-            best = (v, f)
-    return None if best is None else best[0]
+from topview.vp.types import SceneGeometry
 
 
 def saved_camera(override, width: int, height: int):

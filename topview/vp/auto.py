@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.vp.lines import estimate_lines, with_road_vp
+from topview.vp.lines import estimate_lines, ground_candidates, with_road_vp
 from topview.vp.tracks import estimate_tracks
 from topview.vp.types import SceneGeometry, is_far_vp, normalise_line, ray_angle_deg  # noqa: F401 (re-exported)
 
@@ -115,7 +115,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         evidence["motion"] = from_motion.as_json()
     if from_tracks is not None and from_lines.confidence > 0:
         # the traffic votes among the line VPs: lines are precise, trajectories say which one is the road
-        candidates = from_lines.extra.get("vps", [])
+        candidates = [from_lines.extra["vps"][i] for i in ground_candidates(from_lines)]
         if looks_down:
             # a camera looking down has its horizon above the principal point: a candidate whose horizon (the
             # lines' direction through it) passes below the centre is not a ground direction

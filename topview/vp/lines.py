@@ -23,6 +23,10 @@ ZENITH_MIN_SEGMENT_PX = 20.0
 #: diagonals of support) confidence 1.0; real views measured here have 0.22-0.37 at the least (York, JamCam
 #: clips, TfL stills) and 1.1-6.8 in the median
 FULL_SUPPORT_DIAGONALS = 0.5
+#: a road VP candidate must lie this close to the horizon (as the angle of its direction above or below the
+#: horizon's plane, :func:`elevation_deg`): JamCam 07458 (Shaftesbury Ave) chose a VP 9 deg below its own
+#: horizon, the lines of parked vehicles' roofs, and with it a road across the view and no focal length
+ON_HORIZON_DEG = 3.0
 
 
 def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_vertical_px: float | None = None,
@@ -255,18 +259,39 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         offset = 0.0
     point = centre + offset * zdir
     horizon = normalise_line([zdir[0], zdir[1], -(zdir @ point)])
-    # the road VP: the best-supported VP in the lower half (where the road is), or the one nearest a hint
+    # the road VP: the best-supported VP in the lower half (where the road is), or the one nearest a hint;
+    # looking down, only among the VPs on the horizon (a ground direction's VP lies on it)
     cands = [v for v, _, _ in vps]
     low = seg[:, 1] + seg[:, 3] > h  # midpoint in the lower half
-    road = max(range(len(cands)), key=lambda i: float(length[low][angular_residual(seg[low], cands[i][None])[0]
-                                                                     < np.radians(1.5)].sum()))
+    on_horizon = [not looks_down or abs(elevation_deg(v, horizon, w, h)) <= ON_HORIZON_DEG for v in cands]
+    eligible = [i for i, ok in enumerate(on_horizon) if ok] or list(range(len(cands)))
+    road = max(eligible, key=lambda i: float(length[low][angular_residual(seg[low], cands[i][None])[0]
+                                                           < np.radians(1.5)].sum()))
     total = float(length.sum())
     geometry = SceneGeometry(_euclid(cands[road]), horizon, "lines", 0.0,
                              {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
+                              "on_horizon": on_horizon,
                               "total_length": total, "zenith": None if zen is None else _euclid(zen).tolist(),
                               "segments": int(len(seg)), "diagonal": float(np.hypot(w, h))})
     geometry.confidence = _confidence(geometry, road)
     return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
+
+
+def elevation_deg(vp, horizon, width: int, height: int, focal_px: float | None = None) -> float:
+    """Angle (deg) between the direction of a VP (homogeneous or x, y) and the plane of the ``horizon``, seen by a
+    camera of ``focal_px`` (default: a 60-degree field of view, the widest a traffic camera usually has, which
+    gives the largest angles) with a centred principal point. 0 for a direction on the ground plane; VPs at any
+    distance, even at infinity, are measured alike (a pixel distance to the horizon is not: it grows with the
+    VP's own distance)."""
+    f = focal_px or width / 2 / np.tan(np.radians(30.0))
+    cx, cy = width / 2, height / 2
+    v = np.asarray(vp, float)
+    v = np.append(v, 1.0) if len(v) == 2 else v
+    ray = np.array([v[0] - cx * v[2], v[1] - cy * v[2], f * v[2]])
+    a, b, c = horizon
+    normal = np.array([f * a, f * b, a * cx + b * cy + c])
+    sin = abs(normal @ ray) / max(np.linalg.norm(normal) * np.linalg.norm(ray), 1e-12)
+    return float(np.degrees(np.arcsin(np.clip(sin, 0, 1))))
 
 
 def _zenith_without_ground_lines(vseg, zen, zen_in, zen_len, horizontal_vps, centre, rng, iterations,
@@ -303,17 +328,27 @@ def _confidence(geometry: SceneGeometry, index: int) -> float:
     return float(share * amount)
 
 
+def ground_candidates(geometry: SceneGeometry) -> list[int]:
+    """Indices of the line VPs that can be ground directions (the road's, or a second horizontal VP's): those
+    on the horizon (:data:`ON_HORIZON_DEG`), or all of them when none is."""
+    n = len(geometry.extra.get("vps") or [])
+    flags = geometry.extra.get("on_horizon") or [True] * n
+    return [i for i in range(n) if flags[i]] or list(range(n))
+
+
 def with_road_vp(geometry: SceneGeometry, hint, width: int, height: int) -> SceneGeometry:
-    """The same line evidence with the road VP re-chosen: the candidate nearest ``hint`` in angle, seen from the
-    image's bottom centre (no second RANSAC run)."""
-    cands = np.asarray(geometry.extra.get("vps") or [], float)
-    if not len(cands):
+    """The same line evidence with the road VP re-chosen: the ground candidate (:func:`ground_candidates`)
+    nearest ``hint`` in angle, seen from the image's bottom centre (no second RANSAC run)."""
+    index = np.asarray(ground_candidates(geometry), int)
+    if not len(index):
         return geometry
+    cands = np.asarray(geometry.extra["vps"], float)[index]
     base = np.array([width / 2, height])
     u = cands - base
     v = np.asarray(hint, float) - base
     cos = (u @ v) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v), 1e-12)
-    i = int(np.argmax(cos))
+    i = int(index[np.argmax(cos)])
+    cands = np.asarray(geometry.extra["vps"], float)
     out = SceneGeometry(cands[i], geometry.horizon, geometry.method, 0.0, dict(geometry.extra))
     out.confidence = _confidence(out, i)
     return out
