@@ -37,6 +37,7 @@ from topview.camera.dashes import dashed_lines, pattern_duties
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
+from topview.camera.stability import focal_stability
 from topview.vp.lines import estimate_lines
 from topview.vp.types import ray_angle_deg
 
@@ -131,6 +132,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         ours_with = partial(calibrate_metric, g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
                             lane_offsets_unit=offsets, zenith=zen)
         cal = ours_with()
+        # how far the focal length moves when the still is resampled by half a pixel (the pipeline's check)
+        stability = focal_stability(img, g.vp, cal.camera.focal_px, cal.camera.tilt_deg, ev["focal_source"])
         dub = published[session]["dubska_bmvc14"]
         dproj = dubska_projector(dub["vp1"], dub["vp2"], dub["pp"])
         pairs = gt["distanceMeasurement"]
@@ -176,13 +179,19 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                           ("diagnostic: ours with the truth-fitted focal length", d_f),
                           ("diagnostic: ours with the truth-fitted focal length, Czech lane dashes", d_fd)):
             rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
-                                      "rel_err": np.abs(est - true) / true}))
+                                      "focal_stable": stability.stable, "rel_err": np.abs(est - true) / true}))
         print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
               f"({cal.evidence['scale_source']}), lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}), "
               f"mean err ours {np.mean(np.abs(ours - true) / true):.1%} "
               f"(with the Czech lane dashes {np.mean(np.abs(ours_dash - true) / true):.1%}), "
-              f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}")
+              f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}; {stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
+    ours_rows = df[df["method"].isin(["topview metric (auto)", "topview metric (auto), Czech lane dashes"])]
+    by_stability = ours_rows.groupby(["method", "focal_stable"]).agg(
+        views=("session", "nunique"), pairs=("rel_err", "count"), mean_rel_err=("rel_err", "mean"),
+        median_rel_err=("rel_err", "median"))
+    print("  by the focal length's stability under resampling (calibration.json's stability.stable):")
+    print("  " + by_stability.to_string().replace("\n", "\n  "))
     out = df.groupby("method").agg(mean_rel_err=("rel_err", "mean"), median_rel_err=("rel_err", "median"),
                                    pairs=("rel_err", "count"))
     out["mean_along_road"] = df[df["along_road"]].groupby("method")["rel_err"].mean()
@@ -398,7 +407,9 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                   f"{metric.camera.tilt_deg:.1f} deg (true {c['tilt_deg']:.1f}), "
                   f"median within 40 m {seed_median:.2f} m (without the motion VP {boxes_median:.2f} m; VP "
                   f"{vp_error(geometry.vp):.2f} deg vs {vp_error(boxes_geometry.vp):.2f}); "
-                  f"{metric.evidence['focal_source']}; {metric.evidence['scale_source']}; with the lane dashes "
+                  f"{metric.evidence['focal_source']} (focal length "
+                  f"{metric.evidence['stability']['focal_ratio']:.2f}x under resampling); "
+                  f"{metric.evidence['scale_source']}; with the lane dashes "
                   f"{dashed_median:.2f} m, height {dashed.camera.height_m:.1f} m"
                   f"{' (no dashes found)' if 'dashes' not in dashed.evidence['scale_source'] else ''}")
     if vp_rows:

@@ -128,6 +128,13 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert len(gpd.read_file(city, layer="proximity_events")) == cams["contact_events"].sum()
     cam_layer = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="cameras")
     assert cam_layer["area_source"].iloc[0] == "camera model"
+    # how far the camera's calibration can be trusted travels with it to the GIS layer and the report
+    calibration = json.loads((good / "calibration.json").read_text())
+    assert cam_layer["calibration_confidence"].iloc[0] == pytest.approx(calibration["confidence"])
+    assert cam_layer["camera_height_m"].iloc[0] == pytest.approx(calibration["camera_height_m"])
+    assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
+    assert cams["unstable_focal_clips"].iloc[0] == cam_layer["unstable_focal_clips"].iloc[0]
+    assert "unstable_focal_clips" in html
     area = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="camera_areas").geometry.iloc[0]
     obs = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="observations")
     assert obs.within(area.buffer(5)).mean() > 0.9  # the analysed area is where the road users are seen
@@ -171,3 +178,23 @@ def test_real_jamcam_clip_to_geopackage(tmp_path):
     assert np.hypot(cams.geometry.x[0] - east, cams.geometry.y[0] - north) < 1  # the camera where TfL puts it
     cells = pyogrio.read_dataframe(gpkg, layer="occupancy")
     assert len(cells) and cells.crs.to_epsg() == 27700
+
+
+def test_calibration_quality_of_a_camera_day():
+    """The least confident clip, the clips whose focal length was unstable, the median height; clips run without
+    the geometry stage (no calibration.json) count for none of them."""
+    from pathlib import Path
+
+    from topview.daily import calibration_quality
+    from topview.io.runs import RunRecord
+
+    def run(calibration):
+        return RunRecord(Path("."), "00001.03601", "clip", None, 25.0, calibration)
+
+    runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True}}),
+            run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False}}),
+            run({"confidence": 0.5, "camera_height_m": 30.0}), run({})]
+    assert calibration_quality(runs) == {"calibration_confidence": 0.3, "unstable_focal_clips": 1,
+                                         "camera_height_m": 10.0}
+    assert calibration_quality([run({})]) == {"calibration_confidence": None, "unstable_focal_clips": 0,
+                                              "camera_height_m": None}

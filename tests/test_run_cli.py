@@ -40,8 +40,15 @@ def test_outputs_exist_and_agree(run_dir):
     assert len(raw) == 10 and raw[7:] == ["-1", "-1", "-1"] and int(raw[0]) >= 1 and int(raw[1]) >= 1
     meta = json.loads((run_dir / "run.json").read_text())
     assert meta["frames"] == FRAMES and meta["camera_id"] == "00001.03601"
-    # TfL gives no heading: the BEV is in metres but not on the map, and the run says so
-    assert all("no heading_deg" in w for w in meta["warnings"]) and meta["warnings"]
+    # TfL gives no heading: the BEV is in metres but not on the map, and the run says so; so it does when the
+    # focal length moves under half a pixel of resampling (calibration.json's stability), and of nothing else
+    cal = json.loads((run_dir / "calibration.json").read_text())
+    heading = [w for w in meta["warnings"] if "no heading_deg" in w]
+    unstable = [w for w in meta["warnings"] if "focal length moves" in w]
+    assert len(heading) == 1 and len(heading) + len(unstable) == len(meta["warnings"]), meta["warnings"]
+    assert len(unstable) == (not cal["stability"]["stable"]), (cal["stability"], meta["warnings"])
+    if unstable:
+        assert f"{cal['stability']['focal_ratio']:.2f}x" in unstable[0]
 
 
 @needs_data

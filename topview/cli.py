@@ -271,6 +271,12 @@ def _cmd_camera(args: argparse.Namespace) -> int:
         return 1
     out = {**calibration.as_json(), "vp": geometry.vp.tolist(), "horizon": geometry.horizon.tolist(),
            "vp_method": geometry.method, "vp_confidence": geometry.confidence}
+    stability = out.get("stability")
+    if stability is not None and not stability["stable"]:
+        log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
+                    "are uncertain%s", stability["focal_ratio"],
+                    ", ".join(f"{k} {v:.0f} px" for k, v in stability["focal_px"].items()),
+                    "; --save keeps it all the same" if args.save else "")
     if args.to_ground:
         try:
             pts = np.array([[float(v) for v in p.split(",")] for p in args.to_ground])

@@ -60,6 +60,19 @@ def camera_day_positions(runs: list[RunRecord], origin: datetime, problems: list
     return pos, area
 
 
+def calibration_quality(runs: list[RunRecord]) -> dict:
+    """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
+    clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
+    (``calibration.json``'s ``stability``), and the median camera height (a camera whose clips disagree on it
+    is worth a look)."""
+    records = [r.calibration for r in runs if r.calibration]
+    confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
+    heights = [float(c["camera_height_m"]) for c in records if c.get("camera_height_m") is not None]
+    return {"calibration_confidence": min(confidence) if confidence else None,
+            "unstable_focal_clips": sum(1 for c in records if (c.get("stability") or {}).get("stable") is False),
+            "camera_height_m": float(pd.Series(heights).median()) if heights else None}
+
+
 def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: Path | str | None = None,
                 config: AnalyticsConfig | None = None) -> DayResult:
     """Analyse every camera with runs on ``day``; write ``<out>/<day>/<camera>.gpkg`` and ``<out>/<day>/london.gpkg``."""
@@ -86,6 +99,7 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
             e, n = lonlat_to_bng(cam.lon, cam.lat)
             attrs |= {"name": cam.name or "", "lon": cam.lon, "lat": cam.lat, "easting": float(e),
                       "northing": float(n), "heading_deg": camera_runs[0].pose[2] if camera_runs[0].pose else None}
+        attrs |= calibration_quality(camera_runs)
         result = analyse_camera(pos, camera_id, origin, attrs, area, cfg)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
                                 {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})

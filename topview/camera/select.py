@@ -9,6 +9,7 @@ from topview.camera.calibrate import calibrate_metric, pick_vp2
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
 from topview.camera.lanes import lane_marking_offsets
+from topview.camera.stability import focal_stability
 from topview.vp import estimate
 from topview.vp.tracks import EDGE_PX
 from topview.vp.types import SceneGeometry
@@ -155,6 +156,11 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
                            lane_offsets_unit=offsets if still else None,
                            lane_width_m=override.lane_width_m if override is not None else None,
                            class_sizes=class_sizes, dashed_lines=dashed, dash_patterns=dash_patterns)
+    if "given" not in cal.evidence["focal_source"]:
+        stability = focal_stability(frame_bgr, geometry.vp, cal.camera.focal_px, cal.camera.tilt_deg,
+                                    cal.evidence["focal_source"], lens=lens, mask=mask)
+        cal.evidence["stability"] = stability.as_json()
+        cal.confidence *= stability.confidence_factor
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method
     cal.evidence["vp_confidence"] = geometry.confidence
