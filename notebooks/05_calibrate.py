@@ -27,7 +27,7 @@ from topview.camera.preview import draw_preview
 from topview.io.manifest import load_manifest
 from topview.io.manifest_edit import save_camera_overrides
 from topview.io.video import camera_id_from_name
-from topview.cli import _frame_and_tracks
+from topview.cli.inputs import frame_and_tracks
 from topview.vp import estimate
 
 DEMO = Path(os.environ.get("TOPVIEW_DEMO", "../demo_out"))
@@ -35,7 +35,7 @@ MANIFEST = DEMO / "data_manifest.yaml"
 manifest = load_manifest(MANIFEST)
 clip = manifest.clip_paths()[0]
 CAMERA = camera_id_from_name(clip)
-frame, tracks, motion = _frame_and_tracks(str(clip), manifest, None, with_tracks=True)
+frame, tracks, motion = frame_and_tracks(str(clip), manifest, None, with_tracks=True)
 geometry = estimate(frame, "auto", tracks=tracks, motion=motion)
 h, w = frame.shape[:2]
 print(CAMERA, "VP", geometry.vp.round(1))

@@ -140,7 +140,7 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
     horizon stays where the lines put it (it used to swing through that VP, below the image)."""
     import json
 
-    from topview.cli import _frame_and_tracks
+    from topview.cli.inputs import frame_and_tracks
     from topview.io.manifest import parse_manifest
     from topview.synth import make_scene, render_clip
     from topview.vp import estimate as estimate_vp
@@ -151,7 +151,7 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
     clip = render_clip(make_scene(seed, frames=250, weather=weather), tmp_path, pose, DEMO_START)
     truth = json.loads(clip.truth_json.read_text())
     manifest = parse_manifest({"detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}})
-    frame, tracks, motion = _frame_and_tracks(str(clip.video), manifest, 50, with_tracks=True)
+    frame, tracks, motion = frame_and_tracks(str(clip.video), manifest, 50, with_tracks=True)
     g = estimate_vp(frame, "auto", tracks=tracks, motion=motion)
     h, w = frame.shape[:2]
     a, b, c = g.horizon
@@ -188,11 +188,11 @@ def test_auto_never_puts_the_horizon_below_a_street_camera(tmp_path):
     image centre, and the horizon went through it, i.e. a camera tilted 15 degrees up. A street camera looks
     down: the horizon stays above the principal point."""
     from conftest import ROOT
-    from topview.cli import _frame_and_tracks
+    from topview.cli.inputs import frame_and_tracks
     from topview.io.manifest import load_manifest
 
     clip = DATA / "jamcam_labelled" / "videos" / "2019-06-28_13-03-14.659770_00001.08926.mp4"
-    frame, tracks, motion = _frame_and_tracks(str(clip), load_manifest(ROOT / "data_manifest.yaml"), 125,
+    frame, tracks, motion = frame_and_tracks(str(clip), load_manifest(ROOT / "data_manifest.yaml"), 125,
                                               with_tracks=True)
     g = estimate(frame, "auto", tracks=tracks, motion=motion)
     h, w = frame.shape[:2]

@@ -1,0 +1,3 @@
+from topview.cli import main
+
+raise SystemExit(main())

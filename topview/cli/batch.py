@@ -1,0 +1,119 @@
+"""`topview run`, `synth`, `nightly` and `archive`: clips in, per-clip outputs and archives out."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from topview.cli.inputs import load_manifest_or_default, manifest_and_day
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from topview.io.manifest import ManifestError
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import ClipError, ClipReader
+    from topview.pipeline import run_clip
+
+    try:
+        manifest = load_manifest_or_default(args.manifest)
+    except ManifestError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    # the same root the day report reads by default
+    out_root = args.out if args.out is not None else manifest.resolve(manifest.outputs.root)
+    status = 0
+    for clip in args.clips:
+        try:
+            with ClipReader(clip) as reader:
+                total = reader.info.frame_count if args.max_frames is None else min(args.max_frames,
+                                                                                    reader.info.frame_count)
+            with tqdm(total=total, desc=Path(clip).name[-30:], unit="frame", disable=args.quiet) as bar:
+                result = run_clip(clip, manifest, out_root=out_root, detector=args.detector, tracker=args.tracker,
+                                  max_frames=args.max_frames, write_rerun=not args.no_rerun,
+                                  log_frames=False if args.no_frames else None, on_frames=bar.update,
+                                  blur_people=args.blur_people)
+        except (ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            status = 1
+            continue
+        n_tracks = result.tracks["track_id"].nunique()
+        t = result.times
+        print(f"{clip}: {t.frames} frames, {n_tracks} tracks, {len(result.tracks)} observations -> {result.out_dir}"
+              f"  [decode {t.decode_s:.1f}s, detect {t.detect_s:.1f}s, track {t.track_s:.1f}s, write {t.write_s:.1f}s]")
+    return status
+
+
+def cmd_synth(args: argparse.Namespace) -> int:
+    from topview.synth import synth
+
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        print(f"error: --size must look like 352x288, got {args.size!r}", file=sys.stderr)
+        return 2
+    clip = synth(args.out, seed=args.seed, frames=args.frames, size=(width, height), weather=args.weather)
+    print(f"{clip.video}\n  ground truth: {clip.truth_json.name}, {clip.objects.name}, {clip.gt_mot.name}")
+    print(f"  run it: topview run {clip.video} --detector 'replay:auto?noise=0.03&miss=0.1'")
+    return 0
+
+
+def cmd_nightly(args: argparse.Namespace) -> int:
+    from topview.batch.nightly import archive_problem, clips_for_day, models_problem, run_nightly, why_no_clips
+
+    manifest, day = manifest_and_day(args)
+    if manifest is None:
+        return 2
+    problem = archive_problem(manifest) or models_problem(manifest)
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    clips = clips_for_day(manifest, day)
+    if not clips:  # a quiet night, or a wrong date or glob: say which
+        print(f"warning: {why_no_clips(manifest, day)}", file=sys.stderr)
+    options = {"max_frames": args.max_frames, "blur_people": args.blur_people}
+    if args.no_frames:
+        options["log_frames"] = False
+    if args.no_rerun:
+        options["rerun"] = False
+
+    def progress(entry):
+        if not args.quiet:
+            extra = entry.get("error") or entry.get("reason") or f"{entry.get('frames', 0)} frames"
+            print(f"  {entry['status']:<8} {Path(entry['clip']).name}  {extra}", flush=True)
+
+    result = run_nightly(manifest, day, args.out, engine=args.engine, workers=args.workers,
+                         ray_address=args.ray_address, options=options, progress=progress, clips=clips)
+    print(f"{day}: {result.done} done, {result.failed} failed, {result.skipped} skipped in {result.seconds:.0f} s"
+          + (f"; report: {result.report}" if result.report else "; no report (no clip with map positions)"))
+    for f in result.failures:
+        print(f"  failed: {f['clip']} [{f['stage']}] {f['error']}", file=sys.stderr)
+    return result.exit_code
+
+
+def cmd_archive(args: argparse.Namespace) -> int:
+    import json
+
+    from topview.io.archive import ingest
+    from topview.io.manifest import ManifestError
+
+    try:
+        manifest = load_manifest_or_default(args.manifest)
+    except ManifestError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if not args.cameras and not args.all:
+        print("error: name cameras with --cameras ID ... or fetch every camera with --all", file=sys.stderr)
+        return 2
+    result = ingest(manifest.tfl, None if args.all else args.cameras, args.out)
+    for r in result.fetched:
+        print(f"  fetched   {r['camera_id']}  {r['bytes']:,} bytes -> {r['path']}")
+    for r in result.unchanged:
+        print(f"  unchanged {r['camera_id']}  (already archived, sha256 {r['sha256'][:12]})")
+    for r in result.failed:
+        print(f"  failed    {r['camera_id']}  {r['error']}", file=sys.stderr)
+    print(json.dumps({"fetched": len(result.fetched), "unchanged": len(result.unchanged),
+                      "failed": len(result.failed)}))
+    return result.exit_code

@@ -1,0 +1,228 @@
+"""`topview vp`, `camera` and `calibrate`: the scene geometry and the camera of a still or a clip."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from topview.cli.inputs import (clip_signature, frame_and_pooled_tracks, frame_and_tracks,
+                                load_manifest_or_default)
+
+log = logging.getLogger("topview")
+
+
+def cmd_vp(args: argparse.Namespace) -> int:
+    import json
+
+    from topview.io.images import ImageError
+    from topview.io.manifest import ManifestError
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import STILL_SUFFIXES, ClipError
+    from topview.vp import estimate
+
+    if args.method in ("tracks", "motion") and Path(args.input).suffix.lower() in STILL_SUFFIXES:
+        print(f"error: --method {args.method} needs a clip (vehicles moving), not a still", file=sys.stderr)
+        return 2
+    try:
+        with_tracks = args.method in ("tracks", "motion", "auto")
+        manifest = load_manifest_or_default(args.manifest) if with_tracks else None
+        # asked for by name, the motion is traced whatever the manifest says; for auto, as the pipeline does
+        with_motion = args.method == "motion" or (args.method == "auto" and manifest.geometry.motion_vp)
+        image, tracks, motion = frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks,
+                                                         with_motion=with_motion)
+        geometry = estimate(image, args.method, tracks=tracks, motion=motion)
+    except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(geometry.as_json()))
+    else:
+        vp, hz = geometry.vp, geometry.horizon
+        print(f"vp: ({vp[0]:.1f}, {vp[1]:.1f}) px  horizon: {hz[0]:.4f}*x + {hz[1]:.4f}*y + {hz[2]:.1f} = 0  "
+              f"method: {geometry.method}  confidence: {geometry.confidence:.2f}")
+    return 0
+
+
+def _lane_dashes(values: list[str] | None) -> list[tuple[float, float]] | None:
+    """``--lane-dashes 3,6 6,12`` as [(3, 6), (6, 12)], checked as the manifest's ``geometry.lane_dashes_m`` is."""
+    if values is None:
+        return None
+    from pydantic import ValidationError
+
+    from topview.io.manifest import Geometry
+
+    unreadable = ValueError(f"{' '.join(values)}: give each pattern as LINE,GAP in metres, e.g. 3,6")
+    try:
+        pairs = [tuple(float(v) for v in value.split(",")) for value in values]
+    except ValueError:
+        raise unreadable from None
+    if any(len(p) != 2 for p in pairs):
+        raise unreadable
+    try:
+        return Geometry(lane_dashes_m=pairs).lane_dashes_m
+    except ValidationError as err:
+        raise ValueError("; ".join(e["msg"].removeprefix("Value error, ") for e in err.errors())) from None
+
+
+def cmd_camera(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+    import pandas as pd
+
+    from topview.camera.select import calibrate_clip
+    from topview.io.images import ImageError
+    from topview.io.manifest import LANE_WIDTH_RANGE_M, CalibrationOverride, ManifestError
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import ClipError
+
+    lo, hi = LANE_WIDTH_RANGE_M
+    if args.lane_width is not None and not lo <= args.lane_width <= hi:
+        print(f"error: --lane-width {args.lane_width:g}: a lane is {lo:g}-{hi:g} m wide (metres, not feet)",
+              file=sys.stderr)
+        return 2
+    try:
+        dashes = _lane_dashes(args.lane_dashes)
+    except ValueError as err:
+        print(f"error: --lane-dashes: {err}", file=sys.stderr)
+        return 2
+    try:
+        manifest = load_manifest_or_default(args.manifest)
+        if dashes is not None:
+            manifest = manifest.model_copy(update={"geometry": manifest.geometry.model_copy(
+                update={"lane_dashes_m": dashes})})
+        camera = manifest.camera_table().get(args.camera or manifest.clip_camera_id(args.input) or "")
+        frame, tracks, motion = frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True,
+                                                         with_motion=manifest.geometry.motion_vp)
+        if tracks is None:
+            tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+        override = camera.calibration if camera else None
+        afresh = args.pool or args.save or args.lane_width is not None or dashes is not None
+        if afresh and override is not None:  # estimate afresh, not from a camera saved earlier
+            override = override.without_saved_camera()
+        if args.lane_width is not None:  # in range: checked above
+            override = (override or CalibrationOverride()).model_copy(update={"lane_width_m": args.lane_width})
+        calibration, geometry = calibrate_clip(frame, tracks, override, args.mode,
+                                               class_sizes=manifest.geometry.class_sizes_m, motion=motion,
+                                               dash_patterns=manifest.geometry.lane_dashes_m)
+    except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    out = {**calibration.as_json(), "vp": geometry.vp.tolist(), "horizon": geometry.horizon.tolist(),
+           "vp_method": geometry.method, "vp_confidence": geometry.confidence}
+    stability = out.get("stability")
+    if stability is not None and not stability["stable"]:
+        log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
+                    "are uncertain%s", stability["focal_ratio"],
+                    ", ".join(f"{k} {v:.0f} px" for k, v in stability["focal_px"].items()),
+                    "; --save keeps it all the same" if args.save else "")
+    if args.to_ground:
+        try:
+            pts = np.array([[float(v) for v in p.split(",")] for p in args.to_ground])
+        except ValueError:
+            print(f"error: --to-ground takes X,Y pixel pairs, got {args.to_ground}", file=sys.stderr)
+            return 2
+        out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in calibration.to_ground(pts)]
+    if args.save:
+        error = _save_pooled_camera(args, camera, calibration, frame.shape, out)
+        if error:
+            print(f"error: {error}", file=sys.stderr)
+            return 1
+    print(json.dumps(out, default=float) if args.json else json.dumps(out, indent=2, default=float))
+    return 0
+
+
+def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | None:
+    """Write the estimated metric camera into the camera's manifest entry (and the view it belongs to beside
+    the manifest, so that clips of another view are not forced into it); an error message, or None."""
+    from topview.io.manifest import ManifestError
+    from topview.io.manifest_edit import save_camera_overrides
+    from topview.io.video import STILL_SUFFIXES
+
+    cam_id = args.camera or (camera.id if camera else None)
+    if getattr(calibration, "mode", None) != "metric":
+        return "--save keeps a metric camera; this calibration is " + str(getattr(calibration, "mode", "?"))
+    if not cam_id:
+        return "--save needs --camera ID (no camera id in the file name)"
+    if not args.manifest.is_file():
+        return f"--save: manifest {args.manifest} not found"
+    c = calibration.camera
+    values = {"mode": "metric", "focal_px": c.focal_px, "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg,
+              "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
+              "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
+              "confidence": float(calibration.confidence),
+              "lens_k": None if calibration.lens is None else float(calibration.lens.k)}
+    defaults = _entry_defaults(camera)
+    if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
+        import numpy as np
+
+        rel = Path("calibration_views") / f"{cam_id}.npy"
+        (args.manifest.parent / rel.parent).mkdir(exist_ok=True)
+        np.save(args.manifest.parent / rel, clip_signature(str(args.input)).astype(np.float16))
+        values["view_signature"] = rel.as_posix()
+    try:
+        save_camera_overrides(args.manifest, cam_id, values, defaults=defaults)
+    except ManifestError as err:
+        return f"--save: {err}"
+    out["saved_to"] = f"{args.manifest} cameras[id={cam_id}].calibration"
+    return None
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    import json
+
+    from topview.camera.preview import draw_preview
+    from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride, ManifestError, load_manifest
+    from topview.io.manifest_edit import save_camera_overrides
+    from topview.io.models import ModelNotFoundError
+    from topview.io.video import ClipError
+
+    try:
+        manifest = load_manifest(args.manifest)
+        camera = manifest.camera_table().get(args.camera)
+        clip = args.clip or next((str(c) for c in manifest.clip_paths()
+                                  if manifest.clip_camera_id(c) == args.camera), None)
+        if clip is None:
+            raise ValueError(f"no clip of camera {args.camera} in the manifest's archive; give one with --clip")
+        frame, tracks, motion = frame_and_tracks(str(clip), manifest, args.max_frames, with_tracks=True,
+                                                  with_motion=manifest.geometry.motion_vp)
+        old = camera.calibration if camera is not None and camera.calibration else CalibrationOverride()
+        manual = args.z is not None or args.x is not None
+        override = old.model_copy(update={"mode": "paper", "z": args.z if args.z is not None else (old.z or 1.0),
+                                          "x": args.x if args.x is not None else (old.x or 0.0)}) if manual else old
+        calibration, geometry = calibrate_clip(frame, tracks, override, "paper" if manual else None,
+                                               class_sizes=manifest.geometry.class_sizes_m, motion=motion,
+                                               dash_patterns=manifest.geometry.lane_dashes_m)
+    except (ManifestError, ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    heading = args.heading if args.heading is not None else (camera.heading_deg if camera is not None else None)
+    units = "m" if getattr(calibration, "mode", "") != "paper" else "BEV units"
+    title = (f"{args.camera}  mode {calibration.mode}"
+             + (f", z {override.z:g}, x {override.x:g}" if manual else "") + f"  ({Path(clip).name})")
+    if args.preview:
+        draw_preview(frame, calibration, tracks, title, heading, units, out=args.preview,
+                     camera_lonlat=camera.lonlat if camera else None)
+    out = {"camera": args.camera, "clip": str(clip), "mode": calibration.mode, "vp": geometry.vp.tolist(),
+           "z": override.z if manual else None, "x": override.x if manual else None, "heading_deg": heading,
+           "preview": str(args.preview) if args.preview else None, "saved": False}
+    if args.save:
+        values = {"mode": "paper", "z": float(override.z), "x": float(override.x)} if manual else None
+        try:
+            save_camera_overrides(args.manifest, args.camera, values, args.heading, _entry_defaults(camera))
+        except ManifestError as err:
+            print(f"error: not saved, the edit would break the manifest: {err}", file=sys.stderr)
+            return 2
+        out["saved"] = True
+    print(json.dumps(out, indent=2, default=float))
+    return 0
+
+
+def _entry_defaults(camera) -> dict:
+    """What a new manifest entry for ``camera`` starts with: TfL's name and position where known."""
+    if camera is None:
+        return {}
+    return {k: v for k, v in {"name": camera.name, "lat": camera.lat, "lon": camera.lon}.items() if v not in (None, "")}

@@ -1,0 +1,120 @@
+"""What the commands read: the manifest (or its defaults), a still or a clip's background, its tracks."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+log = logging.getLogger("topview")
+
+
+def load_manifest_or_default(path: Path):
+    """The manifest; the built-in defaults when the default ./data_manifest.yaml is absent."""
+    from topview.io.manifest import load_manifest, parse_manifest
+
+    if not path.exists() and path == Path("data_manifest.yaml"):
+        log.warning("no ./data_manifest.yaml; using built-in defaults (no cameras known)")
+        return parse_manifest({})
+    return load_manifest(path)
+
+
+def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False,
+                      with_motion: bool = True):
+    """A still or a clip's median background (the scene without its traffic and noise, as the pipeline
+    calibrates on), and (for clips, when asked) its ByteTrack tracks and, with ``with_motion``, the features
+    followed on its vehicles (:class:`~topview.vp.motion.FeatureTracer`), else None. For a still: no motion,
+    and no tracks, or with ``detect_still`` its detected road users as one-frame tracks (their sizes help set a
+    camera's scale)."""
+    from topview.io.images import read_image
+    from topview.io.video import STILL_SUFFIXES, ClipReader
+
+    if Path(path).suffix.lower() in STILL_SUFFIXES:
+        image = read_image(path, allow_greyscale=True)
+        if not (with_tracks and detect_still):
+            return image, None, None
+        from topview.detect.still import road_users_in_still
+
+        return image, road_users_in_still(image, manifest), None
+    frame = clip_background_once(path).copy()
+    if not with_tracks:
+        return frame, None, None
+    from topview.detect import make_detector
+    from topview.detect.replay import for_clip as replay_for_clip
+    from topview.pipeline import detect_and_track
+    from topview.track import make_tracker
+    from topview.vp.motion import FeatureTracer
+
+    tracer = FeatureTracer() if with_motion else None
+    with ClipReader(path) as reader:
+        detector = make_detector(replay_for_clip(manifest.detector.model, path), manifest)
+        tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
+                                        max_frames=max_frames, tracer=tracer)
+    return frame, tracks, tracer.points() if tracer is not None else None
+
+
+@lru_cache(maxsize=16)
+def clip_background_once(path: str):
+    """A clip's median background, decoded once per command: it is calibrated on, and its signature is what
+    pooling checks and --save stores."""
+    from topview.camera.view import clip_background
+
+    return clip_background(path)
+
+
+def clip_signature(path: str):
+    from topview.camera.view import background_signature
+
+    return background_signature(clip_background_once(path))
+
+
+def frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False,
+                             with_motion: bool = True):
+    """The first input's frame (a clip's median background), and the tracks and feature tracks of it and of
+    every ``--pool`` clip (one camera), ids kept apart."""
+    from topview.io.video import STILL_SUFFIXES
+    from topview.vp.motion import pool_motion
+    from topview.vp.tracks import pool_tracks
+
+    pool = getattr(args, "pool", None) or []
+    if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
+        raise ValueError(f"--pool pools the trajectories of clips; {args.input} is a still")
+    frame, tracks, motion = frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
+                                              detect_still=detect_still, with_motion=with_motion)
+    if not pool or not with_tracks:
+        return frame, tracks, motion
+    from topview.camera.view import SAME_VIEW_MIN, view_similarity
+
+    tables = [] if tracks is None else [tracks]
+    motions = [] if tracks is None else [motion]
+    reference = clip_signature(str(args.input))
+    for clip in pool:
+        other, more, more_motion = frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True,
+                                                     with_motion=with_motion)
+        if other.shape != frame.shape:
+            raise ValueError(f"{clip}: {other.shape[1]}x{other.shape[0]} frames, but {args.input} is "
+                             f"{frame.shape[1]}x{frame.shape[0]}: pooled clips must share one view")
+        similarity = view_similarity(reference, clip_signature(str(clip)))
+        if similarity < SAME_VIEW_MIN:
+            raise ValueError(f"{clip} does not show the view of {args.input} (view similarity {similarity:.2f} < "
+                             f"{SAME_VIEW_MIN}: the camera was turned or zoomed); pool only clips of one view")
+        if more is not None:
+            tables.append(more)
+            motions.append(more_motion)
+    pooled_motion = pool_motion(tables, motions) if motion is not None else None
+    return frame, pool_tracks(tables), pooled_motion
+
+
+def manifest_and_day(args: argparse.Namespace):
+    """The ``--manifest`` and ``--date`` of a day command; (None, None) after printing why they are unusable."""
+    from datetime import date
+
+    from topview.io.manifest import ManifestError, load_manifest
+
+    try:
+        return load_manifest(args.manifest), date.fromisoformat(args.date)
+    except (ManifestError, ValueError, OSError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return None, None
