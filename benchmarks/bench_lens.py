@@ -28,6 +28,18 @@ def best_of(fn, repeats: int) -> float:
     return float(min(times))
 
 
+def real_frames(data: Path, brno_views: int | None = None) -> list[tuple[str, np.ndarray]]:
+    """(name, frame): the real JamCam clips' backgrounds (what a clip is calibrated on), then BrnoCompSpeed's
+    1080p stills (the first ``brno_views`` of them, or all)."""
+    from topview.camera.view import clip_background
+
+    frames = [(p.stem[-17:], clip_background(p)) for p in sorted(data.glob("jamcam_clips/*.mp4"))]
+    frames += [(p.stem[-11:], clip_background(p)) for p in sorted(data.glob("jamcam_labelled/videos/*.mp4"))]
+    frames += [(p.parent.name, cv2.imread(str(p)))
+               for p in sorted(data.glob("brnocompspeed/dataset/session*/screen.png"))[:brno_views]]
+    return frames
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
@@ -35,12 +47,8 @@ def main() -> None:
     args = ap.parse_args()
     from topview.camera.lens import estimate_lens
     from topview.camera.select import calibrate_clip
-    from topview.camera.view import clip_background
 
-    frames = [(p.stem[-17:], clip_background(p)) for p in sorted(args.data.glob("jamcam_clips/*.mp4"))]
-    frames += [(p.stem[-11:], clip_background(p)) for p in sorted(args.data.glob("jamcam_labelled/videos/*.mp4"))]
-    frames += [(p.parent.name, cv2.imread(str(p)))
-               for p in sorted(args.data.glob("brnocompspeed/dataset/session*/screen.png"))[:4]]
+    frames = real_frames(args.data, brno_views=4)
     empty = pd.DataFrame(columns=["frame", "t_s", "track_id", "class", "x1", "y1", "x2", "y2"])
     rows = []
     for name, frame in frames:

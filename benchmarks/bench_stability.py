@@ -12,11 +12,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 
-from bench_lens import best_of
+from bench_lens import best_of, real_frames
 
 HERE = Path(__file__).resolve().parent
 
@@ -28,12 +27,8 @@ def main() -> None:
     args = ap.parse_args()
     from topview.camera.select import calibrate_clip
     from topview.camera.stability import focal_stability
-    from topview.camera.view import clip_background
 
-    frames = [(p.stem[-17:], clip_background(p)) for p in sorted(args.data.glob("jamcam_clips/*.mp4"))]
-    frames += [(p.stem[-22:], clip_background(p)) for p in sorted(args.data.glob("jamcam_labelled/videos/*.mp4"))]
-    frames += [(p.parent.name, cv2.imread(str(p)))
-               for p in sorted(args.data.glob("brnocompspeed/dataset/session*/screen.png"))]
+    frames = real_frames(args.data)
     empty = pd.DataFrame(columns=["frame", "t_s", "track_id", "class", "x1", "y1", "x2", "y2"])
     rows = []
     for name, frame in frames:
