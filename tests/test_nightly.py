@@ -149,9 +149,15 @@ def test_full_recording_has_every_view(baseline):
                    "/camera/horizon:LineStrips2D:strips", "/bev/road_users:Points2D:positions",
                    "/bev/footprints:LineStrips2D:strips", "/bev/trajectories:LineStrips2D:strips",
                    "/map/road_users:GeoPoints:positions", "/map/tracks:GeoLineStrings:line_strings",
-                   "/counts/road_users:Scalars:scalars", "/counts/contacts:Scalars:scalars"):
+                   "/counts/road_users:Scalars:scalars", "/counts/contacts:Scalars:scalars",
+                   "/calibration:TextDocument:text"):
         assert entity in cols, entity
     assert {"frame", "time"} <= cols
+    # the camera the clip was mapped with, readable beside the views
+    calibration = json.loads((rrd.parent / "calibration.json").read_text())
+    text = str(np.asarray(df["/calibration:TextDocument:text"].dropna().iloc[0]).ravel()[0])
+    assert f"{calibration['focal_px']:.0f} px" in text and f"{calibration['camera_height_m']:.2f} m" in text
+    assert ("unstable" in text) is (not calibration["stability"]["stable"]), text
     tracks = pd.read_parquet(rrd.parent / "tracks.parquet")
     row = df.set_index("frame").loc[10]
     n = (tracks["frame"] == 10).sum()

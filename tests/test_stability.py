@@ -78,3 +78,19 @@ def test_an_edge_free_frame_is_stable_on_the_prior_not_a_crash():
     cal, _ = calibrate_clip(frame, NONE, None, lens="off")
     stability = cal.as_json()["stability"]
     assert stability["stable"] and all("prior" in s for s in stability["focal_source"].values())
+
+
+def test_the_recordings_camera_text_reads_any_mode():
+    """The recording's ``calibration`` text: a metric camera with its stability, and a paper-mode one (no focal
+    length, no height) without failing on the numbers it lacks."""
+    from topview.outputs.rerun_log import calibration_markdown
+
+    metric = {"mode": "metric", "focal_px": 812.4, "focal_source": "road VP and vertical VP", "camera_height_m": 7.25,
+              "scale_source": "lane width 3.5 m | 2 gaps", "tilt_deg": 12.0, "roll_deg": -1.0, "confidence": 0.3,
+              "stability": {"stable": False, "focal_ratio": 2.5, "focal_px": {"as calibrated": 812.4, "b": 2031.0}}}
+    text = calibration_markdown(metric)
+    assert "812 px (road VP and vertical VP)" in text and "7.25 m" in text and "**unstable**" in text
+    assert "2.50x" in text and "b 2031 px" in text
+    assert all(line.count("|") == 3 for line in text.strip().splitlines())  # a "|" in a source does not split
+    paper = calibration_markdown({"mode": "paper", "confidence": 0.5})
+    assert "| mode | paper |" in paper and "- px" in paper and "resampling" not in paper

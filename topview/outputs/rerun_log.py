@@ -9,6 +9,7 @@ Entities (all on the ``frame`` and ``time`` timelines):
   ``bev/contacts``        segments between people closer than the threshold
   ``map/road_users``, ``map/tracks``, ``map/camera``   GeoPoints / GeoLineStrings (WGS84) for the map view
   ``counts/road_users``, ``counts/<class>``, ``counts/contacts``   time series
+  ``calibration``         the camera used (focal length, height, tilt, their sources, confidence, stability), static
 One ``RecordingStream`` per clip saved to its own file, so pool workers never share the global recording.
 """
 
@@ -90,6 +91,8 @@ def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_fr
         _send_boxes(rec, tracks, num_frames, fps)
         if calibration:
             _send_scene(rec, calibration, size)
+            rec.log("calibration", rr.TextDocument(calibration_markdown(calibration),
+                                                   media_type=rr.MediaType.MARKDOWN), static=True)
         if "x_m" in tracks:
             _send_geometry(rec, tracks, num_frames, fps, contacts)
         if "lat" in tracks and tracks["lat"].notna().any():
@@ -128,7 +131,8 @@ def blueprint(has_geo: bool = True):
         rrb.Vertical(
             rrb.Horizontal(rrb.Spatial2DView(origin="camera", name="camera: 2D + 3D boxes, VP, horizon"),
                            rrb.Vertical(*right), column_shares=[3, 2]),
-            rrb.TimeSeriesView(origin="counts", name="road users and contacts per frame"),
+            rrb.Horizontal(rrb.TimeSeriesView(origin="counts", name="road users and contacts per frame"),
+                           rrb.TextDocumentView(origin="calibration", name="camera"), column_shares=[3, 2]),
             row_shares=[3, 1]),
         rrb.TimePanel(state="collapsed", timeline="frame", play_state="paused"),  # opens on the first frame
         collapse_panels=True)
@@ -178,6 +182,30 @@ def _send_scene(rec, calibration: dict, size: tuple[int, int] | None) -> None:
             w = size[0]
             rec.log("camera/horizon", rr.LineStrips2D([[[0, -c / b], [w, -(a * w + c) / b]]], colors=[(255, 0, 255)],
                                                       labels=["horizon"]), static=True)
+
+
+def calibration_markdown(calibration: dict) -> str:
+    """The camera a clip was mapped with, as a reviewer reads it: what each number is and where it came from."""
+    def num(key, fmt):
+        v = calibration.get(key)
+        return fmt.format(v) if isinstance(v, (int, float)) else "-"
+
+    rows = [("mode", calibration.get("mode", "-")),
+            ("focal length", f"{num('focal_px', '{:.0f}')} px ({calibration.get('focal_source') or '-'})"),
+            ("camera height", f"{num('camera_height_m', '{:.2f}')} m ({calibration.get('scale_source') or '-'})"),
+            ("tilt / roll", f"{num('tilt_deg', '{:.1f}')} / {num('roll_deg', '{:.1f}')} deg"),
+            ("heading", f"{num('heading_deg', '{:.1f}')} deg ({calibration.get('heading_source') or 'none: BEV only'})"),
+            ("confidence", num("confidence", "{:.2f}"))]
+    stability = calibration.get("stability")
+    if stability:
+        copies = ", ".join(f"{k} {v:.0f} px" for k, v in stability["focal_px"].items())
+        rows.insert(2, ("focal length under resampling",
+                        f"{'stable' if stability['stable'] else '**unstable**: distances uncertain'}, "
+                        f"{stability['focal_ratio']:.2f}x ({copies})"))
+    if calibration.get("lens"):
+        rows.append(("lens", f"division model k = {calibration['lens']['k']:+.2f} (corrected)"))
+    text = "| | |\n|---|---|\n" + "".join(f"| {k} | {str(v).replace('|', '/')} |\n" for k, v in rows)
+    return text
 
 
 def _lens_of(calibration: dict):
