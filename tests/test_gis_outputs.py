@@ -133,6 +133,7 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert cam_layer["calibration_confidence"].iloc[0] == pytest.approx(calibration["confidence"])
     assert cam_layer["camera_height_m"].iloc[0] == pytest.approx(calibration["camera_height_m"])
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
+    assert cam_layer["prior_focal_clips"].iloc[0] == ("prior" in calibration["focal_source"])
     assert cams["unstable_focal_clips"].iloc[0] == cam_layer["unstable_focal_clips"].iloc[0]
     assert "unstable_focal_clips" in html
     area = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="camera_areas").geometry.iloc[0]
@@ -191,10 +192,12 @@ def test_calibration_quality_of_a_camera_day():
     def run(calibration):
         return RunRecord(Path("."), "00001.03601", "clip", None, 25.0, calibration)
 
-    runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True}}),
-            run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False}}),
+    runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True},
+                 "focal_source": "60 deg field-of-view prior"}),
+            run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False},
+                 "focal_source": "road VP and vertical VP"}),
             run({"confidence": 0.5, "camera_height_m": 30.0}), run({})]
     assert calibration_quality(runs) == {"calibration_confidence": 0.3, "unstable_focal_clips": 1,
-                                         "camera_height_m": 10.0}
+                                         "prior_focal_clips": 1, "camera_height_m": 10.0}
     assert calibration_quality([run({})]) == {"calibration_confidence": None, "unstable_focal_clips": 0,
-                                              "camera_height_m": None}
+                                              "prior_focal_clips": 0, "camera_height_m": None}

@@ -63,13 +63,14 @@ def camera_day_positions(runs: list[RunRecord], origin: datetime, problems: list
 def calibration_quality(runs: list[RunRecord]) -> dict:
     """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
-    (``calibration.json``'s ``stability``), and the median camera height (a camera whose clips disagree on it
-    is worth a look)."""
+    (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), and the
+    median camera height (a camera whose clips disagree on it is worth a look)."""
     records = [r.calibration for r in runs if r.calibration]
     confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
     heights = [float(c["camera_height_m"]) for c in records if c.get("camera_height_m") is not None]
     return {"calibration_confidence": min(confidence) if confidence else None,
             "unstable_focal_clips": sum(1 for c in records if (c.get("stability") or {}).get("stable") is False),
+            "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
             "camera_height_m": float(pd.Series(heights).median()) if heights else None}
 
 

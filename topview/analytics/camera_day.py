@@ -82,7 +82,8 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "contact_s": len(prox.pairs) * prox.period_s, "threshold_m": cfg.threshold_m,
         "visible_area_m2": float(area.area), "area_source": area_source,
         "calibration_confidence": cam.get("calibration_confidence"),
-        "unstable_focal_clips": cam.get("unstable_focal_clips", 0), "camera_height_m": cam.get("camera_height_m"),
+        "unstable_focal_clips": cam.get("unstable_focal_clips", 0), "prior_focal_clips": cam.get("prior_focal_clips", 0),
+        "camera_height_m": cam.get("camera_height_m"),
         "attribution": "Powered by TfL Open Data",
     }
     crs = BNG

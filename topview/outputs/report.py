@@ -98,7 +98,7 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     hourly = hourly[hourly_cols] if len(hourly) else pd.DataFrame(columns=hourly_cols)
     cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "clips", "observations", "tracks",
                 "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_s",
-                "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips"]
+                "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips"]
     cams = cameras.reindex(columns=cam_cols)
     with np.errstate(invalid="ignore", divide="ignore"):
         cams["exposed_share"] = np.where(cams["people_observed"] > 0,
@@ -134,7 +134,8 @@ is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i>
 <h2>Map</h2><img src="map.png" alt="map of cameras sized by contact events" style="max-width:100%">
 <h2>Top cameras</h2>{_table_html(top)}
 <p><i>unstable_focal_clips</i>: clips whose automatic focal length moved more than 20% when the view was resampled
-by half a pixel; their distances, and so their contacts, are uncertain (a camera with four or more surveyed
+by half a pixel; <i>prior_focal_clips</i>: clips whose view showed nothing to measure the focal length on, which took
+a 60&deg; field of view. Their distances, and so their contacts, are uncertain (a camera with four or more surveyed
 ground points is not).</p>
 <h2>By hour (all cameras, UTC)</h2>{_table_html(by_hour) if len(by_hour) else '<p>no observations</p>'}
 <h2>Files</h2><ul><li><a href="contacts_hourly.csv">contacts_hourly.csv</a> (per camera per hour)</li>
