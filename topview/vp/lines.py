@@ -342,13 +342,12 @@ def with_road_vp(geometry: SceneGeometry, hint, width: int, height: int) -> Scen
     index = np.asarray(ground_candidates(geometry), int)
     if not len(index):
         return geometry
-    cands = np.asarray(geometry.extra["vps"], float)[index]
+    cands = np.asarray(geometry.extra["vps"], float)
     base = np.array([width / 2, height])
-    u = cands - base
+    u = cands[index] - base
     v = np.asarray(hint, float) - base
     cos = (u @ v) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v), 1e-12)
     i = int(index[np.argmax(cos)])
-    cands = np.asarray(geometry.extra["vps"], float)
     out = SceneGeometry(cands[i], geometry.horizon, geometry.method, 0.0, dict(geometry.extra))
     out.confidence = _confidence(out, i)
     return out
