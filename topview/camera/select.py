@@ -156,11 +156,10 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
                            lane_offsets_unit=offsets if still else None,
                            lane_width_m=override.lane_width_m if override is not None else None,
                            class_sizes=class_sizes, dashed_lines=dashed, dash_patterns=dash_patterns)
-    if "given" not in cal.evidence["focal_source"]:
-        stability = focal_stability(frame_bgr, geometry.vp, cal.camera.focal_px, cal.camera.tilt_deg,
-                                    cal.evidence["focal_source"], lens=lens, mask=mask)
-        cal.evidence["stability"] = stability.as_json()
-        cal.confidence *= stability.confidence_factor
+    stability = focal_stability(frame_bgr, geometry.vp, cal.camera.focal_px, cal.camera.tilt_deg,
+                                cal.evidence["focal_source"], lens=lens, mask=mask)
+    cal.evidence["stability"] = stability.as_json()
+    cal.confidence *= stability.confidence_factor
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method
     cal.evidence["vp_confidence"] = geometry.confidence

@@ -67,9 +67,14 @@ class FocalStability:
                 "tilt_deg": self.tilt_deg, "focal_source": self.focal_source}
 
     def describe(self) -> str:
-        parts = ", ".join(f"{name} {f:.0f} px" for name, f in self.focal_px.items())
-        return f"focal length {'stable' if self.stable else 'unstable'} under resampling ({parts}: " \
-               f"{self.ratio:.2f}x)"
+        return f"focal length {'stable' if self.stable else 'unstable'} under resampling " \
+               f"({focal_copies(self.as_json())}: {self.ratio:.2f}x)"
+
+
+def focal_copies(record: dict) -> str:
+    """"as calibrated 3231 px, shifted 0.5 px right 812 px, ...": the focal lengths of a ``stability`` record
+    (:meth:`FocalStability.as_json`, as ``calibration.json`` keeps it), for warnings and the recording."""
+    return ", ".join(f"{name} {f:.0f} px" for name, f in record["focal_px"].items())
 
 
 def focal_stability(frame_bgr: np.ndarray, vp, focal_px: float, tilt_deg: float, focal_source: str,
@@ -79,10 +84,9 @@ def focal_stability(frame_bgr: np.ndarray, vp, focal_px: float, tilt_deg: float,
     ``tilt_deg``. ``lens`` and ``mask`` as the calibration had them: the copies are then on the same canvas."""
     focal, tilt, source = {"as calibrated": float(focal_px)}, {"as calibrated": float(tilt_deg)}, \
         {"as calibrated": focal_source}
+    w, h = (frame_bgr.shape[1], frame_bgr.shape[0]) if lens is None else lens.canvas_size
     for name, ((dx, dy), resample) in RESAMPLINGS.items():
-        copy = resample(frame_bgr)
-        g = estimate_lines(copy, mask=mask, lens=lens)
-        w, h = (frame_bgr.shape[1], frame_bgr.shape[0]) if lens is None else lens.canvas_size
+        g = estimate_lines(resample(frame_bgr), mask=mask, lens=lens)
         g = with_road_vp(g, np.asarray(vp, float) + [dx, dy], w, h)
         # back to the frame's pixels: a shifted copy's VPs sit (dx, dy) further on (exact without a lens; with
         # one, within the shift, which no focal length notices)

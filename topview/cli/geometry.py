@@ -73,6 +73,7 @@ def cmd_camera(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from topview.camera.select import calibrate_clip
+    from topview.camera.stability import focal_copies
     from topview.io.images import ImageError
     from topview.io.manifest import LANE_WIDTH_RANGE_M, CalibrationOverride, ManifestError
     from topview.io.models import ModelNotFoundError
@@ -115,8 +116,7 @@ def cmd_camera(args: argparse.Namespace) -> int:
     stability = out.get("stability")
     if stability is not None and not stability["stable"]:
         log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
-                    "are uncertain%s", stability["focal_ratio"],
-                    ", ".join(f"{k} {v:.0f} px" for k, v in stability["focal_px"].items()),
+                    "are uncertain%s", stability["focal_ratio"], focal_copies(stability),
                     "; --save keeps it all the same" if args.save else "")
     if args.to_ground:
         try:

@@ -198,14 +198,14 @@ def calibration_markdown(calibration: dict) -> str:
             ("confidence", num("confidence", "{:.2f}"))]
     stability = calibration.get("stability")
     if stability:
-        copies = ", ".join(f"{k} {v:.0f} px" for k, v in stability["focal_px"].items())
+        from topview.camera.stability import focal_copies
+
         rows.insert(2, ("focal length under resampling",
                         f"{'stable' if stability['stable'] else '**unstable**: distances uncertain'}, "
-                        f"{stability['focal_ratio']:.2f}x ({copies})"))
+                        f"{stability['focal_ratio']:.2f}x ({focal_copies(stability)})"))
     if calibration.get("lens"):
         rows.append(("lens", f"division model k = {calibration['lens']['k']:+.2f} (corrected)"))
-    text = "| | |\n|---|---|\n" + "".join(f"| {k} | {str(v).replace('|', '/')} |\n" for k, v in rows)
-    return text
+    return "| | |\n|---|---|\n" + "".join(f"| {k} | {str(v).replace('|', '/')} |\n" for k, v in rows)
 
 
 def _lens_of(calibration: dict):
