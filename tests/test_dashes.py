@@ -76,6 +76,40 @@ def test_a_dash_cut_by_the_end_of_the_view_is_not_whole():
     assert np.allclose(start, [3, 6], atol=0.02) and np.allclose(end, [3.99, 6.99], atol=0.02)
 
 
+
+def test_a_far_faint_dash_split_by_a_stain_is_one_whole_dash():
+    """Far dashes are thinner and more blurred than near ones: on BrnoCompSpeed session3 their paint stands out
+    half as much, and a stain splits one. Every dash here is found whole: the near ones (contrast 80), the far ones
+    (35, under half the profile's brightest paint) and the one with a 2 cm gap of bare road in it."""
+    along = np.arange(0, 9, 0.004)
+    on = (along % 0.9) < 0.3  # a 0.3 + 0.6 pattern: dashes at 0-0.3, 0.9-1.2, ...
+    contrast = np.where(on, np.where(along < 4.5, 80.0, 35.0), 8.0)
+    contrast[(along > 5.5) & (along < 5.52)] = 8.0  # the stain, inside the dash at 5.4-5.7
+    start, end = dashes_in_profile(along, contrast)
+    expected = np.arange(0.9, 8.2, 0.9)  # the dash at 0 touches the profile's start: it may be cut, so not whole
+    assert len(start) == len(expected), (start, end)
+    assert np.allclose(start, expected, atol=0.01) and np.allclose(end - start, 0.3, atol=0.02)
+
+
+@needs_data
+def test_a_thin_fading_centre_line_is_found():
+    """BrnoCompSpeed session3_left: its 3 + 6 m centre line is thin, and its far dashes stand out half as much as
+    its near ones; it is found, and the surveyed pairs go from 10% off on the lane width alone to within 6%
+    (measured 4.6%)."""
+    from topview.camera.select import calibrate_clip
+
+    frame = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session3_left" / "screen.png"))
+    none = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+    p1, p2, true = _brno_pairs("session3_left")
+    errors = {}
+    for name, patterns in (("default", None), ("czech", CZECH)):
+        cal, _ = calibrate_clip(frame, none, None, dash_patterns=patterns)
+        measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+        errors[name] = float(np.mean(np.abs(measured - true) / true))
+        if patterns:
+            assert "lane dashes 3 + 6 m" in cal.evidence["scale_source"]
+    assert errors["default"] > 0.09 and errors["czech"] < 0.06, errors
+
 def _brno_pairs(session: str):
     gt = json.loads((DATA / "brnocompspeed" / "dataset" / session / "gt_data.json").read_text())
     pairs = gt["distanceMeasurement"]
@@ -116,8 +150,10 @@ def test_the_manifest_refuses_dashes_in_the_wrong_unit():
 @needs_data
 @needs_models
 def test_camera_cli_takes_the_roads_dash_standard(capsys):
-    """`topview camera STILL --lane-dashes ...` on BrnoCompSpeed session1_center: its motorway dashes set the scale
-    and the surveyed pairs come within 4% (5.4% from its lane width alone, 2.7% measured with the dashes)."""
+    """`topview camera STILL --lane-dashes ...` on BrnoCompSpeed session1_center: its broken lines set the scale
+    and the surveyed pairs come within 4% (5.4% from its lane width alone, 3.0% measured with the dashes). With no
+    mask the CLI also sees the far carriageway's 1.5 + 1.5 m edge line (top right) beside the motorway's 6 + 12 m
+    centre line, so the label names the standard of whichever has more dash pairs."""
     from topview.cli import main
 
     session = DATA / "brnocompspeed" / "dataset" / "session1_center"
@@ -126,7 +162,7 @@ def test_camera_cli_takes_the_roads_dash_standard(capsys):
     assert main(["camera", str(session / "screen.png"), "--json", "--manifest", str(ROOT / "data_manifest.yaml"),
                  "--lane-dashes", "3,6", "6,12", "1.5,1.5", "--to-ground", *points]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert "lane dashes 6 + 12 m" in out["scale_source"]
+    assert "lane dashes" in out["scale_source"] and "2 broken lines" in out["scale_source"]
     ground = np.array(out["ground"], float).reshape(-1, 2, 2)
     err = np.abs(np.linalg.norm(ground[:, 0] - ground[:, 1], axis=1) / true - 1)
     assert err.mean() < 0.04, err

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import pandas as pd
+from scipy.ndimage import maximum_filter1d, median_filter
 
 from topview.camera.pinhole import PinholeCamera
 from topview.vp.lines import angular_residual, detect_segments
@@ -28,6 +29,8 @@ BACKGROUND_UNIT = 0.06  # the road beside the line, either side
 MIN_CONTRAST = 15.0  # grey levels above the road for a sample to be paint
 DUTY_TOLERANCE = 0.08  # a dash's measured duty cycle is off the standard's by blur and wear
 PERIOD_AGREEMENT = 0.15  # start-to-start and end-to-end periods agree this well for a clean pair of dashes
+SMOOTH_UNIT = 0.04  # the median's length along the line (40 cm seen from 10 m): far shorter than any dash (1.5 m)
+LOCAL_UNIT = 0.5  # how far either side the threshold's reference paint is (5 m from 10 m): about one dash period
 MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must fill
 
 
@@ -45,18 +48,57 @@ def marking_offsets(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw
                     mask: np.ndarray | None = None, lens=None) -> np.ndarray:
     """Lateral offsets (unit-height camera) of lines through the road VP, from LSD segments as short as a far
     dash (the lane-width scale keeps only long ones); the two edges of a line merge into one offset."""
+    return np.array([line[0] for line in marking_lines(image_bgr, unit_cam, vp, road_yaw_deg, mask, lens)])
+
+
+def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
+                  mask: np.ndarray | None = None, lens=None) -> list[tuple[float, float, float]]:
+    """Each painted line through the road VP as (offset on the road's axis, its own yaw in degrees, its offset
+    on its own axis), on the unit-height camera.
+
+    A line's own yaw is a straight fit to its segments: a profile sampled on the road VP's ray drifts off a thin
+    line wherever the VP, the road's curve or the lens bends it away (BrnoCompSpeed session3: the centre line's
+    dashes near the bottom are 1.4-1.6 deg off the road VP's rays, a whole line width off the profile)."""
     seg = detect_segments(image_bgr, mask, lens=lens, min_length_px=MIN_SEGMENT_PX)
     if not len(seg):
-        return np.zeros(0)
+        return []
     seg = seg[angular_residual(seg, np.array([[vp[0], vp[1], 1.0]]))[0] < np.radians(THROUGH_VP_DEG)]
     ground = unit_cam.ground_from_image((seg[:, :2] + seg[:, 2:]) / 2)
-    ground = ground[np.isfinite(ground).all(1)]
+    keep = np.isfinite(ground).all(1)
+    seg, ground = seg[keep], ground[keep]
     yaw = np.radians(road_yaw_deg)
-    offsets = np.sort(ground @ np.array([np.cos(yaw), -np.sin(yaw)]))
-    if len(offsets) < 2:
-        return offsets
-    groups = np.split(offsets, np.flatnonzero(np.diff(offsets) > 2 * MARKING_HALF_WIDTH_UNIT) + 1)
-    return np.array([g.mean() for g in groups if len(g) >= 2])
+    offsets = ground @ np.array([np.cos(yaw), -np.sin(yaw)])
+    order = np.argsort(offsets)
+    groups = np.split(order, np.flatnonzero(np.diff(offsets[order]) > 2 * MARKING_HALF_WIDTH_UNIT) + 1)
+    lines = []
+    for g in (g for g in groups if len(g) >= 2):
+        own_yaw, own_offset = _own_axis(unit_cam, seg[g], road_yaw_deg, float(offsets[g].mean()))
+        lines.append((float(offsets[g].mean()), own_yaw, own_offset))
+    return lines
+
+
+def _own_axis(unit_cam: PinholeCamera, seg: np.ndarray, road_yaw_deg: float, offset: float) -> tuple[float, float]:
+    """(yaw deg, offset) on the ground of the straight image line that fits ``seg`` best (total least squares on
+    the endpoints, weighted by length); the road's own when the fit is degenerate or turns more than 5 deg."""
+    ends = seg.reshape(-1, 2)
+    weight = np.repeat(np.hypot(*(seg[:, 2:] - seg[:, :2]).T), 2)
+    centre = np.average(ends, axis=0, weights=weight)
+    d = ends - centre
+    cov = (d * weight[:, None]).T @ d
+    normal = np.linalg.eigh(cov)[1][:, 0]  # the smallest spread's direction
+    image_line = np.array([normal[0], normal[1], -normal @ centre])
+    a, b, c = unit_cam.image_from_ground().T @ image_line  # the same line on the ground: a X + b Y + c = 0
+    if not np.isfinite([a, b, c]).all() or np.hypot(a, b) < 1e-12:
+        return road_yaw_deg, offset
+    # the ground line's direction (sin yaw, cos yaw) is perpendicular to (a, b); keep the one pointing ahead
+    own = np.arctan2(b, -a)
+    yaw = np.radians(road_yaw_deg)
+    if np.cos(own - yaw) < 0:
+        own += np.pi
+    if abs(np.degrees(np.angle(np.exp(1j * (own - yaw))))) > 5.0:
+        return road_yaw_deg, offset
+    own_offset = -c / np.hypot(a, b) * np.sign(a * np.cos(own) - b * np.sin(own))
+    return float(np.degrees(own)), float(own_offset)
 
 
 def _profile(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, road_yaw_deg: float, offset: float,
@@ -92,8 +134,15 @@ def dashes_in_profile(along: np.ndarray, contrast: np.ndarray) -> tuple[np.ndarr
     valid = np.isfinite(contrast)
     if valid.sum() < 20:
         return np.zeros(0), np.zeros(0)
-    threshold = max(MIN_CONTRAST, 0.5 * float(np.nanpercentile(contrast, 95)))
-    paint = np.where(valid, np.nan_to_num(contrast) > threshold, False).astype(np.int8)
+    step = float(np.median(np.diff(along))) if len(along) > 1 else 1.0
+    # a far dash is thinner and more blurred than a near one: its paint stands out less, and a stain or a worn
+    # patch splits it. So: a short median, and half the brightest paint *near each sample* as the threshold
+    # (BrnoCompSpeed session3: the far dashes' contrast is half the near ones', under half the line's 95th pct)
+    smooth = median_filter(np.nan_to_num(contrast, nan=-np.inf), size=max(1, int(round(SMOOTH_UNIT / step))) | 1)
+    smooth = np.where(valid, smooth, 0.0)
+    near_paint = maximum_filter1d(smooth, size=max(1, int(round(2 * LOCAL_UNIT / step))) | 1)
+    threshold = np.maximum(MIN_CONTRAST, 0.5 * near_paint)
+    paint = (valid & (smooth > threshold)).astype(np.int8)
     edge = np.diff(np.concatenate([[0], paint, [0]]))
     start, end = np.flatnonzero(edge == 1), np.flatnonzero(edge == -1) - 1
     # a run touching the profile's end or an invalid sample may be cut: not whole
@@ -117,23 +166,38 @@ def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_de
     valid = np.ones(gray.shape, bool) if mask is None else mask > 0
     along = np.arange(0.0, max_range, STEP_UNIT)
     found = []
-    for offset in marking_offsets(image_bgr, unit_cam, vp, road_yaw_deg, mask=mask, lens=lens):
-        contrast = _profile(gray, valid, unit_cam, road_yaw_deg, offset, along, lens)
-        start, end = dashes_in_profile(along, contrast)
-        if len(start) < 2:
-            continue
-        seen = along[np.isfinite(contrast)]
-        span = seen.max() - seen.min()
-        period, period_end = np.diff(start), np.diff(end)
-        duty = (end - start)[:-1] / period
-        clean = np.abs(period - period_end) <= PERIOD_AGREEMENT * period
-        clean &= np.min(np.abs(duty[:, None] - np.asarray(duties)[None]), 1) <= DUTY_TOLERANCE
-        # a broken line is broken all along: its clean pairs fill at least half of the periods in view (a few
-        # stains or road studs that happen to fit one pair do not)
-        if clean.any() and clean.sum() >= MIN_FILL * (span / np.median(period[clean]) - 1):
-            found.append(DashedLine(float(offset), float(np.median(period[clean])), float(np.median(duty[clean])),
-                                    int(clean.sum())))
+    for offset, own_yaw, own_offset in marking_lines(image_bgr, unit_cam, vp, road_yaw_deg, mask=mask, lens=lens):
+        # the profile on the road VP's ray and on the line's own straight fit: whichever follows the paint
+        # better (more clean pairs; the ray on a tie). On BrnoCompSpeed session3_right only the fit finds the
+        # centre line's dashes, on session3_left only the ray does (its fit leans on the far, lens-bent dashes)
+        tries = [_dashed_line(gray, valid, unit_cam, yaw, off, along, duties, lens)
+                 for yaw, off in ((road_yaw_deg, offset), (own_yaw, own_offset))]
+        tries = [t for t in tries if t is not None]
+        if tries:
+            best = max(tries, key=lambda t: t[2])
+            found.append(DashedLine(float(offset), *best))
     return sorted(found, key=lambda d: abs(d.offset))
+
+
+def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, yaw_deg: float, offset: float,
+                 along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int] | None:
+    """(period, duty, clean pairs) of the dashes on the ground line at ``offset`` on the axis ``yaw_deg``, or
+    None when it is not a broken line of one of ``duties``."""
+    contrast = _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens)
+    start, end = dashes_in_profile(along, contrast)
+    if len(start) < 2:
+        return None
+    seen = along[np.isfinite(contrast)]
+    span = seen.max() - seen.min()
+    period, period_end = np.diff(start), np.diff(end)
+    duty = (end - start)[:-1] / period
+    clean = np.abs(period - period_end) <= PERIOD_AGREEMENT * period
+    clean &= np.min(np.abs(duty[:, None] - np.asarray(duties)[None]), 1) <= DUTY_TOLERANCE
+    # a broken line is broken all along: its clean pairs fill at least half of the periods in view (a few
+    # stains or road studs that happen to fit one pair do not)
+    if not clean.any() or clean.sum() < MIN_FILL * (span / np.median(period[clean]) - 1):
+        return None
+    return float(np.median(period[clean])), float(np.median(duty[clean])), int(clean.sum())
 
 
 def pattern_duties(patterns_m) -> list[float]:
