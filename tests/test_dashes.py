@@ -62,6 +62,21 @@ def test_the_other_evidence_picks_between_patterns_of_one_duty_cycle():
     assert height_from_dashes(found, [(1.5, 1.5)], 8.0) is None  # a duty cycle of 1/2 is not this line's
 
 
+
+def test_broken_lines_that_agree_outvote_the_other_evidence():
+    """Seen from 8 m, a 1.5 + 1.5 m line (duty 1/2: one pattern) and a 3 + 6 m line (duty 1/3: also 6 + 12 m at
+    16 m) agree on 8 m, so 8 m it is, even where the lane width says 13 m; one line alone defers to the other
+    evidence as before."""
+    from topview.camera.dashes import DashedLine
+
+    half, third = DashedLine(0.2, 3.0 / 8, 0.5, 10), DashedLine(-0.2, 9.0 / 8, 1 / 3, 4)
+    h, pattern, n = height_from_dashes([half, third], CZECH, 13.0)
+    assert h == pytest.approx(8.0, rel=1e-6) and n == 2 and pattern == (1.5, 1.5)
+    assert height_from_dashes([third], CZECH, 13.0)[0] == pytest.approx(16.0)
+    # two lines that agree on no height: each on its own, against the other evidence
+    wild = DashedLine(0.5, 9.0 / 12, 1 / 3, 4)  # 12 m or 24 m
+    assert height_from_dashes([third, wild], CZECH, 13.0) == (pytest.approx((16.0 + 12.0) / 2), (3.0, 6.0), 2)
+
 def test_solid_lines_and_an_unmarked_road_have_no_dashes():
     vp = CAM.vanishing_point([0.0, 1.0, 0.0])
     assert dashed_lines(_painted_road({-1.75: None, 1.75: None}), UNIT, vp, 0.0, pattern_duties(CZECH)) == []
@@ -138,6 +153,24 @@ def test_a_roads_marking_standard_fixes_a_brnocompspeed_scale():
             assert "lane dashes 6 + 12 m" in cal.evidence["scale_source"]
     assert errors["default"] > 0.09 and errors["czech"] < 0.05, errors
 
+
+
+@needs_data
+def test_a_still_without_its_mask_is_scaled_by_the_lines_that_agree():
+    """BrnoCompSpeed session0_left as the pipeline sees it (no mask, no road users): its lane width takes 3 of 5
+    gaps and puts the pairs 66% off; with the Czech standards its three broken lines agree on one height and the
+    pairs come within 10% (measured 7.6%)."""
+    from topview.camera.select import calibrate_clip
+
+    frame = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session0_left" / "screen.png"))
+    none = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+    p1, p2, true = _brno_pairs("session0_left")
+    errors = {}
+    for name, patterns in (("default", None), ("czech", CZECH)):
+        cal, _ = calibrate_clip(frame, none, None, dash_patterns=patterns)
+        measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+        errors[name] = float(np.mean(np.abs(measured - true) / true))
+    assert errors["default"] > 0.3 and errors["czech"] < 0.10, errors
 
 def test_the_manifest_refuses_dashes_in_the_wrong_unit():
     from topview.io.manifest import Geometry

@@ -31,6 +31,8 @@ DUTY_TOLERANCE = 0.08  # a dash's measured duty cycle is off the standard's by b
 PERIOD_AGREEMENT = 0.15  # start-to-start and end-to-end periods agree this well for a clean pair of dashes
 SMOOTH_UNIT = 0.04  # the median's length along the line (40 cm seen from 10 m): far shorter than any dash (1.5 m)
 LOCAL_UNIT = 0.5  # how far either side the threshold's reference paint is (5 m from 10 m): about one dash period
+LINES_AGREE = 0.1  # two broken lines agree on the camera height this well (their periods' scatter, 2-6%)
+OWN_FIT_MAX_DEG = 1.5  # a painted line's own fit this far off the road direction is another line (or none)
 MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must fill
 
 
@@ -79,7 +81,7 @@ def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_d
 
 def _own_axis(unit_cam: PinholeCamera, seg: np.ndarray, road_yaw_deg: float, offset: float) -> tuple[float, float]:
     """(yaw deg, offset) on the ground of the straight image line that fits ``seg`` best (total least squares on
-    the endpoints, weighted by length); the road's own when the fit is degenerate or turns more than 5 deg."""
+    the endpoints, weighted by length); the road's own when the fit is degenerate or turns more than :data:`OWN_FIT_MAX_DEG`."""
     ends = seg.reshape(-1, 2)
     weight = np.repeat(np.hypot(*(seg[:, 2:] - seg[:, :2]).T), 2)
     centre = np.average(ends, axis=0, weights=weight)
@@ -95,7 +97,7 @@ def _own_axis(unit_cam: PinholeCamera, seg: np.ndarray, road_yaw_deg: float, off
     yaw = np.radians(road_yaw_deg)
     if np.cos(own - yaw) < 0:
         own += np.pi
-    if abs(np.degrees(np.angle(np.exp(1j * (own - yaw))))) > 5.0:
+    if abs(np.degrees(np.angle(np.exp(1j * (own - yaw))))) > OWN_FIT_MAX_DEG:
         return road_yaw_deg, offset
     own_offset = -c / np.hypot(a, b) * np.sign(a * np.cos(own) - b * np.sin(own))
     return float(np.degrees(own)), float(own_offset)
@@ -208,32 +210,41 @@ def pattern_duties(patterns_m) -> list[float]:
 def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float | None,
                        max_ratio: float = 1.35) -> tuple[float, tuple[float, float], int] | None:
     """The camera height (m) that makes the dashes one of the standard ``patterns_m`` ((line, gap) in metres),
-    its pattern and how many lines agree, or None. Patterns of one duty cycle (3 + 6 and 6 + 12 m) differ by
-    their length alone, so the one nearest ``near_height_m`` (the other size evidence) wins, and none farther than
-    ``max_ratio`` from it counts; without other evidence only a duty cycle that one pattern has decides."""
+    its pattern and how many lines agree, or None.
+
+    Patterns of one duty cycle (3 + 6 and 6 + 12 m) differ by their length alone. Where two or more lines agree
+    on a height (within :data:`LINES_AGREE`) under some choice of their patterns, that height wins: the lines of
+    one road measure one camera (BrnoCompSpeed session0_left without its mask: a 1.5 + 1.5 m line and two 1/3 duty
+    lines agree on 8.1-9.0 m, where its lane width, 3 of 5 gaps, says 13 m). Otherwise each line takes the pattern
+    nearest ``near_height_m`` (the other size evidence), none farther than ``max_ratio`` from it counting; without
+    other evidence only a duty cycle that one pattern has decides."""
     if not lines or not patterns_m:
         return None
     patterns = np.asarray(patterns_m, float).reshape(-1, 2)
     period_m, duty_m = patterns.sum(1), patterns[:, 0] / patterns.sum(1)
-    rows = []
-    for line in lines:
-        fits = np.flatnonzero(np.abs(duty_m - line.duty) <= DUTY_TOLERANCE)
-        if not len(fits):
-            continue
-        heights = period_m[fits] / line.period
-        if near_height_m is None:
-            if len(fits) > 1:
-                continue
-            best = 0
-        else:
-            misfit = np.abs(np.log(heights / near_height_m))
-            best = int(np.argmin(misfit))
-            if misfit[best] > np.log(max_ratio):
-                continue
-        rows.append((heights[best], fits[best], line.pairs))
-    if not rows:
+    cands = pd.DataFrame([(i, k, period_m[k] / line.period, line.pairs, len(fits))
+                          for i, line in enumerate(lines)
+                          for fits in [np.flatnonzero(np.abs(duty_m - line.duty) <= DUTY_TOLERANCE)] for k in fits],
+                         columns=["line", "pattern", "h", "pairs", "options"])
+    if cands.empty:
         return None
-    t = pd.DataFrame(rows, columns=["h", "pattern", "pairs"])
-    h = float(np.average(t["h"], weights=t["pairs"]))
-    top = int(t.groupby("pattern")["pairs"].sum().idxmax())
-    return h, (float(patterns[top, 0]), float(patterns[top, 1])), len(t)
+    log_h = np.log(cands["h"].to_numpy())
+    close = np.abs(log_h[:, None] - log_h[None]) <= np.log(1 + LINES_AGREE)
+    agreeing = np.array([cands["line"][row].nunique() for row in close])
+    if agreeing.max() >= 2:
+        order = np.lexsort((-np.abs(log_h - np.log(near_height_m or np.exp(log_h.mean()))),  # then: nearest
+                            np.array([cands["pairs"][row].sum() for row in close]), agreeing))
+        centre = log_h[order[-1]]
+        picked = cands[close[order[-1]]].assign(misfit=np.abs(log_h[close[order[-1]]] - centre))
+        rows = picked.sort_values("misfit").drop_duplicates("line")
+    elif near_height_m is None:
+        rows = cands[cands["options"] == 1]
+    else:
+        misfit = np.abs(log_h - np.log(near_height_m))
+        rows = cands.assign(misfit=misfit).sort_values("misfit").drop_duplicates("line")
+        rows = rows[rows["misfit"] <= np.log(max_ratio)]
+    if rows.empty:
+        return None
+    h = float(np.average(rows["h"], weights=rows["pairs"]))
+    top = int(rows.groupby("pattern")["pairs"].sum().idxmax())
+    return h, (float(patterns[top, 0]), float(patterns[top, 1])), len(rows)
