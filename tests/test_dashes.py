@@ -76,6 +76,15 @@ def test_broken_lines_that_agree_outvote_the_other_evidence():
     # two lines that agree on no height: each on its own, against the other evidence
     wild = DashedLine(0.5, 9.0 / 12, 1 / 3, 4)  # 12 m or 24 m
     assert height_from_dashes([third, wild], CZECH, 13.0) == (pytest.approx((16.0 + 12.0) / 2), (3.0, 6.0), 2)
+    # the more patterns, the likelier a chance agreement: JamCam 07307's two lines under the UK's six standards
+    # (2 + 7 m: 4.31 m; 2 + 4 m: 3.94 m) are 9% apart, not within 5%, and 20 vehicles there say 15.7 m
+    uk = [(2, 4), (3, 6), (1, 5), (2, 7), (4, 2), (6, 3)]
+    a, b = DashedLine(-0.68, 2.088, 0.208, 2), DashedLine(-1.09, 1.524, 0.354, 3)
+    assert height_from_dashes([a, b], uk, 15.66) is None
+    # each on its own, nearest 5 m: 2 + 7 m (4.31 m) and 3 + 6 m (5.91 m), by their pairs
+    assert height_from_dashes([a, b], uk, 5.0)[0] == pytest.approx((2 * 9 / 2.088 + 3 * 9 / 1.524) / 5)
+    # two lines that agree but over 2x off the other evidence: a chance agreement, not taken
+    assert height_from_dashes([half, third], CZECH, 17.0)[0] == pytest.approx(16.0)
 
 def test_solid_lines_and_an_unmarked_road_have_no_dashes():
     vp = CAM.vanishing_point([0.0, 1.0, 0.0])
@@ -158,8 +167,8 @@ def test_a_roads_marking_standard_fixes_a_brnocompspeed_scale():
 @needs_data
 def test_a_still_without_its_mask_is_scaled_by_the_lines_that_agree():
     """BrnoCompSpeed session0_left as the pipeline sees it (no mask, no road users): its lane width takes 3 of 5
-    gaps and puts the pairs 66% off; with the Czech standards its three broken lines agree on one height and the
-    pairs come within 10% (measured 7.6%)."""
+    gaps and puts the pairs 66% off; with the Czech standards two of its broken lines agree on one height and the
+    pairs come within 10% (measured 6.8%)."""
     from topview.camera.select import calibrate_clip
 
     frame = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session0_left" / "screen.png"))

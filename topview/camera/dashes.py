@@ -31,7 +31,8 @@ DUTY_TOLERANCE = 0.08  # a dash's measured duty cycle is off the standard's by b
 PERIOD_AGREEMENT = 0.15  # start-to-start and end-to-end periods agree this well for a clean pair of dashes
 SMOOTH_UNIT = 0.04  # the median's length along the line (40 cm seen from 10 m): far shorter than any dash (1.5 m)
 LOCAL_UNIT = 0.5  # how far either side the threshold's reference paint is (5 m from 10 m): about one dash period
-LINES_AGREE = 0.1  # two broken lines agree on the camera height this well (their periods' scatter, 2-6%)
+LINES_AGREE = 0.05  # two broken lines agree on the camera height this well (their periods scatter by 2-6%)
+CONSENSUS_RATIO = 2.0  # agreeing lines outvote other size evidence this far off (a lane count off: 2x)
 OWN_FIT_MAX_DEG = 1.5  # a painted line's own fit this far off the road direction is another line (or none)
 MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must fill
 
@@ -213,11 +214,13 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
     its pattern and how many lines agree, or None.
 
     Patterns of one duty cycle (3 + 6 and 6 + 12 m) differ by their length alone. Where two or more lines agree
-    on a height (within :data:`LINES_AGREE`) under some choice of their patterns, that height wins: the lines of
-    one road measure one camera (BrnoCompSpeed session0_left without its mask: a 1.5 + 1.5 m line and two 1/3 duty
-    lines agree on 8.1-9.0 m, where its lane width, 3 of 5 gaps, says 13 m). Otherwise each line takes the pattern
-    nearest ``near_height_m`` (the other size evidence), none farther than ``max_ratio`` from it counting; without
-    other evidence only a duty cycle that one pattern has decides."""
+    on a height (within :data:`LINES_AGREE`) under some choice of their patterns, and the other size evidence, if
+    any, is within :data:`CONSENSUS_RATIO` of it, that height wins: the lines of one road measure one camera
+    (BrnoCompSpeed session0_left without its mask: a 1.5 + 1.5 m and a 3 + 6 m line agree on 8.1-8.2 m, where its
+    lane width, 3 of 5 gaps, says 13 m). The more patterns a country has, the likelier two lines agree by chance
+    (JamCam 07307 under the UK's six: 3.9 and 4.3 m, against 15.7 m from 20 vehicles), hence the bound. Otherwise
+    each line takes the pattern nearest ``near_height_m``, none farther than ``max_ratio`` from it counting;
+    without other evidence only a duty cycle that one pattern has decides."""
     if not lines or not patterns_m:
         return None
     patterns = np.asarray(patterns_m, float).reshape(-1, 2)
@@ -231,6 +234,8 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
     log_h = np.log(cands["h"].to_numpy())
     close = np.abs(log_h[:, None] - log_h[None]) <= np.log(1 + LINES_AGREE)
     agreeing = np.array([cands["line"][row].nunique() for row in close])
+    if near_height_m is not None:  # a consensus far from the other evidence is a chance one
+        agreeing[np.abs(log_h - np.log(near_height_m)) > np.log(CONSENSUS_RATIO)] = 0
     if agreeing.max() >= 2:
         order = np.lexsort((-np.abs(log_h - np.log(near_height_m or np.exp(log_h.mean()))),  # then: nearest
                             np.array([cands["pairs"][row].sum() for row in close]), agreeing))
