@@ -73,16 +73,17 @@ def test_broken_lines_that_agree_outvote_the_other_evidence():
     h, pattern, n = height_from_dashes([half, third], CZECH, 13.0)
     assert h == pytest.approx(8.0, rel=1e-6) and n == 2 and pattern == (1.5, 1.5)
     assert height_from_dashes([third], CZECH, 13.0)[0] == pytest.approx(16.0)
-    # two lines that agree on no height: each on its own, against the other evidence
+    # two lines that agree on no height cannot both be right: the one nearer the other evidence wins
     wild = DashedLine(0.5, 9.0 / 12, 1 / 3, 4)  # 12 m or 24 m
-    assert height_from_dashes([third, wild], CZECH, 13.0) == (pytest.approx((16.0 + 12.0) / 2), (3.0, 6.0), 2)
+    assert height_from_dashes([third, wild], CZECH, 13.0) == (pytest.approx(12.0), (3.0, 6.0), 1)
+    assert height_from_dashes([third, wild], CZECH, 15.0) == (pytest.approx(16.0), (6.0, 12.0), 1)
     # the more patterns, the likelier a chance agreement: JamCam 07307's two lines under the UK's six standards
     # (2 + 7 m: 4.31 m; 2 + 4 m: 3.94 m) are 9% apart, not within 5%, and 20 vehicles there say 15.7 m
     uk = [(2, 4), (3, 6), (1, 5), (2, 7), (4, 2), (6, 3)]
     a, b = DashedLine(-0.68, 2.088, 0.208, 2), DashedLine(-1.09, 1.524, 0.354, 3)
     assert height_from_dashes([a, b], uk, 15.66) is None
-    # each on its own, nearest 5 m: 2 + 7 m (4.31 m) and 3 + 6 m (5.91 m), by their pairs
-    assert height_from_dashes([a, b], uk, 5.0)[0] == pytest.approx((2 * 9 / 2.088 + 3 * 9 / 1.524) / 5)
+    # each on its own nearest 5 m: 2 + 7 m (4.31 m) and 3 + 6 m (5.91 m); the nearer, 4.31 m, wins
+    assert height_from_dashes([a, b], uk, 5.0)[:2] == (pytest.approx(9 / 2.088), (2.0, 7.0))
     # two lines that agree but over 2x off the other evidence: a chance agreement, not taken
     assert height_from_dashes([half, third], CZECH, 17.0)[0] == pytest.approx(16.0)
 

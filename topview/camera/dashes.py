@@ -219,8 +219,8 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
     (BrnoCompSpeed session0_left without its mask: a 1.5 + 1.5 m and a 3 + 6 m line agree on 8.1-8.2 m, where its
     lane width, 3 of 5 gaps, says 13 m). The more patterns a country has, the likelier two lines agree by chance
     (JamCam 07307 under the UK's six: 3.9 and 4.3 m, against 15.7 m from 20 vehicles), hence the bound. Otherwise
-    each line takes the pattern nearest ``near_height_m``, none farther than ``max_ratio`` from it counting;
-    without other evidence only a duty cycle that one pattern has decides."""
+    each line takes the pattern nearest ``near_height_m``, none farther than ``max_ratio`` from it counting, and the
+    line nearest it wins; without other evidence only a duty cycle that one pattern has decides."""
     if not lines or not patterns_m:
         return None
     patterns = np.asarray(patterns_m, float).reshape(-1, 2)
@@ -248,6 +248,9 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
         misfit = np.abs(log_h - np.log(near_height_m))
         rows = cands.assign(misfit=misfit).sort_values("misfit").drop_duplicates("line")
         rows = rows[rows["misfit"] <= np.log(max_ratio)]
+        # lines that disagree cannot all be right: the one nearest the other evidence (BrnoCompSpeed
+        # session2_left blurred by 0.5 px: a one-pair stray at 11.3 m beside its 6 + 12 m line at 7.9 m)
+        rows = rows[np.abs(np.log(rows["h"] / rows["h"].iloc[0])) <= np.log(1 + LINES_AGREE)] if len(rows) else rows
     if rows.empty:
         return None
     h = float(np.average(rows["h"], weights=rows["pairs"]))
