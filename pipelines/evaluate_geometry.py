@@ -16,7 +16,9 @@ the road plane normal to VP3 at distance 10, times their scale), the paper's man
 the truth (its best case), ours again with the lane width set to the Czech roads' 3.75 m instead of the 3.5 m
 default, with the cars given a European fleet's size (KITTI's mean car) instead of 4.5 x 1.8 x 1.5 m, with both,
 with the Czech broken-line standards given (the dashes' period as a length along the road), with all three, and a
-diagnostic: ours with the focal length of the truth-fitted calibration.
+diagnostic: ours with the focal length of the truth-fitted calibration. Those use the session's video_mask.png;
+``topview camera STILL (no mask)`` is what the CLI and the pipeline give on the same still (its road users, its
+own VP and lens check, no mask: none of our cameras has one), with the defaults and with the Czech dashes.
 """
 
 from __future__ import annotations
@@ -106,6 +108,7 @@ PERTURBATIONS = {
 
 
 def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.DataFrame:
+    from topview.camera.select import calibrate_clip
     from topview.detect.still import road_users_in_still
 
     manifest = _manifest(still_input_size)
@@ -148,6 +151,11 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         czech = partial(ours_with, dashed_lines=dashed, dash_patterns=CZECH_DASHES_M)
         ours_dash = ground_distances(czech(), p1, p2)
         ours_local = ground_distances(czech(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
+        # what `topview camera screen.png` gives: the pipeline's own calibration (auto VP, lens check), with the
+        # still's road users but without the dataset's mask, which no camera of ours comes with
+        cli, _ = calibrate_clip(img, vehicles, None, mode="metric")
+        cli_dash, _ = calibrate_clip(img, vehicles, None, mode="metric", dash_patterns=CZECH_DASHES_M)
+        ours_cli, ours_cli_dash = (ground_distances(c, p1, p2) for c in (cli, cli_dash))
         theirs = np.array([dub["scale"] * np.linalg.norm(dproj(a) - dproj(b)) for a, b in zip(p1, p2)])
         along = np.array([bool(p["toVP1"]) for p in pairs])
         # the paper's manual mode has no metric scale: give it the one scale that fits the truth best (its best case)
@@ -174,6 +182,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                           (f"topview metric (auto), Czech lane dashes + lane width {CZECH_LANE_WIDTH_M:g} m + "
                            "KITTI car size", ours_local),
                           (f"topview metric (auto), KITTI car size + lane width {CZECH_LANE_WIDTH_M:g} m", ours_both),
+                          ("topview camera STILL (no mask)", ours_cli),
+                          ("topview camera STILL (no mask), Czech lane dashes", ours_cli_dash),
                           ("dubska_bmvc14 (published)", theirs),
                           ("paper z=1 x=0, scale fitted to truth", d_paper),
                           ("diagnostic: ours with the truth-fitted focal length", d_f),
@@ -184,7 +194,9 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
               f"({cal.evidence['scale_source']}), lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}), "
               f"mean err ours {np.mean(np.abs(ours - true) / true):.1%} "
               f"(with the Czech lane dashes {np.mean(np.abs(ours_dash - true) / true):.1%}), "
-              f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}; {stability.describe()}")
+              f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}; `topview camera` (no mask) "
+              f"{np.mean(np.abs(ours_cli - true) / true):.1%} (with the dashes "
+              f"{np.mean(np.abs(ours_cli_dash - true) / true):.1%}); {stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
     ours_rows = df[df["method"].isin(["topview metric (auto)", "topview metric (auto), Czech lane dashes"])]
     by_stability = ours_rows.groupby(["method", "focal_stable"]).agg(
