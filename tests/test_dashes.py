@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 
 from conftest import DATA, ROOT, needs_data, needs_models
-from topview.camera.dashes import dashed_lines, dashes_in_profile, height_from_dashes, pattern_duties
+from topview.camera.dashes import (broken_line_in_profile, dashed_lines, dashes_in_profile, height_from_dashes,
+                                   pattern_duties)
 from topview.camera.pinhole import PinholeCamera
 
 CAM = PinholeCamera(960, 540, 900.0, 8.0, 14.0, 0.0, 0.5)
@@ -115,6 +116,23 @@ def test_a_far_faint_dash_split_by_a_stain_is_one_whole_dash():
     assert len(start) == len(expected), (start, end)
     assert np.allclose(start, expected, atol=0.01) and np.allclose(end - start, 0.3, atol=0.02)
 
+
+
+def test_a_solid_line_with_worn_stretches_is_not_a_broken_line():
+    """A solid line (contrast 110) worn through in four short places after every 0.8-long stretch reads as runs of
+    0.8 with short runs between: the long runs alone would be a 1.5 + 1.5 m pattern (duty 1/2), but what lies
+    between them is mostly paint, not road. A faint broken line with the same duty, its gaps half as bright as
+    its dashes (BrnoCompSpeed session 3's worn paint), is one."""
+    along = np.arange(0, 6.4, 0.004)
+    phase = along % 1.6
+    worn = np.zeros_like(along, bool)
+    for d in (0.8, 1.05, 1.3, 1.55):  # 0.05-long bare patches, leaving 0.2-long runs between them
+        worn |= (phase >= d) & (phase < d + 0.05)
+    solid = np.where(worn, 10.0, 110.0)
+    assert broken_line_in_profile(along, solid, [0.5]) is None
+    faint = np.where(phase < 0.8, 40.0, 18.0)
+    found = broken_line_in_profile(along, faint, [0.5])
+    assert found is not None and found[0] == pytest.approx(1.6, abs=0.01) and found[1] == pytest.approx(0.5, abs=0.02)
 
 @needs_data
 def test_a_thin_fading_centre_line_is_found():

@@ -34,6 +34,7 @@ LOCAL_UNIT = 0.5  # how far either side the threshold's reference paint is (5 m 
 LINES_AGREE = 0.05  # two broken lines agree on the camera height this well (their periods scatter by 2-6%)
 CONSENSUS_RATIO = 2.0  # agreeing lines outvote other size evidence this far off (a lane count off: 2x)
 OWN_FIT_MAX_DEG = 1.5  # a painted line's own fit this far off the road direction is another line (or none)
+MAX_GAP_SHARE = 0.7  # a gap under this share of its dashes' mean contrast is bare road (broken_line_in_profile)
 MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must fill
 
 
@@ -82,7 +83,8 @@ def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_d
 
 def _own_axis(unit_cam: PinholeCamera, seg: np.ndarray, road_yaw_deg: float, offset: float) -> tuple[float, float]:
     """(yaw deg, offset) on the ground of the straight image line that fits ``seg`` best (total least squares on
-    the endpoints, weighted by length); the road's own when the fit is degenerate or turns more than :data:`OWN_FIT_MAX_DEG`."""
+    the endpoints, weighted by length); the road's own when the fit is degenerate or turns more than
+    :data:`OWN_FIT_MAX_DEG`."""
     ends = seg.reshape(-1, 2)
     weight = np.repeat(np.hypot(*(seg[:, 2:] - seg[:, :2]).T), 2)
     centre = np.average(ends, axis=0, weights=weight)
@@ -186,7 +188,14 @@ def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, y
                  along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int] | None:
     """(period, duty, clean pairs) of the dashes on the ground line at ``offset`` on the axis ``yaw_deg``, or
     None when it is not a broken line of one of ``duties``."""
-    contrast = _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens)
+    return broken_line_in_profile(along, _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens), duties)
+
+
+def broken_line_in_profile(along: np.ndarray, contrast: np.ndarray,
+                           duties: list[float]) -> tuple[float, float, int] | None:
+    """(period, duty, clean pairs) of a contrast profile along a painted line when it is a broken line of one of
+    ``duties``, else None. A clean pair: start-to-start and end-to-end periods agree, the duty cycle is a
+    standard's, and the gap between is bare road."""
     start, end = dashes_in_profile(along, contrast)
     if len(start) < 2:
         return None
@@ -196,11 +205,31 @@ def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, y
     duty = (end - start)[:-1] / period
     clean = np.abs(period - period_end) <= PERIOD_AGREEMENT * period
     clean &= np.min(np.abs(duty[:, None] - np.asarray(duties)[None]), 1) <= DUTY_TOLERANCE
+    # the gap between two dashes is bare road. A solid line's shaded or worn stretches split it into runs too, but
+    # between the runs kept as dashes lie shorter runs of paint: the "gap" is still mostly paint (BrnoCompSpeed
+    # session3_right without its mask: its edge line read as 6 + 12 m, gaps at 0.83 of its dashes' contrast;
+    # session 3's worn, faint dashes have gaps at 0.35-0.56 of theirs, sessions 0-2's at 0.03-0.31)
+    dash_contrast, gap_contrast = _mean_contrast(along, contrast, start, end)
+    clean &= gap_contrast < MAX_GAP_SHARE * np.minimum(dash_contrast[:-1], dash_contrast[1:])
     # a broken line is broken all along: its clean pairs fill at least half of the periods in view (a few
     # stains or road studs that happen to fit one pair do not)
     if not clean.any() or clean.sum() < MIN_FILL * (span / np.median(period[clean]) - 1):
         return None
     return float(np.median(period[clean])), float(np.median(duty[clean])), int(clean.sum())
+
+
+def _mean_contrast(along: np.ndarray, contrast: np.ndarray, start: np.ndarray, end: np.ndarray):
+    """Mean contrast over the valid samples of each dash [start, end] and of each gap between two (vectorised
+    with cumulative sums)."""
+    ok = np.isfinite(contrast)
+    total = np.concatenate([[0.0], np.cumsum(np.where(ok, contrast, 0.0))])
+    count = np.concatenate([[0], np.cumsum(ok)])
+    i0, i1 = np.searchsorted(along, start), np.searchsorted(along, end, side="right")
+
+    def mean(a, b):
+        return (total[b] - total[a]) / np.maximum(count[b] - count[a], 1)
+
+    return mean(i0, i1), mean(i1[:-1], i0[1:])
 
 
 def pattern_duties(patterns_m) -> list[float]:
