@@ -72,7 +72,7 @@ analytics:
 # lane_dashes_m: the road's broken-line standards, (line, gap) in m, whose period scales the camera along the road
 # (topview/camera/dashes.py); none by default, as countries differ. Czech roads (BrnoCompSpeed):
 #   lane_dashes_m: [[3, 6], [6, 12], [1.5, 1.5]]
-# and UK roads (Traffic Signs Manual ch. 5: centre, lane and warning lines; found on none of the 352x288 JamCam clips):
+# and UK roads (Traffic Signs Manual ch. 5: centre, lane and warning lines; used on 1 of the 12 352x288 JamCam clips):
 #   lane_dashes_m: [[2, 4], [3, 6], [1, 5], [2, 7], [4, 2], [6, 3]]
 # motion_vp: follow corner features on the detected vehicles while tracking (optical flow), for the motion VP
 # (topview/vp/motion.py); about 1.3 ms a 352x288 frame.
