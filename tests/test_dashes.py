@@ -63,7 +63,6 @@ def test_the_other_evidence_picks_between_patterns_of_one_duty_cycle():
     assert height_from_dashes(found, [(1.5, 1.5)], 8.0) is None  # a duty cycle of 1/2 is not this line's
 
 
-
 def test_broken_lines_that_agree_outvote_the_other_evidence():
     """Seen from 8 m, a 1.5 + 1.5 m line (duty 1/2: one pattern) and a 3 + 6 m line (duty 1/3: also 6 + 12 m at
     16 m) agree on 8 m, so 8 m it is, even where the lane width says 13 m; one line alone defers to the other
@@ -88,6 +87,7 @@ def test_broken_lines_that_agree_outvote_the_other_evidence():
     # two lines that agree but over 2x off the other evidence: a chance agreement, not taken
     assert height_from_dashes([half, third], CZECH, 17.0)[0] == pytest.approx(16.0)
 
+
 def test_solid_lines_and_an_unmarked_road_have_no_dashes():
     vp = CAM.vanishing_point([0.0, 1.0, 0.0])
     assert dashed_lines(_painted_road({-1.75: None, 1.75: None}), UNIT, vp, 0.0, pattern_duties(CZECH)) == []
@@ -102,7 +102,6 @@ def test_a_dash_cut_by_the_end_of_the_view_is_not_whole():
     assert np.allclose(start, [3, 6], atol=0.02) and np.allclose(end, [3.99, 6.99], atol=0.02)
 
 
-
 def test_a_far_faint_dash_split_by_a_stain_is_one_whole_dash():
     """Far dashes are thinner and more blurred than near ones: on BrnoCompSpeed session3 their paint stands out
     half as much, and a stain splits one. Every dash here is found whole: the near ones (contrast 80), the far ones
@@ -115,7 +114,6 @@ def test_a_far_faint_dash_split_by_a_stain_is_one_whole_dash():
     expected = np.arange(0.9, 8.2, 0.9)  # the dash at 0 touches the profile's start: it may be cut, so not whole
     assert len(start) == len(expected), (start, end)
     assert np.allclose(start, expected, atol=0.01) and np.allclose(end - start, 0.3, atol=0.02)
-
 
 
 def test_a_solid_line_with_worn_stretches_is_not_a_broken_line():
@@ -134,24 +132,16 @@ def test_a_solid_line_with_worn_stretches_is_not_a_broken_line():
     found = broken_line_in_profile(along, faint, [0.5])
     assert found is not None and found[0] == pytest.approx(1.6, abs=0.01) and found[1] == pytest.approx(0.5, abs=0.02)
 
+
 @needs_data
 def test_a_thin_fading_centre_line_is_found():
     """BrnoCompSpeed session3_left: its 3 + 6 m centre line is thin, and its far dashes stand out half as much as
     its near ones; it is found, and the surveyed pairs go from 10% off on the lane width alone to within 6%
     (measured 4.6%)."""
-    from topview.camera.select import calibrate_clip
-
-    frame = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session3_left" / "screen.png"))
-    none = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
-    p1, p2, true = _brno_pairs("session3_left")
-    errors = {}
-    for name, patterns in (("default", None), ("czech", CZECH)):
-        cal, _ = calibrate_clip(frame, none, None, dash_patterns=patterns)
-        measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
-        errors[name] = float(np.mean(np.abs(measured - true) / true))
-        if patterns:
-            assert "lane dashes 3 + 6 m" in cal.evidence["scale_source"]
+    errors, cal = _still_errors("session3_left")
+    assert "lane dashes 3 + 6 m" in cal.evidence["scale_source"]
     assert errors["default"] > 0.09 and errors["czech"] < 0.06, errors
+
 
 def _brno_pairs(session: str):
     gt = json.loads((DATA / "brnocompspeed" / "dataset" / session / "gt_data.json").read_text())
@@ -161,26 +151,30 @@ def _brno_pairs(session: str):
     return p1, p2, np.array([p["distance"] for p in pairs])
 
 
-@needs_data
-def test_a_roads_marking_standard_fixes_a_brnocompspeed_scale():
-    """BrnoCompSpeed session2_right (no road users in its frame): the 3.5 m lane width alone puts the surveyed
-    pairs 11% off on average; with the Czech broken-line standards given (geometry.lane_dashes_m) its motorway
-    dashes (6 + 12 m) set the scale and the pairs come within 5%."""
+def _still_errors(session: str):
+    """Mean relative error of a BrnoCompSpeed session's surveyed pairs as the pipeline calibrates its still alone
+    (no mask, no road users), with the defaults and with the Czech dash standards; and the latter calibration."""
     from topview.camera.select import calibrate_clip
 
-    session = DATA / "brnocompspeed" / "dataset" / "session2_right"
-    frame = cv2.imread(str(session / "screen.png"))
+    frame = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / session / "screen.png"))
     none = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
-    p1, p2, true = _brno_pairs("session2_right")
+    p1, p2, true = _brno_pairs(session)
     errors = {}
     for name, patterns in (("default", None), ("czech", CZECH)):
         cal, _ = calibrate_clip(frame, none, None, dash_patterns=patterns)
         measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
         errors[name] = float(np.mean(np.abs(measured - true) / true))
-        if patterns:
-            assert "lane dashes 6 + 12 m" in cal.evidence["scale_source"]
-    assert errors["default"] > 0.09 and errors["czech"] < 0.05, errors
+    return errors, cal
 
+
+@needs_data
+def test_a_roads_marking_standard_fixes_a_brnocompspeed_scale():
+    """BrnoCompSpeed session2_right (no road users in its frame): the 3.5 m lane width alone puts the surveyed
+    pairs 11% off on average; with the Czech broken-line standards given (geometry.lane_dashes_m) its motorway
+    dashes (6 + 12 m) set the scale and the pairs come within 5%."""
+    errors, cal = _still_errors("session2_right")
+    assert "lane dashes 6 + 12 m" in cal.evidence["scale_source"]
+    assert errors["default"] > 0.09 and errors["czech"] < 0.05, errors
 
 
 @needs_data
@@ -188,17 +182,9 @@ def test_a_still_without_its_mask_is_scaled_by_the_lines_that_agree():
     """BrnoCompSpeed session0_left as the pipeline sees it (no mask, no road users): its lane width takes 3 of 5
     gaps and puts the pairs 66% off; with the Czech standards two of its broken lines agree on one height and the
     pairs come within 10% (measured 6.8%)."""
-    from topview.camera.select import calibrate_clip
-
-    frame = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session0_left" / "screen.png"))
-    none = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
-    p1, p2, true = _brno_pairs("session0_left")
-    errors = {}
-    for name, patterns in (("default", None), ("czech", CZECH)):
-        cal, _ = calibrate_clip(frame, none, None, dash_patterns=patterns)
-        measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
-        errors[name] = float(np.mean(np.abs(measured - true) / true))
+    errors, _ = _still_errors("session0_left")
     assert errors["default"] > 0.3 and errors["czech"] < 0.10, errors
+
 
 def test_the_manifest_refuses_dashes_in_the_wrong_unit():
     from topview.io.manifest import Geometry
