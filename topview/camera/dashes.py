@@ -48,17 +48,11 @@ class DashedLine:
     pairs: int
 
 
-def marking_offsets(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
-                    mask: np.ndarray | None = None, lens=None) -> np.ndarray:
-    """Lateral offsets (unit-height camera) of lines through the road VP, from LSD segments as short as a far
-    dash (the lane-width scale keeps only long ones); the two edges of a line merge into one offset."""
-    return np.array([line[0] for line in marking_lines(image_bgr, unit_cam, vp, road_yaw_deg, mask, lens)])
-
-
 def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
                   mask: np.ndarray | None = None, lens=None) -> list[tuple[float, float, float]]:
     """Each painted line through the road VP as (offset on the road's axis, its own yaw in degrees, its offset
-    on its own axis), on the unit-height camera.
+    on its own axis), on the unit-height camera, from LSD segments as short as a far dash (the lane-width scale
+    keeps only long ones); the two edges of a line merge into one.
 
     A line's own yaw is a straight fit to its segments: a profile sampled on the road VP's ray drifts off a thin
     line wherever the VP, the road's curve or the lens bends it away (BrnoCompSpeed session3: the centre line's
