@@ -106,10 +106,22 @@ def screenshot_result(out: Path) -> dict:
 
 def _poll_screenshots(page, out: Path, wait_s: float, every_s: float = 2.0) -> dict:
     """Screenshot every ``every_s`` until the views are drawn and a video frame is decoded, or ``wait_s`` passes."""
-    start = time.time()
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    start, result = time.time(), None
     while True:
         time.sleep(every_s)
-        page.screenshot(path=str(out))
+        left_s = wait_s - (time.time() - start)
+        try:
+            page.screenshot(path=str(out), timeout=max(left_s, 10.0) * 1000)
+        except PlaywrightTimeout:
+            # the software renderer on a loaded 2-core machine can hold one frame past Playwright's 30 s default
+            # (seen once in CI); try again while there is time
+            if time.time() - start < wait_s:
+                continue
+            if result is None:
+                raise
+            return result
         result = screenshot_result(out)
         result["waited_s"] = round(time.time() - start, 1)
         if (result["views_drawn"] and result["video_decoded"]) or result["waited_s"] >= wait_s:
