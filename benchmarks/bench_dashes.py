@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from bench_lens import best_of
+from bench_lens import best_of, print_table
 
 HERE = Path(__file__).resolve().parent
 CZECH = [(3.0, 6.0), (6.0, 12.0), (1.5, 1.5)]
@@ -47,8 +47,7 @@ def main() -> None:
                      "without_s": best_of(lambda: calibrate_clip(frame, empty, mode="metric"), args.repeats)})
     df = pd.DataFrame(rows)
     df["extra_s"] = df["with_s"] - df["without_s"]
-    pd.set_option("display.width", 200)
-    print(df.to_string(index=False, float_format="{:.3f}".format))
+    print_table(df)
     for size, part in df.groupby("size"):
         print(f"median per {size} frame: {np.median(part['extra_s']):.3f} s more with the dash standards "
               f"({np.median(part['with_s']):.3f} s against {np.median(part['without_s']):.3f} s); broken lines "

@@ -19,6 +19,12 @@ import pandas as pd
 HERE = Path(__file__).resolve().parent
 
 
+def print_table(df: pd.DataFrame) -> None:
+    """A benchmark's per-frame table, seconds to the millisecond."""
+    pd.set_option("display.width", 200)
+    print(df.to_string(index=False, float_format="{:.3f}".format))
+
+
 def best_of(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
@@ -61,8 +67,7 @@ def main() -> None:
                                                 args.repeats)})
     df = pd.DataFrame(rows)
     df["ratio_auto_vs_off"] = df["calibrate_auto_s"] / df["calibrate_off_s"]
-    pd.set_option("display.width", 200)
-    print(df.to_string(index=False, float_format="{:.3f}".format))
+    print_table(df)
     small = df["size"] == "352x288"
     print(f"\nmedian per 352x288 frame: estimate_lens {np.median(df.loc[small, 'estimate_lens_s']):.3f} s, "
           f"calibration {np.median(df.loc[small, 'calibrate_auto_s']):.3f} s with it, "

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_lens import best_of, real_frames
+from bench_lens import best_of, print_table, real_frames
 
 HERE = Path(__file__).resolve().parent
 
@@ -46,8 +46,7 @@ def main() -> None:
                                               args.repeats),
                      "check_s": best_of(check, args.repeats)})
     df = pd.DataFrame(rows)
-    pd.set_option("display.width", 200)
-    print(df.to_string(index=False, float_format="{:.3f}".format))
+    print_table(df)
     for size, part in df.groupby("size"):
         print(f"median per {size} frame: the check {np.median(part['check_s']):.3f} s of "
               f"{np.median(part['calibration_s']):.3f} s for the whole calibration; stable on "

@@ -124,8 +124,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         from topview.camera.stability import focal_copies
 
         warnings.append(f"the focal length moves {stability['focal_ratio']:.2f}x when the background is resampled "
-                        f"by half a pixel ({focal_copies(stability)}): the view shows too few vertical edges to fix it, so this clip's BEV distances are uncertain; "
-                        "four or more surveyed points (calibration.image_points / ground_points) fix it")
+                        f"by half a pixel ({focal_copies(stability)}): the view shows too few vertical edges to "
+                        "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
+                        "(calibration.image_points / ground_points) fix it")
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes)
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None

@@ -70,8 +70,8 @@ def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_d
     groups = np.split(order, np.flatnonzero(np.diff(offsets[order]) > 2 * MARKING_HALF_WIDTH_UNIT) + 1)
     lines = []
     for g in (g for g in groups if len(g) >= 2):
-        own_yaw, own_offset = _own_axis(unit_cam, seg[g], road_yaw_deg, float(offsets[g].mean()))
-        lines.append((float(offsets[g].mean()), own_yaw, own_offset))
+        offset = float(offsets[g].mean())
+        lines.append((offset, *_own_axis(unit_cam, seg[g], road_yaw_deg, offset)))
     return lines
 
 
@@ -262,8 +262,8 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
     if agreeing.max() >= 2:
         order = np.lexsort((-np.abs(log_h - np.log(near_height_m or np.exp(log_h.mean()))),  # then: nearest
                             np.array([cands["pairs"][row].sum() for row in close]), agreeing))
-        centre = log_h[order[-1]]
-        picked = cands[close[order[-1]]].assign(misfit=np.abs(log_h[close[order[-1]]] - centre))
+        best = close[order[-1]]
+        picked = cands[best].assign(misfit=np.abs(log_h[best] - log_h[order[-1]]))
         rows = picked.sort_values("misfit").drop_duplicates("line")
     elif near_height_m is None:
         rows = cands[cands["options"] == 1]

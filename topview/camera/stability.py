@@ -34,7 +34,7 @@ RESAMPLINGS = {
 }
 #: largest / smallest focal length over the copies above which the focal length is called unstable. The seven
 #: BrnoCompSpeed views whose focal length stays within 5% measure 7.8% mean distance error (5.0% with the Czech
-#: broken-line standards given), the five that move 1.33-4.4x 11.8% (10.5%) (``pipelines/evaluate_geometry.py
+#: broken-line standards given), the five that move 1.33-4.4x 11.8% (6.3%) (``pipelines/evaluate_geometry.py
 #: --only brno``); a focal length from the field-of-view prior is stable and says nothing, which the confidence
 #: already tells
 UNSTABLE_RATIO = 1.2

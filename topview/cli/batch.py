@@ -6,21 +6,18 @@ import argparse
 import sys
 from pathlib import Path
 
-from topview.cli.inputs import load_manifest_or_default, manifest_and_day
+from topview.cli.inputs import manifest_and_day, manifest_or_none
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from topview.io.manifest import ManifestError
     from topview.io.models import ModelNotFoundError
     from topview.io.video import ClipError, ClipReader
     from topview.pipeline import run_clip
 
-    try:
-        manifest = load_manifest_or_default(args.manifest)
-    except ManifestError as err:
-        print(f"error: {err}", file=sys.stderr)
+    manifest = manifest_or_none(args.manifest)
+    if manifest is None:
         return 2
     # the same root the day report reads by default
     out_root = args.out if args.out is not None else manifest.resolve(manifest.outputs.root)
@@ -97,12 +94,9 @@ def cmd_archive(args: argparse.Namespace) -> int:
     import json
 
     from topview.io.archive import ingest
-    from topview.io.manifest import ManifestError
 
-    try:
-        manifest = load_manifest_or_default(args.manifest)
-    except ManifestError as err:
-        print(f"error: {err}", file=sys.stderr)
+    manifest = manifest_or_none(args.manifest)
+    if manifest is None:
         return 2
     if not args.cameras and not args.all:
         print("error: name cameras with --cameras ID ... or fetch every camera with --all", file=sys.stderr)

@@ -21,6 +21,17 @@ def load_manifest_or_default(path: Path):
     return load_manifest(path)
 
 
+def manifest_or_none(path: Path):
+    """:func:`load_manifest_or_default`, or None after printing why the manifest is unusable."""
+    from topview.io.manifest import ManifestError
+
+    try:
+        return load_manifest_or_default(path)
+    except ManifestError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return None
+
+
 def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: bool, detect_still: bool = False,
                       with_motion: bool = True):
     """A still or a clip's median background (the scene without its traffic and noise, as the pipeline
