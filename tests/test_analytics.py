@@ -27,7 +27,8 @@ def truth(tmp_path_factory):
     objects = pd.read_parquet(clip.objects)
     info = json.loads(clip.truth_json.read_text())
     pos = pd.DataFrame({"t_s": objects["t_s"], "track_id": objects["object_id"], "class": objects["class"],
-                        "x": objects["easting"], "y": objects["northing"], "frame": objects["frame"]})
+                        "x": objects["easting"], "y": objects["northing"], "frame": objects["frame"],
+                        "bev_x": objects["bev_x_m"], "bev_y": objects["bev_y_m"]})
     return pos, info
 
 
@@ -225,6 +226,36 @@ def test_camera_day_layers_are_consistent(truth):
         layers["camera_hourly"]["contact_events"].sum()
     assert layers["occupancy"]["dwell_s"].sum() == pytest.approx(layers["tracks"]["tracked_s"].sum(), rel=1e-6)
     assert layers["cameras"]["attribution"].iloc[0] == "Powered by TfL Open Data"
+
+
+def test_a_camera_without_a_heading_counts_the_same_contacts_in_its_own_metres(truth):
+    """The same road users in the camera's BEV metres (no heading to put them on the grid) give the same
+    contacts, hourly counts and cleaning as on the national grid; only the layers that need the map are left
+    out, and the events sit at the camera with their BEV midpoints kept."""
+    pos, _ = truth
+    on = analyse_camera(pos, "90000.00021", camera={"easting": 530000.0, "northing": 180000.0})
+    bev = pos.assign(x=pos["bev_x"], y=pos["bev_y"])
+    off = analyse_camera(bev, "90000.00021", camera={"easting": 530000.0, "northing": 180000.0}, on_map=False)
+    counts = ["observations", "tracks", "people_observed", "pair_instants", "contact_events", "people_exposed"]
+    assert on.summary["contact_events"] > 0
+    assert {k: off.summary[k] for k in counts} == {k: on.summary[k] for k in counts}
+    assert off.summary["on_map"] is False and on.summary["on_map"] is True
+    pd.testing.assert_frame_equal(off.hourly, on.hourly)
+    assert set(off.layers) == {"cameras", "proximity_events", "camera_hourly"}
+    ev_on, ev_off = on.layers["proximity_events"], off.layers["proximity_events"]
+    assert np.allclose(np.sort(ev_off["min_distance_m"]), np.sort(ev_on["min_distance_m"]))
+    assert (ev_off.geometry.x == 530000.0).all() and (ev_off.geometry.y == 180000.0).all()
+    assert ev_off["bev_mid_x_m"].abs().max() < 200  # metres from the camera, not grid coordinates
+    with pytest.raises(ValueError, match="easting and northing"):
+        analyse_camera(bev, "90000.00021", on_map=False)  # nowhere to put it
+
+
+def test_a_camera_that_saw_no_one_has_no_people_hours(truth):
+    pos, _ = truth
+    cars = pos[pos["class"] != "person"]
+    result = analyse_camera(cars, "90000.00021")
+    assert result.summary["people_observed"] == 0 and result.summary["contact_events"] == 0
+    assert result.hourly.empty
 
 
 @pytest.mark.skipif(not (Path(__file__).resolve().parent.parent.parent / "shared/data/opentraj_eth").is_dir(),

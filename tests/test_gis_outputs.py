@@ -141,6 +141,41 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert obs.within(area.buffer(5)).mean() > 0.9  # the analysed area is where the road users are seen
 
 
+def test_report_counts_a_camera_without_a_heading(synth_clip, tmp_path):
+    """TfL publishes no headings, so most cameras have none: their contacts are still counted (in BEV metres,
+    the same as with the heading) and reported at the camera's position; nothing is put on the map for them."""
+    import yaml
+
+    from topview.geo.transform import lonlat_to_bng
+
+    _, clip = synth_clip
+    camera = {"id": POSE.camera_id, "name": POSE.name, "lat": POSE.lat, "lon": POSE.lon}
+    days = {}
+    for label, entry in (("heading", camera | {"heading_deg": POSE.heading_deg}), ("none", camera)):
+        manifest = tmp_path / f"{label}.yaml"
+        manifest.write_text(yaml.safe_dump({"cameras": [entry], "detector": {"model": "replay:auto?noise=0.02&seed=3"},
+                                            "outputs": {"root": str(tmp_path / label / "runs")}}))
+        assert main(["run", str(clip.video), "--manifest", str(manifest), "--no-rerun", "-q"]) == 0
+        assert main(["report", "--manifest", str(manifest), "--date", "2026-06-01",
+                     "--out", str(tmp_path / label / "rep")]) == 0
+        days[label] = tmp_path / label / "rep" / "2026-06-01"
+    with_heading, without = (pd.read_csv(days[k] / "cameras.csv").iloc[0] for k in ("heading", "none"))
+    assert with_heading["contact_events"] > 0
+    for col in ("pair_instants", "contact_events", "people_exposed", "people_observed", "observations"):
+        assert without[col] == with_heading[col], col
+    assert bool(with_heading["on_map"]) and not bool(without["on_map"])
+    east, north = lonlat_to_bng(POSE.lon, POSE.lat)
+    assert (without["easting"], without["northing"]) == pytest.approx((float(east), float(north)))
+    gpkg = days["none"] / f"{POSE.camera_id}.gpkg"
+    counts = {name: pyogrio.read_info(gpkg, layer=name)["features"] for name in LAYERS}
+    assert counts["observations"] == counts["tracks"] == counts["occupancy"] == 0
+    assert counts["proximity_events"] == without["contact_events"] and counts["cameras"] == 1
+    hourly = [pd.read_csv(days[k] / "contacts_hourly.csv") for k in ("heading", "none")]
+    pd.testing.assert_frame_equal(hourly[0], hourly[1])
+    html = (days["none"] / "report.html").read_text()
+    assert "<i>on_map</i> false (1 of 1 cameras" in html and "heading_deg" in html
+
+
 @needs_data
 @needs_models
 def test_real_jamcam_clip_to_geopackage(tmp_path):

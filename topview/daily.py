@@ -35,8 +35,15 @@ class DayResult:
     problems: list[str] = field(default_factory=list)
 
 
-def camera_day_positions(runs: list[RunRecord], origin: datetime, problems: list[str]) -> tuple[pd.DataFrame, object]:
-    """One camera's clips as one positions table (t_s from ``origin``) and the union of their visible areas."""
+def camera_day_positions(runs: list[RunRecord], origin: datetime,
+                         problems: list[str]) -> tuple[pd.DataFrame, object, bool]:
+    """One camera's clips as one positions table (t_s from ``origin``), the union of their visible areas, and
+    whether both are on the national grid.
+
+    A camera none of whose clips has a heading (TfL publishes none) is taken in its own BEV metres: its
+    distances, and so its proximity counts, are as good as any camera's; only where its road users stand on the
+    map is unknown. A camera with a heading on some clips only is mapped from those."""
+    on_map = any(r.pose is not None for r in runs)
     parts, areas = [], []
     for i, run in enumerate(sorted(runs, key=lambda r: r.start_utc or origin)):
         try:
@@ -44,20 +51,21 @@ def camera_day_positions(runs: list[RunRecord], origin: datetime, problems: list
         except Exception as err:  # noqa: BLE001 - any unreadable parquet: report it, keep the day going
             problems.append(f"{run.folder / 'tracks.parquet'}: unreadable ({err}); skipped")
             continue
-        pos = from_observations(obs, run.camera_id, run.clip, seconds_since(origin, run.start_utc), run.pose)
+        pos = from_observations(obs, run.camera_id, run.clip, seconds_since(origin, run.start_utc), run.pose,
+                                on_map=on_map)
         if pos.empty:
-            if len(obs):
-                problems.append(f"{run.folder}: no map coordinates (camera without a pose or heading); "
-                                "not in the GIS outputs")
+            if len(obs) and on_map:
+                problems.append(f"{run.folder}: no map coordinates (no heading for this clip, where the camera's "
+                                "other clips have one); not in the GIS outputs")
             continue
         pos["track_id"] = pos["track_id"] + i * TRACK_ID_STRIDE
         parts.append(pos)
-        areas.append(run.visible_area_bng())
+        areas.append(run.visible_area_bng() if on_map else run.visible_area_bev())
     pos = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
     area = shapely.union_all([a for a in areas if not a.is_empty]) if areas else shapely.Polygon()
     if area.geom_type == "MultiPolygon":  # a camera that moved between clips: keep the hull of both views
         area = area.convex_hull
-    return pos, area
+    return pos, area, on_map
 
 
 def calibration_quality(runs: list[RunRecord]) -> dict:
@@ -89,25 +97,37 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
     for run in runs:
         by_camera.setdefault(run.camera_id, []).append(run)
     results: list[CameraAnalytics] = []
-    files = []
+    files, off_map = [], []
     for camera_id, camera_runs in sorted(by_camera.items()):
-        pos, area = camera_day_positions(camera_runs, origin, problems)
+        pos, area, on_map = camera_day_positions(camera_runs, origin, problems)
         if pos.empty:
             continue
         cam = table.get(camera_id)
+        if not on_map and (cam is None or not cam.has_position):
+            problems.append(f"{camera_id}: no lat/lon (in the manifest or TfL's metadata) and no heading: not in "
+                            "the GIS outputs or the report")
+            continue
+        if not on_map:
+            off_map.append(camera_id)
         attrs = {"clips": len(camera_runs)}
         if cam is not None and cam.has_position:
             e, n = lonlat_to_bng(cam.lon, cam.lat)
-            attrs |= {"name": cam.name or "", "lon": cam.lon, "lat": cam.lat, "easting": float(e),
-                      "northing": float(n), "heading_deg": camera_runs[0].pose[2] if camera_runs[0].pose else None}
+            pose = next((r.pose for r in camera_runs if r.pose is not None), None)
+            attrs |= {"name": cam.name or "", "view": cam.view or "", "lon": cam.lon, "lat": cam.lat,
+                      "easting": float(e), "northing": float(n), "heading_deg": pose[2] if pose else None}
         attrs |= calibration_quality(camera_runs)
-        result = analyse_camera(pos, camera_id, origin, attrs, area, cfg)
+        result = analyse_camera(pos, camera_id, origin, attrs, area, cfg, on_map=on_map)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
                                 {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})
         files.append(path)
         results.append(result)
         log.info("%s: %d observations, %d contact events -> %s", camera_id, len(pos),
                  result.summary["contact_events"], path)
+    if off_map:  # one line for them all: most TfL cameras are like this until someone sets their headings
+        shown = ", ".join(off_map[:20]) + (f" and {len(off_map) - 20} more" if len(off_map) > 20 else "")
+        problems.append(f"{len(off_map)} camera(s) without a heading (heading_deg or calibration.road_bearing_deg "
+                        f"in the manifest): {shown}. Their contacts and hourly counts are measured in each camera's "
+                        "own BEV metres; their road users are not placed on the map")
     cameras = pd.DataFrame([r.summary | {"cleaning": r.cleaning.as_dict()} for r in results])
     hourly = pd.concat([r.hourly for r in results], ignore_index=True) if results else pd.DataFrame()
     city = None

@@ -46,13 +46,20 @@ def area_from_positions(pos: pd.DataFrame, pad_m: float = 1.0):
 
 
 def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPOCH, camera: dict | None = None,
-                   area=None, config: AnalyticsConfig | None = None) -> CameraAnalytics:
+                   area=None, config: AnalyticsConfig | None = None, on_map: bool = True) -> CameraAnalytics:
     """All layers for one camera. ``pos``: positions in EPSG:27700, ``t_s`` from ``origin_utc``.
 
     ``camera``: attributes for the ``cameras`` layer (``name, lon, lat, easting, northing, heading_deg``...);
     ``area``: the visible-ground polygon, or None to use the hull of the positions.
+    ``on_map=False``: ``pos`` and ``area`` are in the camera's own BEV metres (no heading to turn them onto the
+    grid), and ``camera`` must hold its easting / northing. Cleaning, contacts and hourly counts need only
+    metres; the layers that place road users on the map (observations, tracks, occupancy, camera_areas) are left
+    out, and each contact event is put at the camera, its BEV midpoint kept as attributes.
     """
     cfg = config or AnalyticsConfig()
+    cam = dict(camera or {})
+    if not on_map and not np.isfinite([cam.get("easting", np.nan), cam.get("northing", np.nan)]).all():
+        raise ValueError(f"camera {camera_id}: positions off the map need the camera's easting and northing")
     pos = pos.assign(camera_id=camera_id)
     if cfg.clean:
         pos, report = clean_trajectories(pos, cfg.cleaning)
@@ -62,11 +69,10 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
     area_source = "camera model" if area is not None and not area.is_empty else "hull of the observations"
     if area is None or area.is_empty:
         area = area_from_positions(pos)
-    occ = occupancy_grid(pos, cfg.cell_m, {camera_id: area})
+    occ = occupancy_grid(pos, cfg.cell_m, {camera_id: area}) if on_map else None
     prox = proximity(pos, cfg.threshold_m, cfg.classes, cfg.event_gap_s)
     hourly = hourly_counts(pos, prox, origin_utc, cfg.classes)
     hourly["camera_id"] = camera_id
-    cam = dict(camera or {})
     e, n = cam.get("easting"), cam.get("northing")
     if e is None or n is None or not np.isfinite([e, n]).all():
         c = area.centroid if not area.is_empty else shapely.Point(np.nan, np.nan)
@@ -74,7 +80,8 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
     point = shapely.Point(e, n)
     summary = {
         "camera_id": camera_id, "name": cam.get("name", ""), "lon": cam.get("lon"), "lat": cam.get("lat"),
-        "easting": e, "northing": n, "heading_deg": cam.get("heading_deg"), "clips": cam.get("clips", 0),
+        "easting": e, "northing": n, "heading_deg": cam.get("heading_deg"), "view": cam.get("view", ""),
+        "on_map": on_map, "clips": cam.get("clips", 0),
         "observations": len(pos), "tracks": int(pos["track_id"].nunique()) if len(pos) else 0,
         "people_observed": int(pos.loc[pos["class"] == "person", "track_id"].nunique()) if len(pos) else 0,
         "pair_instants": len(prox.pairs), "contact_events": len(prox.events),
@@ -87,14 +94,21 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "attribution": "Powered by TfL Open Data",
     }
     crs = BNG
+    events = prox.events.assign(located_at="contact midpoint")
+    if not on_map:
+        events = events.assign(bev_mid_x_m=events["mid_x"], bev_mid_y_m=events["mid_y"], mid_x=e, mid_y=n,
+                               located_at="camera (no heading: the contact's place on the map is unknown)")
     layers = {
         "cameras": gpd.GeoDataFrame([summary], geometry=[point], crs=crs),
-        "camera_areas": gpd.GeoDataFrame({"camera_id": [camera_id], "area_m2": [float(area.area)],
-                                          "area_source": [area_source]}, geometry=[area], crs=crs),
-        "observations": observation_tokens(pos, origin_utc, crs) if len(pos) else None,
-        "tracks": track_tokens(pos, origin_utc, crs, prox.period_s) if len(pos) else None,
-        "occupancy": occupancy_features(occ, crs),
-        "proximity_events": event_features(prox.events, origin_utc, crs),
+        "proximity_events": event_features(events, origin_utc, crs),
         "camera_hourly": gpd.GeoDataFrame(hourly, geometry=[point] * len(hourly), crs=crs),
     }
+    if on_map:
+        layers |= {
+            "camera_areas": gpd.GeoDataFrame({"camera_id": [camera_id], "area_m2": [float(area.area)],
+                                              "area_source": [area_source]}, geometry=[area], crs=crs),
+            "observations": observation_tokens(pos, origin_utc, crs) if len(pos) else None,
+            "tracks": track_tokens(pos, origin_utc, crs, prox.period_s) if len(pos) else None,
+            "occupancy": occupancy_features(occ, crs),
+        }
     return CameraAnalytics(camera_id, {k: v for k, v in layers.items() if v is not None}, hourly, report, summary)

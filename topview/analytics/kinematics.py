@@ -49,6 +49,8 @@ def dwell_weights(pos: pd.DataFrame, period_s: float | None = None, max_gap_s: f
     a step longer than ``max_gap_s`` contributes nothing (the road user was not seen then).
     Needs ``pos`` sorted by track and time (:func:`sort_tracks`).
     """
+    if pos.empty:  # (a camera that saw no one of the classes asked for)
+        return np.zeros(0)
     period = sample_period_s(pos) if period_s is None else period_s
     tid, t = track_key(pos), pos["t_s"].to_numpy(float)
     same_prev = np.r_[False, tid[1:] == tid[:-1]]

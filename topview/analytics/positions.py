@@ -57,20 +57,23 @@ def to_bng(pos: pd.DataFrame, crs: str) -> pd.DataFrame:
 
 
 def from_observations(obs: pd.DataFrame, camera_id: str, clip: str, day_offset_s: float,
-                      pose: tuple[float, float, float] | None) -> pd.DataFrame:
+                      pose: tuple[float, float, float] | None, on_map: bool = True) -> pd.DataFrame:
     """One clip's Observations as positions in EPSG:27700, ``t_s`` counted from the camera-day's origin.
 
     ``pose`` (camera lon, lat, heading) turns the BEV footprints into national-grid ones; without it (or without
-    easting/northing) there is nothing to place on the map and the table is empty.
+    easting/northing) there is nothing to place on the map and the table is empty. ``on_map=False``: the
+    positions in the camera's own BEV metres instead (a camera without a heading): distances, and so proximity
+    counts, are the same in any frame of metres; only their place on the map is unknown.
     """
-    if obs.empty or "easting" not in obs or obs["easting"].isna().all():
+    x_col, y_col = ("easting", "northing") if on_map else ("x_m", "y_m")
+    if obs.empty or x_col not in obs or obs[x_col].isna().all():
         return pd.DataFrame(columns=list(REQUIRED))
-    keep = obs[np.isfinite(obs["easting"].to_numpy(float))]
+    keep = obs[np.isfinite(obs[x_col].to_numpy(float))]
     pos = pd.DataFrame({
         "camera_id": camera_id, "clip": clip, "frame": keep["frame"].to_numpy(),
         "t_s": keep["t_s"].to_numpy(float) + day_offset_s, "clip_t_s": keep["t_s"].to_numpy(float),
         "track_id": keep["track_id"].to_numpy(np.int64), "class": keep["class"].astype(str).to_numpy(),
-        "x": keep["easting"].to_numpy(float), "y": keep["northing"].to_numpy(float),
+        "x": keep[x_col].to_numpy(float), "y": keep[y_col].to_numpy(float),
         "x_m": keep["x_m"].to_numpy(float), "y_m": keep["y_m"].to_numpy(float),
         "range_m": np.hypot(keep["x_m"], keep["y_m"]).to_numpy(),
         "speed_mps": keep["speed_mps"].to_numpy(float) if "speed_mps" in keep else np.nan,
@@ -80,7 +83,7 @@ def from_observations(obs: pd.DataFrame, camera_id: str, clip: str, day_offset_s
     for col in ("length_m", "width_m", "height_m"):  # the 3D box size the geometry stage fitted with
         if col in keep:
             pos[col] = keep[col].to_numpy(float)
-    if pose is not None and "footprint_m" in keep:
+    if on_map and pose is not None and "footprint_m" in keep:
         from topview.geo.transform import bev_to_bng
 
         fp = np.stack(keep["footprint_m"].to_numpy()).reshape(-1, 4, 2)

@@ -40,13 +40,20 @@ class RunRecord:
     def tracks(self) -> pd.DataFrame:
         return pd.read_parquet(self.folder / "tracks.parquet")
 
+    def visible_area_bev(self):
+        """The clip's visible ground as a shapely Polygon in its BEV metres (empty without a camera model)."""
+        import shapely
+
+        ring = np.asarray(self.calibration.get("visible_area_bev_m") or [], float).reshape(-1, 2)
+        return shapely.Polygon(ring) if len(ring) >= 3 else shapely.Polygon()
+
     def visible_area_bng(self):
         """The clip's visible ground as a shapely Polygon in EPSG:27700 (empty without a pose or a camera model)."""
         import shapely
 
         from topview.geo.transform import bev_to_bng
 
-        ring = np.asarray(self.calibration.get("visible_area_bev_m") or [], float).reshape(-1, 2)
+        ring = np.asarray(self.visible_area_bev().exterior.coords, float).reshape(-1, 2)
         if self.pose is None or len(ring) < 3:
             return shapely.Polygon()
         e, n = bev_to_bng(ring[:, 0], ring[:, 1], *self.pose)

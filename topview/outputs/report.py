@@ -45,7 +45,8 @@ def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None,
     # each label to another side of its camera: neighbouring cameras a few hundred metres apart overlap at 6 pt
     sides = [(6, 6), (6, -12), (-62, 6), (-62, -12), (6, 18)]
     for (e, n, cam_id), offset in zip(top[["easting", "northing", "camera_id"]].itertuples(index=False), sides):
-        ax.annotate(str(cam_id), (e, n), xytext=offset, textcoords="offset points", fontsize=7, zorder=4)
+        ax.annotate(str(cam_id), (e, n), xytext=offset, textcoords="offset points", fontsize=7, zorder=4,
+                    arrowprops=dict(arrowstyle="-", lw=0.5, color="0.3", shrinkA=0, shrinkB=2))  # whose label
     pts = cameras[["easting", "northing"]].to_numpy(float)
     if background is not None and len(background):
         pts = np.vstack([pts, background[["easting", "northing"]].to_numpy(float)])
@@ -86,6 +87,18 @@ def _table_html(df: pd.DataFrame) -> str:
                       formatters=formatters)
 
 
+def _off_map_note(cams: pd.DataFrame) -> str:
+    """Which cameras were counted without a heading (their contacts are measured, their road users not mapped)."""
+    off = cams.loc[cams["on_map"].eq(False), "camera_id"].astype(str).tolist() if "on_map" in cams else []
+    if not off:
+        return ""
+    return (f"<p><i>on_map</i> false ({len(off)} of {len(cams)} cameras: {html.escape(', '.join(off))}): the camera "
+            "has no heading (TfL publishes none; set <code>heading_deg</code> or "
+            "<code>calibration.road_bearing_deg</code> in the manifest). Its contacts are measured in its own "
+            "bird's-eye metres and counted here, at the camera's position; its road users, tracks and occupancy "
+            "are not placed on the map.</p>")
+
+
 def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: pd.DataFrame,
                  background: pd.DataFrame | None = None, threshold_m: float = 2.0,
                  gpkg_files: list[Path] | None = None, problems: list[str] | None = None) -> dict[str, Path]:
@@ -96,7 +109,7 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     hourly_cols = ["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",
                    "people_observed", "person_s", "contact_s"]
     hourly = hourly[hourly_cols] if len(hourly) else pd.DataFrame(columns=hourly_cols)
-    cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "clips", "observations", "tracks",
+    cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "clips", "observations", "tracks",
                 "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_s",
                 "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips"]
     cams = cameras.reindex(columns=cam_cols)
@@ -137,6 +150,7 @@ is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i>
 by half a pixel; <i>prior_focal_clips</i>: clips whose view showed nothing to measure the focal length on, which took
 a 60&deg; field of view. Their distances, and so their contacts, are uncertain (a camera with four or more surveyed
 ground points is not).</p>
+{_off_map_note(cams)}
 <h2>By hour (all cameras, UTC)</h2>{_table_html(by_hour) if len(by_hour) else '<p>no observations</p>'}
 <h2>Files</h2><ul><li><a href="contacts_hourly.csv">contacts_hourly.csv</a> (per camera per hour)</li>
 <li><a href="cameras.csv">cameras.csv</a></li><li><a href="top_cameras.csv">top_cameras.csv</a></li>{links}</ul>
