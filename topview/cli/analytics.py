@@ -82,8 +82,8 @@ def cmd_report(args: argparse.Namespace) -> int:
     for p in result.problems:
         print(f"warning: {p}", file=sys.stderr)
     if result.cameras.empty:
-        print(f"error: no runs of a camera with a position and road users on {day} under {args.runs or manifest.resolve(manifest.outputs.root)}",
-              file=sys.stderr)
+        root = args.runs or manifest.resolve(manifest.outputs.root)
+        print(f"error: no runs of a camera with a position and road users on {day} under {root}", file=sys.stderr)
         return 1
     print(f"{len(result.cameras)} cameras, {int(result.cameras['contact_events'].sum())} contact events -> "
           f"{files['report.html']}")

@@ -84,7 +84,8 @@ def cmd_nightly(args: argparse.Namespace) -> int:
     result = run_nightly(manifest, day, args.out, engine=args.engine, workers=args.workers,
                          ray_address=args.ray_address, options=options, progress=progress, clips=clips)
     print(f"{day}: {result.done} done, {result.failed} failed, {result.skipped} skipped in {result.seconds:.0f} s"
-          + (f"; report: {result.report}" if result.report else "; no report (no clip of a camera with a position saw a road user)"))
+          + (f"; report: {result.report}" if result.report
+             else "; no report (no clip of a camera with a position saw a road user)"))
     for f in result.failures:
         print(f"  failed: {f['clip']} [{f['stage']}] {f['error']}", file=sys.stderr)
     return result.exit_code
