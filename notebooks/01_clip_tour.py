@@ -87,5 +87,7 @@ fig.colorbar(sc, label="speed (m/s)")
 ax.set_aspect("equal")
 ax.set_xlabel("easting (m)")
 ax.set_ylabel("northing (m)")
+if geo.empty:  # TfL publishes no headings: without heading_deg in the manifest a clip has BEV metres only
+    ax.set_title("not on the map: the camera has no heading_deg (BEV metres above)")
 plt.show()
-geo.groupby("class")[["speed_mps"]].describe().round(2)
+(geo if len(geo) else tracks).groupby("class")[["speed_mps"]].describe().round(2)
