@@ -174,6 +174,18 @@ def test_report_counts_a_camera_without_a_heading(synth_clip, tmp_path):
     pd.testing.assert_frame_equal(hourly[0], hourly[1])
     html = (days["none"] / "report.html").read_text()
     assert "<i>on_map</i> false (1 of 1 cameras" in html and "heading_deg" in html
+    # a camera with neither a heading nor a position cannot be placed at all: said, left out, the rest reported
+    good = next((tmp_path / "none" / "runs").glob("*/*/run.json")).parent
+    stray = tmp_path / "none" / "runs" / "90000.00098" / good.name.replace("00031", "00098")
+    shutil.copytree(good, stray)
+    (stray / "run.json").write_text(json.dumps(json.loads((stray / "run.json").read_text()) | {"camera_id": "90000.00098"}))
+    calibration = json.loads((stray / "calibration.json").read_text())
+    (stray / "calibration.json").write_text(json.dumps(calibration | {"camera_lat": None, "camera_lon": None}))
+    assert main(["report", "--manifest", str(tmp_path / "none.yaml"), "--date", "2026-06-01",
+                 "--out", str(tmp_path / "none" / "rep2")]) == 0
+    day2 = tmp_path / "none" / "rep2" / "2026-06-01"
+    assert list(pd.read_csv(day2 / "cameras.csv")["camera_id"].astype(str)) == [POSE.camera_id]
+    assert "90000.00098: no lat/lon" in (day2 / "report.html").read_text()
 
 
 @needs_data
