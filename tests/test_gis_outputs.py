@@ -178,7 +178,8 @@ def test_report_counts_a_camera_without_a_heading(synth_clip, tmp_path):
     good = next((tmp_path / "none" / "runs").glob("*/*/run.json")).parent
     stray = tmp_path / "none" / "runs" / "90000.00098" / good.name.replace("00031", "00098")
     shutil.copytree(good, stray)
-    (stray / "run.json").write_text(json.dumps(json.loads((stray / "run.json").read_text()) | {"camera_id": "90000.00098"}))
+    meta = json.loads((stray / "run.json").read_text())
+    (stray / "run.json").write_text(json.dumps(meta | {"camera_id": "90000.00098"}))
     calibration = json.loads((stray / "calibration.json").read_text())
     (stray / "calibration.json").write_text(json.dumps(calibration | {"camera_lat": None, "camera_lon": None}))
     assert main(["report", "--manifest", str(tmp_path / "none.yaml"), "--date", "2026-06-01",
