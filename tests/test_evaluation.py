@@ -36,3 +36,21 @@ def test_mot_metrics_perfect_then_swapped():
     half = gt[gt["frame"] < 10]
     c = combine([mot_metrics(gt, gt, 20)["raw"], mot_metrics(gt, half, 20)["raw"]])
     assert c["MOTA"] == pytest.approx(1 - 30 / 120)  # pooled counts, not a mean of ratios
+
+
+def test_box_matching_is_one_to_one_by_best_iou():
+    from topview.evaluation.stationary import flag_agreement, match_boxes
+
+    truth = pd.DataFrame({"frame": [0, 0, 1], "gt_id": [1, 2, 1], "x1": [0.0, 100.0, 0.0], "y1": 0.0,
+                          "x2": [10.0, 110.0, 10.0], "y2": 10.0, "stopped": [True, False, True]})
+    ours = pd.DataFrame({"frame": [0, 0, 0, 1, 2], "track_id": [7, 8, 9, 7, 7],
+                         "x1": [1.0, 0.0, 100.0, 50.0, 0.0], "y1": 0.0, "x2": [11.0, 10.0, 110.0, 60.0, 10.0],
+                         "y2": 10.0, "stationary": [False, True, False, True, True]})
+    m = match_boxes(ours, truth)
+    # frame 0: track 8 overlaps gt 1 exactly (IoU 1), track 7 only 0.82, so 7 is left; track 9 is gt 2;
+    # frame 1: no overlap; frame 2: no truth
+    assert sorted(zip(m["frame"], m["track_id"], m["gt_id"])) == [(0, 8, 1), (0, 9, 2)]
+    a = flag_agreement(m["stopped"], m["stationary"])
+    assert (a["tp"], a["fp"], a["fn"], a["tn"]) == (1, 0, 0, 1) and a["f1"] == 1.0 and a["accuracy"] == 1.0
+    b = flag_agreement([True, False, False, False], [False, True, False, False])
+    assert b["f1"] == 0.0 and b["accuracy"] == 0.5 and b["majority_accuracy"] == 0.75

@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import DATA, ROOT, needs_data, needs_models
+from conftest import CLIP_03601, DATA, GT_03601, ROOT, needs_data, needs_models
 from topview.camera.calibrate import Calibration, calibrate_metric
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.pinhole import PinholeCamera
@@ -124,6 +124,46 @@ def test_observations_on_a_known_camera_track():
     assert not obs["stationary"].iloc[15:35].any()
     assert obs["heading_deg"].iloc[15:35].abs().max() < 2
     assert set(obs["orientation"]) <= {"turning left", "turning right", "moving straight", "side view"}
+
+
+def _drive(xy: np.ndarray, frame_size: tuple[int, int] | None = None) -> pd.DataFrame:
+    """One car's boxes along ground points ``xy`` (25 fps) on CAM, clipped to the frame as a detector's are."""
+    n = len(xy)
+    px = project_corners(CAM.P, box_corners_world(xy, np.zeros(n), np.tile(CLASS_SIZE_M["car"], (n, 1))))
+    boxes = np.column_stack([px.min(1), px.max(1)])
+    if frame_size is not None:
+        boxes = np.clip(boxes, 0, [frame_size[0], frame_size[1], frame_size[0], frame_size[1]])
+    return pd.DataFrame({"frame": np.arange(n), "t_s": np.arange(n) / 25.0, "track_id": 1, "class": "car",
+                         "x1": boxes[:, 0], "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]})
+
+
+def test_a_car_leaving_by_the_bottom_edge_keeps_moving():
+    """A car coming toward the camera at 8 m/s until its box is cut by the frame's bottom: the cut box's bottom
+    is the frame's, standing still while the car drives on. Its speed is the track's last measured one, not the
+    clamped edge's (which read as stationary: JamCam 07355, 48 frames of a car entering the view)."""
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    t = np.arange(100) / 25.0
+    tracks = _drive(np.column_stack([np.full(100, -1.5), 30 - 8 * t]), (CAM.width, CAM.height))
+    cut = (tracks["y2"] >= CAM.height - 2).to_numpy()
+    assert 10 < cut.sum() < 60  # the test drives the car out of the view
+    obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    assert not obs["stationary"].any()
+    assert obs.loc[cut, "speed_mps"].median() == pytest.approx(8.0, rel=0.1)
+
+
+def test_a_track_shorter_than_the_speed_window_gets_its_mean_speed():
+    """15 frames of a car at 10 m/s: too short for the +-12-frame window, measured over what it shows instead
+    of being flagged stationary with no speed; 5 frames are too few and say so (NaN, not stationary)."""
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    vp_x = float(CAM.vanishing_point([0, 1, 0])[0])
+    obs = build_observations(_drive(np.column_stack([np.full(15, -1.5), 15 + 10 * np.arange(15) / 25.0])), cal,
+                             25.0, vp_x)
+    assert obs["speed_mps"].to_numpy() == pytest.approx(10.0, rel=0.05)
+    assert not obs["stationary"].any() and (obs["heading_source"] == "track").all()
+    few = build_observations(_drive(np.column_stack([np.full(5, -1.5), 15 + 10 * np.arange(5) / 25.0])), cal,
+                             25.0, vp_x)
+    assert few["speed_mps"].isna().all() and not few["stationary"].any()
+    assert (few["heading_source"] == "road direction (speed unknown)").all()
 
 
 @needs_data
@@ -380,3 +420,20 @@ def test_a_second_vp_far_outside_the_image_does_not_set_the_focal_length():
     np.testing.assert_allclose(pick_vp2(geometry, 352, 288), cross)
     geometry.extra["vps"] = [vp.tolist(), far.tolist()]
     assert pick_vp2(geometry, 352, 288) is None
+
+
+@needs_data
+@needs_models
+def test_stationary_flag_agrees_with_the_annotators_on_real_footage(tmp_path):
+    """JamCam 03601 through the whole pipeline: our stationary flag (ground speed < 0.5 m/s) against the
+    annotators' stopped flags on the matched boxes. Measured F1 0.70 and accuracy 0.967 against 0.935 for
+    always saying "moving" (0.56 and 0.936 while boxes cut by the frame's edge read as stationary)."""
+    from topview.cli import main
+    from topview.evaluation.stationary import flag_agreement, match_boxes, read_cvat_attributes
+
+    assert main(["run", str(CLIP_03601), "--out", str(tmp_path), "--no-rerun", "-q"]) == 0
+    ours = pd.read_parquet(next(tmp_path.glob("*/*/tracks.parquet")))
+    truth = read_cvat_attributes(GT_03601.with_name(GT_03601.stem + "_attrs.csv"))
+    a = flag_agreement(*match_boxes(ours, truth)[["stopped", "stationary"]].T.to_numpy())
+    assert a["pairs"] > 1500
+    assert a["f1"] > 0.62 and a["accuracy"] > a["majority_accuracy"] + 0.02, a

@@ -24,6 +24,59 @@ def _orientations(track_id: np.ndarray, boxes: np.ndarray, vp_x: float, width: f
     return orientations(track_id, centre, boxes, vp_x, width)
 
 
+def _cut_by_frame(obs: pd.DataFrame, calibration, border_px: float = 2.0) -> np.ndarray:
+    """Boxes the frame's edge cuts (in frame pixels): their bottom is the frame's, not the road user's foot, so
+    the foot point stands still while the road user drives on (JamCam 07355: a car entering at the bottom edge
+    read as stationary for 48 frames)."""
+    lens = getattr(calibration, "lens", None)
+    cam = getattr(calibration, "camera", None)
+    w, h = (lens.width, lens.height) if lens is not None else (
+        (cam.width, cam.height) if cam is not None else (calibration.width, calibration.height))
+    return ((obs["x1"] <= border_px) | (obs["y1"] <= border_px) | (obs["x2"] >= w - border_px)
+            | (obs["y2"] >= h - border_px)).to_numpy()
+
+
+def _velocities(obs: pd.DataFrame, ground: np.ndarray, usable: np.ndarray, fps: float) -> tuple[np.ndarray, ...]:
+    """Ground velocity (vx, vy) per observation (rows sorted by track and frame) from the ``usable`` ground
+    points, median-filtered and differenced over +-:data:`SMOOTH_FRAMES`. Near a track's ends, and where its box
+    is cut by the frame's edge, the window is short or missing: there the nearest full-window velocity of the
+    track is used; a track with no full window takes its mean velocity over what it shows (at least
+    :data:`MEDIAN_FRAMES` frames), else NaN."""
+    g = pd.DataFrame({"id": obs["track_id"].to_numpy(), "x": np.where(usable, ground[:, 0], np.nan),
+                      "y": np.where(usable, ground[:, 1], np.nan), "t": np.where(usable, obs["t_s"], np.nan)})
+    mean_v = _mean_velocity(g).reindex(g["id"]).to_numpy()  # for tracks with no full window (below)
+    for col in ("x", "y"):
+        g[col] = (g.groupby("id")[col].rolling(MEDIAN_FRAMES, center=True, min_periods=1).median()
+                  .reset_index(level=0, drop=True))
+    g.loc[~usable, ["x", "y"]] = np.nan  # the median may reach into a cut box from its neighbours: not its own
+    grp = g.groupby("id")
+    k = SMOOTH_FRAMES
+    ahead, behind = grp[["x", "y", "t"]].shift(-k), grp[["x", "y", "t"]].shift(k)
+    own = g[["x", "y", "t"]].to_numpy()
+    ahead, behind = ahead.to_numpy(), behind.to_numpy()
+    ahead = np.where(np.isnan(ahead[:, 2:]), own, ahead)  # a missing end: this row's own
+    behind = np.where(np.isnan(behind[:, 2:]), own, behind)
+    d = pd.DataFrame(ahead - behind, columns=["x", "y", "t"])
+    full = (d["t"] >= 2 * k / fps * 0.99).to_numpy()
+    v = np.full((len(g), 2), np.nan)
+    v[full] = d[["x", "y"]].to_numpy()[full] / d[["t"]].to_numpy()[full]
+    v = pd.DataFrame(v, columns=["vx", "vy"]).groupby(g["id"]).ffill().groupby(g["id"]).bfill().to_numpy()
+    out = np.where(np.isnan(v), mean_v, v)
+    return out[:, 0], out[:, 1]
+
+
+def _mean_velocity(g: pd.DataFrame) -> pd.DataFrame:
+    """Per track (``id``), the least-squares velocity of its points (``x, y`` over ``t``; NaN rows skipped),
+    where it has at least :data:`MEDIAN_FRAMES` of them (NaN else): the velocity of a track too short, or too
+    often cut by the frame's edge, for the windowed one."""
+    centred = g[["t", "x", "y"]] - g.groupby("id")[["t", "x", "y"]].transform("mean")
+    t = centred["t"]
+    s = pd.DataFrame({"id": g["id"], "n": g["t"].notna().astype(int), "tt": t * t, "tx": t * centred["x"],
+                      "ty": t * centred["y"]}).groupby("id").sum(min_count=1)
+    enough = (s["n"] >= MEDIAN_FRAMES) & (s["tt"] > 0)
+    return pd.DataFrame({"vx": (s["tx"] / s["tt"]).where(enough), "vy": (s["ty"] / s["tt"]).where(enough)})
+
+
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
                        class_sizes: dict | None = None) -> pd.DataFrame:
     """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified); ``class_sizes``: the
@@ -44,27 +97,11 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
     ground0 = calibration.canvas_to_ground(foot) if lens is not None else calibration.to_ground(foot)
     valid = np.isfinite(ground0).all(1)
-    # velocity from the ground-contact guess, smoothed over a few frames per track
-    g = pd.DataFrame({"id": obs["track_id"], "x": ground0[:, 0], "y": ground0[:, 1], "t": obs["t_s"]})
-    for col in ("x", "y"):
-        g[col] = (g.groupby("id")[col].rolling(MEDIAN_FRAMES, center=True, min_periods=1).median()
-                  .reset_index(level=0, drop=True))
-    grp = g.groupby("id")
-    k = SMOOTH_FRAMES
-    dx = grp["x"].shift(-k).fillna(g["x"]) - grp["x"].shift(k).fillna(g["x"])
-    dy = grp["y"].shift(-k).fillna(g["y"]) - grp["y"].shift(k).fillna(g["y"])
-    dt = grp["t"].shift(-k).fillna(g["t"]) - grp["t"].shift(k).fillna(g["t"])
-    # near a track's ends the window is cut short and jitter dominates: use the nearest full-window velocity
-    full = dt >= 2 * k / fps * 0.99
-    def nearest_full(v: pd.Series) -> np.ndarray:
-        v = v.where(full).groupby(g["id"]).ffill()
-        return v.groupby(g["id"]).bfill().to_numpy()
-
-    vx, vy = nearest_full(dx / dt), nearest_full(dy / dt)
-    speed = np.hypot(vx, vy)  # NaN for tracks shorter than the window
-    stationary = ~(speed >= STATIONARY_MPS)
+    vx, vy = _velocities(obs, ground0, valid & ~_cut_by_frame(obs, calibration), fps)
+    speed = np.hypot(vx, vy)  # NaN where a track shows too little to measure it
+    stationary = speed < STATIONARY_MPS
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
-    heading = np.where(stationary, road_yaw, np.arctan2(vx, vy))
+    heading = np.where(stationary | np.isnan(speed), road_yaw, np.arctan2(vx, vy))
     # 3D boxes of class size, fitted inside the 2D boxes, with the camera's scale fixed
     size = class_sizes_for(obs["class"], class_sizes)
     xy = np.full((len(obs), 2), np.nan)
@@ -82,7 +119,8 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         footprint[valid] = corners[:, :4, :2]
     obs["orientation"] = _orientations(obs["track_id"].to_numpy(), boxes, vp_x, width)
     obs["heading_deg"] = np.degrees(heading)
-    obs["heading_source"] = np.where(stationary, "road direction (stationary)", "track")
+    obs["heading_source"] = np.select([stationary, np.isnan(speed)],
+                                      ["road direction (stationary)", "road direction (speed unknown)"], "track")
     obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
     obs["corners_px"] = list(corners_px.reshape(-1, 16))
     obs["footprint_m"] = list(footprint.reshape(-1, 8))

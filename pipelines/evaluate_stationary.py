@@ -1,0 +1,79 @@
+"""The stationary flag of ``tracks.parquet`` against the annotators' stopped / parked flags on the labelled
+JamCam clips (real footage, human labels).
+
+Each annotated clip runs through the whole pipeline as ``topview run`` does (YOLOX, ByteTrack, the automatic
+metric camera, speeds from the ground track); our boxes are matched to the annotated ones (IoU >= 0.5) and the
+flags compared on the matched pairs. A vehicle is stationary when its smoothed ground speed is under 0.5 m/s;
+the annotators' flag is their judgement, so crawling queues disagree either way.
+
+    python pipelines/evaluate_stationary.py [--data ../shared/data/jamcam_labelled] [--manifest data_manifest.yaml]
+        [--max-frames N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from topview.evaluation.stationary import flag_agreement, match_boxes, read_cvat_attributes
+
+HERE = Path(__file__).resolve().parent
+
+
+def evaluate(data: Path, manifest: Path, max_frames: int | None = None) -> pd.DataFrame:
+    from topview.cli import main as cli
+
+    rows, pooled = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for video in sorted((data / "videos").glob("*.mp4")):
+            attrs = data / "mot_gt" / f"{video.stem}_attrs.csv"
+            truth = read_cvat_attributes(attrs) if attrs.exists() else pd.DataFrame()
+            if truth.empty:
+                print(f"  {video.name}: no annotations, skipped")
+                continue
+            args = ["run", str(video), "--manifest", str(manifest), "--out", tmp, "--no-rerun", "-q"]
+            if max_frames:
+                args += ["--max-frames", str(max_frames)]
+                truth = truth[truth["frame"] < max_frames]
+            if cli(args) != 0:
+                print(f"  {video.name}: the pipeline failed, skipped")
+                continue
+            ours = pd.read_parquet(next(Path(tmp).glob(f"*/{video.stem}/tracks.parquet")))
+            pairs = match_boxes(ours[["frame", "track_id", "x1", "y1", "x2", "y2", "stationary", "speed_mps"]],
+                                truth)
+            camera = video.stem.split("_")[-1]
+            rows.append({"clip": camera, "annotated": len(truth), "ours": len(ours),
+                         **flag_agreement(pairs["stopped"], pairs["stationary"])})
+            pooled.append(pairs)
+            stopped = pairs["stopped"].to_numpy(bool)
+            print(f"  {camera}: ground speed (m/s) of matched boxes the annotators call stopped: median "
+                  f"{np.nanmedian(pairs['speed_mps'][stopped]):.2f}; moving: median "
+                  f"{np.nanmedian(pairs['speed_mps'][~stopped]):.2f}, 10th percentile "
+                  f"{np.nanpercentile(pairs['speed_mps'][~stopped], 10):.2f}")
+    if pooled:
+        allp = pd.concat(pooled, ignore_index=True)
+        rows.append({"clip": "both", "annotated": sum(r["annotated"] for r in rows),
+                     "ours": sum(r["ours"] for r in rows), **flag_agreement(allp["stopped"], allp["stationary"])})
+    return pd.DataFrame(rows).set_index("clip")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared/data/jamcam_labelled")
+    ap.add_argument("--manifest", type=Path, default=HERE.parent / "data_manifest.yaml")
+    ap.add_argument("--max-frames", type=int)
+    args = ap.parse_args()
+    print("== Labelled JamCam clips: our stationary flag against the annotators' stopped / parked ==")
+    table = evaluate(args.data, args.manifest, args.max_frames)
+    cols = ["annotated", "ours", "pairs", "truth_share", "our_share", "accuracy", "majority_accuracy", "precision",
+            "recall", "f1"]
+    with pd.option_context("display.width", 200, "display.float_format", "{:.3f}".format):
+        print(table[cols].to_string())
+
+
+if __name__ == "__main__":
+    main()
