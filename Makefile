@@ -30,6 +30,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_tracking.py
 	$(BIN)/python pipelines/evaluate_vp.py
 	$(BIN)/python pipelines/evaluate_geometry.py
+	$(BIN)/python pipelines/evaluate_stationary.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py
