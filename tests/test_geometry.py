@@ -140,15 +140,19 @@ def _drive(xy: np.ndarray, frame_size: tuple[int, int] | None = None) -> pd.Data
 def test_a_car_leaving_by_the_bottom_edge_keeps_moving():
     """A car coming toward the camera at 8 m/s until its box is cut by the frame's bottom: the cut box's bottom
     is the frame's, standing still while the car drives on. Its speed is the track's last measured one, not the
-    clamped edge's (which read as stationary: JamCam 07355, 48 frames of a car entering the view)."""
+    clamped edge's (which read as stationary: JamCam 07355, 48 frames of a car entering the view), and its
+    position is fitted to the sides the frame does not cut (the bottom only bounds it: the car reaches past)."""
     cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
     t = np.arange(100) / 25.0
-    tracks = _drive(np.column_stack([np.full(100, -1.5), 30 - 8 * t]), (CAM.width, CAM.height))
+    xy = np.column_stack([np.full(100, -1.5), 30 - 8 * t])
+    tracks = _drive(xy, (CAM.width, CAM.height))
     cut = (tracks["y2"] >= CAM.height - 2).to_numpy()
     assert 10 < cut.sum() < 60  # the test drives the car out of the view
     obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
     assert not obs["stationary"].any()
     assert obs.loc[cut, "speed_mps"].median() == pytest.approx(8.0, rel=0.1)
+    err = np.hypot(*(obs[["x_m", "y_m"]].to_numpy() - xy).T)
+    assert np.median(err[cut]) < 0.3 and np.median(err[~cut]) < 0.05  # measured 0.13 m; 6.7 m with the edge as foot
 
 
 def test_a_track_shorter_than_the_speed_window_gets_its_mean_speed():

@@ -59,16 +59,23 @@ SCALE_RANGE = (0.05, 20.0)
 
 
 def fit_boxes(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.ndarray, xy0: np.ndarray,
-              fit_scale: bool, iterations: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              fit_scale: bool, iterations: int = 12,
+              cut: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched Gauss-Newton: ground (X, Y) and optionally a scale ``k`` on the size, so that the projected 3D box's
-    bounds match ``xyxy``. Returns xy (N, 2), k (N,), residual rms (px)."""
+    bounds match ``xyxy``. ``cut`` (N, 4) bool: sides (x1, y1, x2, y2) cut by the frame's edge, which bound the
+    object only one way (its projection reaches at least that far out): they count only when the fit falls
+    inside them. Returns xy (N, 2), k (N,), residual rms (px)."""
     n = len(xyxy)
     params = np.column_stack([xy0, np.ones(n)])
     m = 3 if fit_scale else 2
+    outward = np.array([-1.0, -1.0, 1.0, 1.0])  # the direction each side leaves the frame in
 
     def residual(p):
         corners = box_corners_world(p[:, :2], heading, size * p[:, 2:3])
-        return (_bbox(project_corners(P, corners)) - xyxy) * SIDE_WEIGHTS
+        r = _bbox(project_corners(P, corners)) - xyxy
+        if cut is not None:
+            r = np.where(cut & (r * outward > 0), 0.0, r)  # past a cut side, as it should be: no residual
+        return r * SIDE_WEIGHTS
 
     for _ in range(iterations):
         r = residual(params)

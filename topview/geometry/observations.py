@@ -24,16 +24,16 @@ def _orientations(track_id: np.ndarray, boxes: np.ndarray, vp_x: float, width: f
     return orientations(track_id, centre, boxes, vp_x, width)
 
 
-def _cut_by_frame(obs: pd.DataFrame, calibration, border_px: float = 2.0) -> np.ndarray:
-    """Boxes the frame's edge cuts (in frame pixels): their bottom is the frame's, not the road user's foot, so
-    the foot point stands still while the road user drives on (JamCam 07355: a car entering at the bottom edge
-    read as stationary for 48 frames)."""
+def _cut_sides(obs: pd.DataFrame, calibration, border_px: float = 2.0) -> np.ndarray:
+    """(N, 4) bool: which sides (x1, y1, x2, y2) of each box the frame's edge cuts (in frame pixels). A cut side
+    is the frame's, not the road user's: a cut bottom stands still while the road user drives on (JamCam 07355:
+    a car entering at the bottom edge read as stationary for 48 frames)."""
     lens = getattr(calibration, "lens", None)
     cam = getattr(calibration, "camera", None)
     w, h = (lens.width, lens.height) if lens is not None else (
         (cam.width, cam.height) if cam is not None else (calibration.width, calibration.height))
-    return ((obs["x1"] <= border_px) | (obs["y1"] <= border_px) | (obs["x2"] >= w - border_px)
-            | (obs["y2"] >= h - border_px)).to_numpy()
+    return np.column_stack([obs["x1"] <= border_px, obs["y1"] <= border_px, obs["x2"] >= w - border_px,
+                            obs["y2"] >= h - border_px])
 
 
 def _velocities(obs: pd.DataFrame, ground: np.ndarray, usable: np.ndarray, fps: float) -> tuple[np.ndarray, ...]:
@@ -97,7 +97,8 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
     ground0 = calibration.canvas_to_ground(foot) if lens is not None else calibration.to_ground(foot)
     valid = np.isfinite(ground0).all(1)
-    vx, vy = _velocities(obs, ground0, valid & ~_cut_by_frame(obs, calibration), fps)
+    cut = _cut_sides(obs, calibration)
+    vx, vy = _velocities(obs, ground0, valid & ~cut.any(1), fps)
     speed = np.hypot(vx, vy)  # NaN where a track shows too little to measure it
     stationary = speed < STATIONARY_MPS
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
@@ -111,7 +112,10 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         xy = ground0.copy()
     elif valid.any():
         P = cam.P
-        fit_xy, _, _ = fit_boxes(P, boxes[valid], heading[valid], size[valid], ground0[valid], fit_scale=False)
+        # a side cut by the frame's edge does not bound the road user: the fit leaves it out (synthetic clips,
+        # true camera, within 20 m: cut boxes were placed 2.4 m off in the median, whole ones 0.07 m)
+        fit_xy, _, _ = fit_boxes(P, boxes[valid], heading[valid], size[valid], ground0[valid], fit_scale=False,
+                                 cut=cut[valid])
         corners = box_corners_world(fit_xy, heading[valid], size[valid])
         xy[valid] = fit_xy
         px = project_corners(P, corners)
