@@ -19,12 +19,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from topview.evaluation.stationary import flag_agreement, match_boxes, read_cvat_attributes
+from topview.evaluation.stationary import (flag_agreement, leave_one_clip_out, match_boxes, read_cvat_attributes,
+                                          threshold_sweep)
+
+#: speed thresholds the sweep tries (m/s); the pipeline's is 0.5
+THRESHOLDS_MPS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0)
 
 HERE = Path(__file__).resolve().parent
 
 
-def evaluate(data: Path, manifest: Path, max_frames: int | None = None) -> pd.DataFrame:
+def evaluate(data: Path, manifest: Path, max_frames: int | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The agreement table per clip and pooled, and the matched pairs of every clip (with ``clip``)."""
     from topview.cli import main as cli
 
     rows, pooled = [], []
@@ -48,17 +53,17 @@ def evaluate(data: Path, manifest: Path, max_frames: int | None = None) -> pd.Da
             camera = video.stem.split("_")[-1]
             rows.append({"clip": camera, "annotated": len(truth), "ours": len(ours),
                          **flag_agreement(pairs["stopped"], pairs["stationary"])})
-            pooled.append(pairs)
+            pooled.append(pairs.assign(clip=camera))
             stopped = pairs["stopped"].to_numpy(bool)
             print(f"  {camera}: ground speed (m/s) of matched boxes the annotators call stopped: median "
                   f"{np.nanmedian(pairs['speed_mps'][stopped]):.2f}; moving: median "
                   f"{np.nanmedian(pairs['speed_mps'][~stopped]):.2f}, 10th percentile "
                   f"{np.nanpercentile(pairs['speed_mps'][~stopped], 10):.2f}")
+    allp = pd.concat(pooled, ignore_index=True) if pooled else pd.DataFrame()
     if pooled:
-        allp = pd.concat(pooled, ignore_index=True)
         rows.append({"clip": "both", "annotated": sum(r["annotated"] for r in rows),
                      "ours": sum(r["ours"] for r in rows), **flag_agreement(allp["stopped"], allp["stationary"])})
-    return pd.DataFrame(rows).set_index("clip")
+    return pd.DataFrame(rows).set_index("clip"), allp
 
 
 def main() -> None:
@@ -68,11 +73,18 @@ def main() -> None:
     ap.add_argument("--max-frames", type=int)
     args = ap.parse_args()
     print("== Labelled JamCam clips: our stationary flag against the annotators' stopped / parked ==")
-    table = evaluate(args.data, args.manifest, args.max_frames)
+    table, pairs = evaluate(args.data, args.manifest, args.max_frames)
     cols = ["annotated", "ours", "pairs", "truth_share", "our_share", "accuracy", "majority_accuracy", "precision",
             "recall", "f1"]
     with pd.option_context("display.width", 200, "display.float_format", "{:.3f}".format):
         print(table[cols].to_string())
+        if pairs.empty or pairs["clip"].nunique() < 2:
+            return
+        sweep = threshold_sweep(pairs, THRESHOLDS_MPS)
+        print("\n== The flag at other speed thresholds (F1 of stopped / accuracy; unknown speed: moving) ==")
+        print(sweep.to_string())
+        print("\n== A threshold picked on the other clips (best mean F1), scored on the clip left out ==")
+        print(leave_one_clip_out(sweep).to_string())
 
 
 if __name__ == "__main__":

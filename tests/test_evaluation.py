@@ -54,3 +54,19 @@ def test_box_matching_is_one_to_one_by_best_iou():
     assert (a["tp"], a["fp"], a["fn"], a["tn"]) == (1, 0, 0, 1) and a["f1"] == 1.0 and a["accuracy"] == 1.0
     b = flag_agreement([True, False, False, False], [False, True, False, False])
     assert b["f1"] == 0.0 and b["accuracy"] == 0.5 and b["majority_accuracy"] == 0.75
+
+
+def test_threshold_sweep_and_leave_one_clip_out():
+    from topview.evaluation.stationary import leave_one_clip_out, threshold_sweep
+
+    # clip a: stopped boxes crawl at 0.8 m/s, clip b: at 0.3 m/s; moving ones at 3 m/s; one unknown speed
+    pairs = pd.DataFrame({"clip": list("aaaabbbb"), "stopped": [True, True, False, False] * 2,
+                          "speed_mps": [0.8, 0.8, 3.0, np.nan, 0.3, 0.3, 3.0, 3.0]})
+    sweep = threshold_sweep(pairs, [0.5, 1.0, 5.0])
+    assert sweep.loc[0.5, ("a", "f1")] == 0.0 and sweep.loc[0.5, ("b", "f1")] == 1.0
+    assert sweep.loc[1.0, ("all", "f1")] == 1.0 and sweep.loc[1.0, ("all", "accuracy")] == 1.0
+    assert sweep.loc[5.0, ("a", "accuracy")] == 0.75  # the unknown speed counts as moving
+    loo = leave_one_clip_out(sweep)
+    # b alone scores 1.0 at 0.5 and 1.0 (the first best, 0.5, is picked), which fails a's crawlers
+    assert loo.loc["a", "threshold_mps"] == 0.5 and loo.loc["a", "f1_held_out"] == 0.0
+    assert loo.loc["b", "threshold_mps"] == 1.0 and loo.loc["b", "f1_held_out"] == 1.0

@@ -47,3 +47,39 @@ def flag_agreement(truth_flag, our_flag) -> dict:
             "majority_accuracy": max(y.mean(), 1 - y.mean()) if len(y) else np.nan,
             "precision": tp / (tp + fp) if tp + fp else np.nan, "recall": tp / (tp + fn) if tp + fn else np.nan,
             "f1": 2 * tp / (2 * tp + fp + fn) if tp + fp + fn else np.nan, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
+
+
+def threshold_sweep(pairs: pd.DataFrame, thresholds_mps) -> pd.DataFrame:
+    """F1 and accuracy of ``speed < threshold`` (unknown speed: moving) per clip and pooled, one row a threshold.
+
+    ``pairs``: matched pairs with ``clip``, ``stopped`` (truth) and ``speed_mps`` (ours). Columns
+    ``(clip, f1)``, ``(clip, accuracy)`` with ``clip`` each clip and ``"all"``.
+    """
+    speed = pairs["speed_mps"].to_numpy(float)
+    groups = [("all", np.ones(len(pairs), bool))] + [(c, (pairs["clip"] == c).to_numpy())
+                                                     for c in sorted(pairs["clip"].unique())]
+    rows = []
+    for thr in thresholds_mps:
+        flag = np.nan_to_num(speed, nan=np.inf) < thr
+        row = {}
+        for name, m in groups:
+            a = flag_agreement(pairs["stopped"].to_numpy(bool)[m], flag[m])
+            row[(name, "f1")], row[(name, "accuracy")] = a["f1"], a["accuracy"]
+        rows.append(row)
+    out = pd.DataFrame(rows, index=pd.Index([float(t) for t in thresholds_mps], name="threshold_mps"))
+    out.columns = pd.MultiIndex.from_tuples(out.columns)
+    return out
+
+
+def leave_one_clip_out(sweep: pd.DataFrame, score: str = "f1") -> pd.DataFrame:
+    """For each clip, the threshold that scores best on the other clips, and what it scores on this one: how well
+    a threshold chosen on some footage carries to other footage (with two clips, each picks for the other)."""
+    clips = [c for c in dict.fromkeys(k[0] for k in sweep.columns) if c != "all"]
+    rows = []
+    for held in clips:
+        others = sweep[[(c, score) for c in clips if c != held]].mean(axis=1)
+        best = float(others.idxmax())
+        rows.append({"held_out": held, "threshold_mps": best, f"{score}_others": float(others.max()),
+                     f"{score}_held_out": float(sweep.loc[best, (held, score)]),
+                     "accuracy_held_out": float(sweep.loc[best, (held, "accuracy")])})
+    return pd.DataFrame(rows).set_index("held_out")
