@@ -301,6 +301,21 @@ def _through_lens(lens, frame: np.ndarray, tracks: pd.DataFrame, corners_px: np.
     return lens.distort_pinhole_image(frame), out
 
 
+def detector_like_boxes(objects: pd.DataFrame, width: int, height: int, rng, jitter: float = 0.02) -> np.ndarray:
+    """The true boxes as a detector gives them: each side jittered by ``jitter`` of the box's size, a side the
+    frame's edge cuts jittered about the object's full extent beyond it (``amodal_*``) and every box clipped to
+    the frame, as the ONNX detector clips. So a cut side stays on the edge, as it does on real footage (the
+    YOLOX boxes of the labelled JamCam clips end 0-2 px from the frame's edge), not a jitter inside it, where it
+    would pass for the road user's own outline."""
+    boxes = objects[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    amodal = objects[["amodal_x1", "amodal_y1", "amodal_x2", "amodal_y2"]].to_numpy(float)
+    edge = np.array([0.0, 0.0, width, height])
+    cut = (np.abs(boxes - edge) < 0.5) & np.isfinite(amodal)
+    wh = np.tile(boxes[:, 2:] - boxes[:, :2], 2)
+    noisy = np.where(cut, amodal, boxes) + rng.normal(0, jitter, boxes.shape) * wh
+    return np.clip(noisy, 0, [width, height, width, height])
+
+
 def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFrame:
     """BEV position and pairwise-distance errors on synthetic scenes, per camera mode.
 
@@ -334,13 +349,11 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
             truth = json.loads(clip.truth_json.read_text())
             objects = pd.read_parquet(clip.objects)
             rng = np.random.default_rng(k)
-            boxes = objects[["x1", "y1", "x2", "y2"]].to_numpy()
-            wh = np.tile(boxes[:, 2:] - boxes[:, :2], 2)
+            c = truth["camera"]
             tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
-            tracks[["x1", "y1", "x2", "y2"]] = boxes + rng.normal(0, 0.02, boxes.shape) * wh
+            tracks[["x1", "y1", "x2", "y2"]] = detector_like_boxes(objects, c["width"], c["height"], rng)
             frame = clip_background(clip.video)  # as the pipeline calibrates
             motion = trace_clip(clip.video, tracks=tracks)  # features seeded in the boxes, as the pipeline does
-            c = truth["camera"]
             lens, size, scale = None, (c["width"], c["height"]), 1.0
             if lens_k:
                 lens = DivisionLens(lens_k, c["width"], c["height"])
