@@ -441,3 +441,25 @@ def test_stationary_flag_agrees_with_the_annotators_on_real_footage(tmp_path):
     a = flag_agreement(*match_boxes(ours, truth)[["stopped", "stationary"]].T.to_numpy())
     assert a["pairs"] > 1500
     assert a["f1"] > 0.62 and a["accuracy"] > a["majority_accuracy"] + 0.02, a
+
+
+def test_detector_like_boxes_keep_a_cut_side_on_the_frame_edge():
+    """The synthetic evaluation's boxes: a side the frame cuts stays on the edge (as YOLOX's do on JamCam, 0-2 px),
+    not jittered into the frame; whole boxes are jittered and everything lies inside the frame."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
+    detector_like_boxes = importlib.import_module("evaluate_geometry").detector_like_boxes
+    n = 400
+    whole = np.tile([100.0, 100.0, 140.0, 130.0], (n, 1))
+    cut = np.tile([200.0, 240.0, 300.0, 288.0], (n, 1))  # its full extent reaches y = 330, past the bottom
+    boxes = np.vstack([whole, cut])
+    amodal = np.vstack([whole, np.tile([200.0, 240.0, 300.0, 330.0], (n, 1))])
+    objects = pd.DataFrame(np.hstack([boxes, amodal]), columns=["x1", "y1", "x2", "y2", "amodal_x1", "amodal_y1",
+                                                               "amodal_x2", "amodal_y2"])
+    out = detector_like_boxes(objects, 352, 288, np.random.default_rng(0))
+    assert (out >= 0).all() and (out[:, [0, 2]] <= 352).all() and (out[:, [1, 3]] <= 288).all()
+    assert (out[n:, 3] == 288).mean() > 0.99  # 42 px past the edge, jitter sd 1 px: always clipped to it
+    assert 0.3 < np.std(out[:n, 3]) < 1.0 and 1.5 < np.std(out[n:, 0]) < 2.5  # 2% of 30 px and 100 px
