@@ -19,17 +19,23 @@ def demo_out(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_runs_on_the_demo_outputs(path, demo_out, monkeypatch):
+def _execute(path: Path, demo: Path, monkeypatch):
+    """Run a notebook on the outputs under ``demo`` and return it with its outputs; raises CellExecutionError,
+    with the cell and traceback, on any error."""
     jupytext = pytest.importorskip("jupytext")
     nbclient = pytest.importorskip("nbclient")
     pytest.importorskip("ipykernel")
-    monkeypatch.setenv("TOPVIEW_DEMO", str(demo_out))
+    monkeypatch.setenv("TOPVIEW_DEMO", str(demo))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = jupytext.read(path)
-    client = nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                                     resources={"metadata": {"path": str(path.parent)}})
-    client.execute()  # raises CellExecutionError, with the cell and traceback, on any error
+    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
+                            resources={"metadata": {"path": str(path.parent)}}).execute()
+    return nb
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_notebook_runs_on_the_demo_outputs(path, demo_out, monkeypatch):
+    nb = _execute(path, demo_out, monkeypatch)
     outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", [])]
     assert any(o.get("output_type") in ("display_data", "execute_result") for o in outputs), "nothing shown"
     assert os.environ["TOPVIEW_DEMO"] == str(demo_out)
@@ -62,15 +68,7 @@ def unmapped_day(demo_out, tmp_path_factory):
 
 @pytest.mark.parametrize("stem", ["02_camera_day", "03_city_report"])
 def test_report_notebooks_run_on_a_day_with_no_camera_on_the_map(stem, unmapped_day, monkeypatch):
-    jupytext = pytest.importorskip("jupytext")
-    nbclient = pytest.importorskip("nbclient")
-    pytest.importorskip("ipykernel")
-    monkeypatch.setenv("TOPVIEW_DEMO", str(unmapped_day))
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    path = next(p for p in NOTEBOOKS if p.stem == stem)
-    nb = jupytext.read(path)
-    nbclient.NotebookClient(nb, timeout=300, kernel_name="python3",
-                            resources={"metadata": {"path": str(path.parent)}}).execute()
+    nb = _execute(next(p for p in NOTEBOOKS if p.stem == stem), unmapped_day, monkeypatch)
     text = "".join(str(o.get("text", "")) + str(o.get("data", {}).get("text/plain", ""))
                    for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", []))
     if stem == "02_camera_day":
