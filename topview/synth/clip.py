@@ -87,7 +87,10 @@ def render_clip(scene: Scene, out_dir: Path | str, pose: GeoPose, start_utc: dat
         container.metadata["creation_time"] = start_utc.strftime("%Y-%m-%dT%H:%M:%S.000000Z")  # reproducible bytes
         stream = container.add_stream("libx264", rate=int(round(scene.fps)))
         stream.width, stream.height, stream.pix_fmt = cam.width, cam.height, "yuv420p"
-        stream.options = {"crf": str(crf), "preset": "veryfast"}
+        # no macroblock tree: its floating-point QP propagation from later frames encoded the same frames to
+        # different videos from run to run in the evaluation's workers (seed 508: 3 videos in 5 runs, from frame 0
+        # on; the same in 4 of 4 without it), which moved the synthetic figures by up to 0.1 m between runs
+        stream.options = {"crf": str(crf), "preset": "veryfast", "x264-params": "mbtree=0"}
         stream.thread_count = 1  # fewer sources of run-to-run difference in the encoded bytes
         planes = []
         for f in range(scene.frames):
