@@ -5,7 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import CLIP_03601, DATA, GT_03601, ROOT, needs_data, needs_models
+from conftest import CLIP_03601, DATA, GT_03601, ROOT, needs_data, needs_models, pipeline_module
 from topview.camera.calibrate import Calibration, calibrate_metric
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.pinhole import PinholeCamera
@@ -446,12 +446,7 @@ def test_stationary_flag_agrees_with_the_annotators_on_real_footage(tmp_path):
 def test_detector_like_boxes_keep_a_cut_side_on_the_frame_edge():
     """The synthetic evaluation's boxes: a side the frame cuts stays on the edge (as YOLOX's do on JamCam, 0-2 px),
     not jittered into the frame; whole boxes are jittered and everything lies inside the frame."""
-    import importlib
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
-    detector_like_boxes = importlib.import_module("evaluate_geometry").detector_like_boxes
+    detector_like_boxes = pipeline_module("evaluate_geometry").detector_like_boxes
     n = 400
     whole = np.tile([100.0, 100.0, 140.0, 130.0], (n, 1))
     cut = np.tile([200.0, 240.0, 300.0, 288.0], (n, 1))  # its full extent reaches y = 330, past the bottom

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import DATA, needs_data, needs_models
+from conftest import DATA, needs_data, needs_models, pipeline_module
 from topview.cli import main
 from topview.synth import make_scene
 from topview.synth.clip import camera_look
@@ -265,22 +265,12 @@ def test_short_posts_are_kept_for_the_zenith_on_a_large_frame():
     assert not ((np.abs(mid[:, 1] - 702) < 5) & (np.abs(mid[:, 0] - 1015) < 20)).any()  # not the marking
 
 
-def _pipeline(name: str):
-    """A module of ``pipelines/`` (scripts, not a package)."""
-    import importlib
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "pipelines"))
-    return importlib.import_module(name)
-
-
 def test_zenith_polar_is_the_horizon_of_a_known_camera():
     from topview.camera.pinhole import PinholeCamera
 
     cam = PinholeCamera(640, 480, 700.0, 5.0, 25.0, 10.0, 4.0, cx=300.0, cy=260.0)
     zenith = cam.vanishing_point([0.0, 0.0, 1.0])
-    polar = _pipeline("evaluate_vp").zenith_polar(zenith, cam.focal_px, [cam.K[0, 2], cam.K[1, 2]])
+    polar = pipeline_module("evaluate_vp").zenith_polar(zenith, cam.focal_px, [cam.K[0, 2], cam.K[1, 2]])
     xs = np.array([0.0, 640.0])
     y = lambda line: -(line[0] * xs + line[2]) / line[1]  # noqa: E731
     assert np.max(np.abs(y(polar) - y(cam.horizon()))) < 1e-6 * 480
@@ -290,7 +280,7 @@ def test_zenith_polar_is_the_horizon_of_a_known_camera():
 def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
     """How the benchmark's own horizon was made (why it disagrees with the line through YUD's horizontal VPs):
     under f = 640 px it is its zenith's polar line on every image; under YUD's calibrated f it is not."""
-    ev = _pipeline("evaluate_vp")
+    ev = pipeline_module("evaluate_vp")
     root = DATA / "vp_york_urban"
     fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
     horizons, zeniths = fs.getNode("horizon_lines").mat(), fs.getNode("zeniths").mat()
@@ -312,7 +302,7 @@ def test_vp_training_returns_its_best_epoch(bf16):
 
     from topview.vp.cnn import build_model, log_cosh
 
-    train_vp = _pipeline("train_vp")
+    train_vp = pipeline_module("train_vp")
     fit, frozen_features, predict = train_vp.fit, train_vp.frozen_features, train_vp.predict
 
     torch.manual_seed(0)
@@ -336,7 +326,7 @@ def test_vp_training_returns_its_best_epoch(bf16):
 
 
 def test_vp_training_stop_reason():
-    stop_reason = _pipeline("train_vp").stop_reason
+    stop_reason = pipeline_module("train_vp").stop_reason
     curve = [{"val_logcosh": v} for v in (5, 3, 2, 2.5, 2.2, 2.1, 2.4, 2.3)]
     assert stop_reason(curve, 5, 100).startswith("early stopping") and "after epoch 3" in stop_reason(curve, 5, 100)
     assert stop_reason(curve[:6], 5, 6) == "the epoch limit (6)"
@@ -356,7 +346,7 @@ def test_vp_model_card_is_written_three_ways(tmp_path):
             "test_median_angle_deg_at_bottom_centre": 0.987, "paper_mse": {"day": 0.038, "night": 0.045,
                                                                           "adverse_weather": 0.06},
             "history": [{"epoch": e, "train_logcosh": 0.01 / e, "val_logcosh": 0.005 / e} for e in (1, 2, 3)]}
-    _pipeline("train_vp").write_model_card(tmp_path, card)
+    pipeline_module("train_vp").write_model_card(tmp_path, card)
     assert json.loads((tmp_path / "model_card.json").read_text()) == card
     curve = cv2.imread(str(tmp_path / "loss_curve.png"))
     assert curve is not None and curve.shape[0] > 100
@@ -366,7 +356,7 @@ def test_vp_model_card_is_written_three_ways(tmp_path):
 
 def test_vp_training_frames_are_rendered_once_and_reused(tmp_path):
     """A larger training set renders only what the cache lacks: a second call reads the chunk back unchanged."""
-    make_dataset = _pipeline("train_vp").make_dataset
+    make_dataset = pipeline_module("train_vp").make_dataset
     first = make_dataset(3, 2, tmp_path)
     assert first["edges"].shape == (6, 300, 300) and first["scene"].tolist() == [0, 0, 1, 1, 2, 2]
     assert all((e > 0).mean() > 0.005 for e in first["edges"])  # edge maps of rendered streets, not blanks
@@ -387,7 +377,7 @@ def test_vp_training_real_frames_labelled_by_auto(tmp_path, capsys):
     (tmp_path / "empty.mp4").write_bytes(b"")
     (tmp_path / "text.mp4").write_text("not a video")
     clip = DATA / "jamcam_clips" / "00001.09731-clip4.mp4"
-    got = _pipeline("train_vp").self_labelled_frames([tmp_path / "empty.mp4", tmp_path / "text.mp4", clip], 2,
+    got = pipeline_module("train_vp").self_labelled_frames([tmp_path / "empty.mp4", tmp_path / "text.mp4", clip], 2,
                                                       (np.array([-1.0, -1.0]), np.array([2.0, 2.0])))
     out = capsys.readouterr().out
     assert "empty.mp4: left out" in out and "text.mp4: left out" in out
@@ -408,7 +398,7 @@ def test_vp_training_features_are_cached_by_content(tmp_path, capsys):
 
     from topview.vp.cnn import build_model
 
-    frozen_features = _pipeline("train_vp").frozen_features
+    frozen_features = pipeline_module("train_vp").frozen_features
     torch.manual_seed(0)
     model = build_model(14)
     edges = (np.random.default_rng(0).random((3, 300, 300)) > 0.9).astype(np.uint8) * 255

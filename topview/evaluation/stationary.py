@@ -55,7 +55,7 @@ def threshold_sweep(pairs: pd.DataFrame, thresholds_mps) -> pd.DataFrame:
     ``pairs``: matched pairs with ``clip``, ``stopped`` (truth) and ``speed_mps`` (ours). Columns
     ``(clip, f1)``, ``(clip, accuracy)`` with ``clip`` each clip and ``"all"``.
     """
-    speed = pairs["speed_mps"].to_numpy(float)
+    speed, stopped = pairs["speed_mps"].to_numpy(float), pairs["stopped"].to_numpy(bool)
     groups = [("all", np.ones(len(pairs), bool))] + [(c, (pairs["clip"] == c).to_numpy())
                                                      for c in sorted(pairs["clip"].unique())]
     rows = []
@@ -63,7 +63,7 @@ def threshold_sweep(pairs: pd.DataFrame, thresholds_mps) -> pd.DataFrame:
         flag = np.nan_to_num(speed, nan=np.inf) < thr
         row = {}
         for name, m in groups:
-            a = flag_agreement(pairs["stopped"].to_numpy(bool)[m], flag[m])
+            a = flag_agreement(stopped[m], flag[m])
             row[(name, "f1")], row[(name, "accuracy")] = a["f1"], a["accuracy"]
         rows.append(row)
     out = pd.DataFrame(rows, index=pd.Index([float(t) for t in thresholds_mps], name="threshold_mps"))
