@@ -168,7 +168,8 @@ def jamcam(methods, cnn, detector: str = "yolox_nano") -> pd.DataFrame:
     from topview.pipeline import detect_and_track
     from topview.track import make_tracker
     from topview.vp.motion import FeatureTracer, pool_motion
-    from topview.vp.tracks import estimate_tracks, pool_tracks, whole_boxes
+    from topview.frame_edge import whole_boxes
+    from topview.vp.tracks import estimate_tracks, pool_tracks
 
     root = DATA / "jamcam_labelled"
     rows = []

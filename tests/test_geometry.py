@@ -458,3 +458,22 @@ def test_detector_like_boxes_keep_a_cut_side_on_the_frame_edge():
     assert (out >= 0).all() and (out[:, [0, 2]] <= 352).all() and (out[:, [1, 3]] <= 288).all()
     assert (out[n:, 3] == 288).mean() > 0.99  # 42 px past the edge, jitter sd 1 px: always clipped to it
     assert 0.3 < np.std(out[:n, 3]) < 1.0 and 1.5 < np.std(out[n:, 0]) < 2.5  # 2% of 30 px and 100 px
+
+
+def test_one_frame_edge_test_for_every_stage():
+    """The VP's trajectory lines, the camera's size votes, the canvas and the 3D fit share :func:`cut_sides`: a side
+    at 2 px or nearer to an edge is cut, at 2.5 px it is not, each side on its own; tables and arrays agree."""
+    from topview.frame_edge import cut_sides, whole_boxes
+
+    boxes = np.array([[2.0, 50, 100, 100],  # left cut (at the tolerance)
+                      [2.5, 50, 100, 100],  # whole (just inside it)
+                      [50, 0, 100, 100],  # top cut
+                      [50, 50, 350, 100],  # right cut (352 - 2)
+                      [50, 50, 100, 285.5],  # whole
+                      [0, 0, 352, 288]])  # every side cut
+    expected = np.array([[1, 0, 0, 0], [0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 0], [1, 1, 1, 1]], bool)
+    np.testing.assert_array_equal(cut_sides(boxes, 352, 288), expected)
+    table = pd.DataFrame(boxes, columns=["x1", "y1", "x2", "y2"]).assign(track_id=range(6))
+    np.testing.assert_array_equal(cut_sides(table, 352, 288), expected)
+    assert whole_boxes(table, 352, 288)["track_id"].tolist() == [1, 4]
+    assert cut_sides(np.zeros((0, 4)), 352, 288).shape == (0, 4)

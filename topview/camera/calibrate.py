@@ -17,6 +17,7 @@ import pandas as pd
 from topview.camera.dashes import height_from_dashes
 from topview.camera.lens import DivisionLens
 from topview.camera.pinhole import PinholeCamera
+from topview.frame_edge import EDGE_PX, whole_boxes
 from topview.vp.lines import ground_candidates
 from topview.vp.types import SceneGeometry, is_far_vp
 
@@ -202,7 +203,7 @@ def track_headings(track_id: np.ndarray, xy: np.ndarray, default_rad: float, min
     return heading.reindex(track_id).to_numpy()
 
 
-def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float, border_px: float = 2.0,
+def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float, border_px: float = EDGE_PX,
                        classes=("car", "bus", "truck"), sizes: dict | None = None) -> np.ndarray:
     """One camera height per track of ``classes``: in each whole, unhidden box a class-sized 3D box (a person is
     0.3 x 0.5 x 1.7 m) heading along its own track (along the road when it barely moves) is fitted with a free
@@ -211,7 +212,6 @@ def heights_from_boxes(cam: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: f
     bus in view for the whole clip does not outvote four cars seen briefly. ``sizes``: class sizes over the
     defaults (:func:`~topview.geometry.box3d.class_sizes`)."""
     from topview.geometry.box3d import SCALE_RANGE, class_sizes, fit_boxes
-    from topview.vp.tracks import whole_boxes
 
     v = tracks[tracks["class"].isin(classes) & unoccluded(tracks)]
     v = whole_boxes(v, cam.width, cam.height, border_px)  # a box cut by the frame edge shows part of a vehicle

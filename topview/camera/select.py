@@ -11,7 +11,7 @@ from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.stability import focal_stability
 from topview.vp import estimate
-from topview.vp.tracks import EDGE_PX
+from topview.frame_edge import EDGE_PX, whole_boxes
 from topview.vp.types import SceneGeometry
 
 
@@ -114,8 +114,6 @@ def tracks_on_canvas(tracks: pd.DataFrame, lens, border_px: float = EDGE_PX) -> 
     size fits could not tell them from whole ones; so are boxes the lens model cannot map (a fisheye's rim)."""
     if tracks is None or tracks.empty:
         return tracks
-    from topview.vp.tracks import whole_boxes
-
     out = whole_boxes(tracks, lens.width, lens.height, border_px).copy()
     c = lens.boxes_to_canvas(out[["x1", "y1", "x2", "y2"]].to_numpy(float))
     out[["x1", "y1", "x2", "y2"]] = c

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topview.frame_edge import cut_sides
 from topview.geometry.box3d import box_corners_world, fit_boxes, project_corners
 from topview.geometry.box3d import class_sizes as class_sizes_for
 from topview.geometry.orientation import orientations
@@ -24,7 +25,7 @@ def _orientations(track_id: np.ndarray, boxes: np.ndarray, vp_x: float, width: f
     return orientations(track_id, centre, boxes, vp_x, width)
 
 
-def _cut_sides(obs: pd.DataFrame, calibration, border_px: float = 2.0) -> np.ndarray:
+def _cut_sides(obs: pd.DataFrame, calibration) -> np.ndarray:
     """(N, 4) bool: which sides (x1, y1, x2, y2) of each box the frame's edge cuts (in frame pixels). A cut side
     is the frame's, not the road user's: a cut bottom stands still while the road user drives on (JamCam 07355:
     a car entering at the bottom edge read as stationary for 48 frames)."""
@@ -32,8 +33,7 @@ def _cut_sides(obs: pd.DataFrame, calibration, border_px: float = 2.0) -> np.nda
     cam = getattr(calibration, "camera", None)
     w, h = (lens.width, lens.height) if lens is not None else (
         (cam.width, cam.height) if cam is not None else (calibration.width, calibration.height))
-    return np.column_stack([obs["x1"] <= border_px, obs["y1"] <= border_px, obs["x2"] >= w - border_px,
-                            obs["y2"] >= h - border_px])
+    return cut_sides(obs, w, h)
 
 
 def _velocities(obs: pd.DataFrame, ground: np.ndarray, usable: np.ndarray, fps: float) -> tuple[np.ndarray, ...]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topview.frame_edge import whole_boxes
 from topview.vp.lines import ransac_vp
 from topview.vp.types import SceneGeometry, horizontal_line_through, no_evidence
 
@@ -31,16 +32,6 @@ def track_axes(track_id, x, y) -> pd.DataFrame:
     return pd.DataFrame({"n": n, "mx": mx, "my": my, "theta": 0.5 * np.arctan2(2 * sxy, sxx - syy),
                          "travel": 2 * np.sqrt(3 * lam1 / n),
                          "curvature": np.sqrt(np.maximum(lam2, 0) / np.maximum(lam1, 1e-12))})
-
-
-#: a box within this many pixels of the frame's edge is cut by it
-EDGE_PX = 2.0
-
-
-def whole_boxes(tracks: pd.DataFrame, width: int, height: int, border_px: float = EDGE_PX) -> pd.DataFrame:
-    """The boxes the frame's edge does not cut."""
-    return tracks[(tracks["x1"] > border_px) & (tracks["y1"] > border_px) & (tracks["x2"] < width - border_px)
-                  & (tracks["y2"] < height - border_px)]
 
 
 def trajectory_segments(tracks: pd.DataFrame, min_travel_px: float = 25.0, max_curvature: float = 0.08,
