@@ -65,6 +65,7 @@ outputs:
 analytics:
   grid_cell_m: 1.0
   proximity_threshold_m: 2.0
+  min_event_s: 0.2  # the shortest contact event counted: shorter ones are position flicker in crowds
 
 # Sizes the metric scale and the 3D boxes assume (length, width, height in m) over the defaults (car 4.5 x 1.8 x 1.5,
 # bus 11 x 2.55 x 4.2, person 0.3 x 0.5 x 1.7, ...). A fleet's own means, where known, e.g. KITTI's cars:

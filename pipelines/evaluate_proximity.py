@@ -10,7 +10,10 @@
    renderer's exact positions of the same people at the same frames.
 
     python pipelines/evaluate_proximity.py [--eth ../shared/data/opentraj_eth] [--synthetic 6] [--out DIR]
-        [--frame-stride 3]
+        [--frame-stride 3] [--min-event S]
+
+``--min-event S``: the shortest contact event counted (default 0.2 s, the pipeline's; 0 counts every one), for
+truth and pipeline alike.
 """
 
 from __future__ import annotations
@@ -52,8 +55,11 @@ def seen_by_pipeline(pos: pd.DataFrame, H_xy: np.ndarray, size: tuple[int, int],
     return pos[keep].assign(x=ground[:, 0], y=ground[:, 1]).dropna(subset=["x", "y"])
 
 
-def counts(pos: pd.DataFrame, clean: bool) -> dict:
-    s = analyse_camera(pos, "eval", config=AnalyticsConfig(clean=clean)).summary
+MIN_EVENT_S = AnalyticsConfig().min_event_s
+
+
+def counts(pos: pd.DataFrame, clean: bool, min_event_s: float = MIN_EVENT_S) -> dict:
+    s = analyse_camera(pos, "eval", config=AnalyticsConfig(clean=clean, min_event_s=min_event_s)).summary
     return {k: s[k] for k in ("pair_instants", "contact_events", "people_exposed")}
 
 
@@ -61,15 +67,16 @@ def rel(a, b):
     return (a - b) / b if b else np.nan
 
 
-def eth_table(root: Path, seeds: int = 5) -> pd.DataFrame:
+def eth_table(root: Path, seeds: int = 5, min_event_s: float = MIN_EVENT_S) -> pd.DataFrame:
     rows = []
     for seq in ("seq_eth", "seq_hotel"):
         pos, H_xy, size = eth_tracks(root / seq)
-        truth = counts(pos, clean=False)
+        truth = counts(pos, False, min_event_s)
         rows.append({"sequence": seq, "positions": "obsmat (truth)", **truth})
         for noise, miss in ((0, 0), (1, 0), (2, 0), (4, 0), (2, 0.1), (4, 0.2)):
             for clean in (False, True):
-                got = [counts(seen_by_pipeline(pos, H_xy, size, noise, miss, np.random.default_rng(s)), clean)
+                got = [counts(seen_by_pipeline(pos, H_xy, size, noise, miss, np.random.default_rng(s)), clean,
+                              min_event_s)
                        for s in range(seeds if noise or miss else 1)]
                 mean = {k: float(np.mean([g[k] for g in got])) for k in truth}
                 rows.append({"sequence": seq, "positions": f"foot noise {noise} px, miss {miss:.0%}"
@@ -78,7 +85,7 @@ def eth_table(root: Path, seeds: int = 5) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def synthetic_table(n: int, out: Path, frame_stride: int = 1) -> pd.DataFrame:
+def synthetic_table(n: int, out: Path, frame_stride: int = 1, min_event_s: float = MIN_EVENT_S) -> pd.DataFrame:
     from topview.io.manifest import parse_manifest
     from topview.pipeline import run_clip
     from topview.synth import GeoPose, make_scene, render_clip
@@ -97,7 +104,7 @@ def synthetic_table(n: int, out: Path, frame_stride: int = 1) -> pd.DataFrame:
                               "y": o["northing"]})
         pipe = from_observations(result.tracks, pose.camera_id, clip.video.name, 0.0,
                                  (pose.lon, pose.lat, pose.heading_deg))
-        t, p = counts(truth, clean=False), counts(pipe, clean=True)
+        t, p = counts(truth, False, min_event_s), counts(pipe, True, min_event_s)
         rows.append({"clip": f"seed {seed}", **{f"true_{k}": v for k, v in t.items()},
                      **{f"pipeline_{k}": v for k, v in p.items()}})
     table = pd.DataFrame(rows)
@@ -111,16 +118,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--synthetic", type=int, default=6, help="synthetic clips (0: skip)")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--frame-stride", type=int, default=1, help="synthetic clips: detect every Nth frame")
+    ap.add_argument("--min-event", type=float, default=MIN_EVENT_S, metavar="S",
+                    help=f"shortest contact event counted (s; default {MIN_EVENT_S:g}; 0: every one)")
     args = ap.parse_args(argv)
     with pd.option_context("display.width", 220, "display.max_columns", 20, "display.float_format", "{:.3f}".format):
         if args.eth.is_dir():
             print("ETH/BIWI: counts from the annotated world tracks vs the same tracks seen through the pipeline")
-            print(eth_table(args.eth).to_string(index=False))
+            print(eth_table(args.eth, min_event_s=args.min_event).to_string(index=False))
         if args.synthetic:
             with tempfile.TemporaryDirectory() as tmp:
                 out = args.out or Path(tmp)
                 print("\nSynthetic clips: full pipeline vs the renderer's exact positions")
-                print(synthetic_table(args.synthetic, out, args.frame_stride).to_string(index=False))
+                print(synthetic_table(args.synthetic, out, args.frame_stride, args.min_event).to_string(index=False))
     return 0
 
 

@@ -41,14 +41,19 @@ def naive_pairs(pos: pd.DataFrame, threshold: float) -> pd.DataFrame:
     return m.assign(distance_m=d)[d < threshold]
 
 
-def naive_events(pos: pd.DataFrame, threshold: float, gap_s: float, hysteresis: float = 0.5) -> int:
-    """Runs of a pair's instants within threshold + hysteresis (gaps <= gap_s) holding one instant < threshold."""
+def naive_events(pos: pd.DataFrame, threshold: float, gap_s: float, hysteresis: float = 0.5,
+                 min_s: float = 0.0) -> int:
+    """Runs of a pair's instants within threshold + hysteresis (gaps <= gap_s) holding one instant < threshold,
+    whose instants under it span at least ``min_s`` (first to last, plus one frame)."""
     band = naive_pairs(pos, threshold + hysteresis)
     n = 0
     for _, g in band.groupby(["track_id_a", "track_id_b"]):
         g = g.sort_values("t_s_a")
         run = np.cumsum(np.r_[True, np.diff(g["t_s_a"].to_numpy()) > gap_s + 1e-9])
-        n += len(set(run[(g["distance_m"] < threshold).to_numpy()]))
+        under = (g["distance_m"] < threshold).to_numpy()
+        for r in set(run[under]):
+            t = g["t_s_a"].to_numpy()[under & (run == r)]
+            n += t.max() - t.min() + 1 / FPS >= min_s - 1e-9
     return n
 
 
@@ -61,8 +66,10 @@ def test_proximity_pairs_and_events_equal_the_truth_exactly(truth, threshold):
     want = set(zip(expected["t_s_a"].round(6), expected["track_id_a"], expected["track_id_b"]))
     assert len(got) == len(result.pairs)  # no duplicates
     assert got == want and len(want) > 0
-    assert len(result.events) == naive_events(pos, threshold, 1.0)
-    assert result.events["instants"].sum() == len(expected)
+    assert len(result.events) == naive_events(pos, threshold, 1.0, min_s=0.2)  # the default shortest event
+    every = proximity(pos, threshold_m=threshold, min_event_s=0.0).events
+    assert len(every) == naive_events(pos, threshold, 1.0) >= len(result.events)
+    assert every["instants"].sum() == len(expected)
     assert (result.events["min_distance_m"] < threshold).all()
 
 
@@ -92,6 +99,22 @@ def test_hourly_counts_add_up(truth):
     exposed = set(result.pairs["track_a"]) | set(result.pairs["track_b"])
     assert hourly["people_exposed"].sum() == len(exposed)  # one hour here
     assert hourly["people_observed"].sum() == pos.loc[pos["class"] == "person", "track_id"].nunique()
+
+
+def test_contact_events_shorter_than_the_minimum_are_flicker_and_not_counted():
+    """Two people within 2 m for 3 frames (0.12 s) make no event at the default 0.2 s, a pair within 2 m for 10
+    frames (0.4 s) makes one; every pair-instant counts either way, and ``min_event_s=0`` counts both events."""
+    t = np.arange(20) / FPS
+    near_briefly = np.where((t >= 0.2) & (t < 0.32), 1.5, 4.0)  # 3 frames at 1.5 m, else 4 m apart
+    near_longer = np.where((t >= 0.2) & (t < 0.6), 1.0, 4.0)  # 10 frames at 1 m
+    pos = pd.DataFrame({"t_s": np.tile(t, 4), "track_id": np.repeat([1, 2, 3, 4], 20), "class": "person",
+                        "x": np.r_[np.zeros(20), near_briefly, np.full(20, 100.0), 100 + near_longer], "y": 0.0})
+    result = proximity(pos)
+    assert len(result.pairs) == 13
+    assert result.events[["track_a", "track_b"]].values.tolist() == [[3, 4]]
+    assert result.events["duration_s"].iloc[0] == pytest.approx(0.4)
+    assert len(proximity(pos, min_event_s=0.0).events) == 2
+    assert len(proximity(pos, min_event_s=0.5).events) == 0
 
 
 def test_hourly_buckets_follow_utc_time():

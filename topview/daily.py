@@ -86,7 +86,8 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                 config: AnalyticsConfig | None = None) -> DayResult:
     """Analyse every camera with runs on ``day``; write ``<out>/<day>/<camera>.gpkg`` and ``<out>/<day>/london.gpkg``."""
     cfg = config or AnalyticsConfig(cell_m=manifest.analytics.grid_cell_m,
-                                    threshold_m=manifest.analytics.proximity_threshold_m)
+                                    threshold_m=manifest.analytics.proximity_threshold_m,
+                                    min_event_s=manifest.analytics.min_event_s)
     root = Path(runs_root) if runs_root else manifest.resolve(manifest.outputs.root)
     problems: list[str] = []
     runs = find_runs(root, day, problems)

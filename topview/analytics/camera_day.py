@@ -16,7 +16,7 @@ import shapely
 from topview.analytics.clean import CleaningConfig, CleaningReport, clean_trajectories
 from topview.analytics.occupancy import occupancy_grid
 from topview.analytics.positions import BNG
-from topview.analytics.proximity import EPOCH, hourly_counts, proximity
+from topview.analytics.proximity import EPOCH, MIN_EVENT_S, hourly_counts, proximity
 from topview.analytics.tokens import event_features, observation_tokens, occupancy_features, track_tokens
 
 
@@ -26,6 +26,7 @@ class AnalyticsConfig:
     threshold_m: float = 2.0
     classes: tuple[str, ...] = ("person",)  # proximity between these classes (all pairs among them)
     event_gap_s: float = 1.0
+    min_event_s: float = MIN_EVENT_S  # shorter contact events are flicker (see topview.analytics.proximity)
     clean: bool = True
     cleaning: CleaningConfig = field(default_factory=CleaningConfig)
 
@@ -70,7 +71,7 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
     if area is None or area.is_empty:
         area = area_from_positions(pos)
     occ = occupancy_grid(pos, cfg.cell_m, {camera_id: area}) if on_map else None
-    prox = proximity(pos, cfg.threshold_m, cfg.classes, cfg.event_gap_s)
+    prox = proximity(pos, cfg.threshold_m, cfg.classes, cfg.event_gap_s, min_event_s=cfg.min_event_s)
     hourly = hourly_counts(pos, prox, origin_utc, cfg.classes)
     hourly["camera_id"] = camera_id
     e, n = cam.get("easting"), cam.get("northing")

@@ -2,7 +2,8 @@
 
 Pair-instants come from one KD-tree query over all observations at once: each instant (camera, time) is lifted
 to its own height ``z = instant x (2 x threshold)`` so points of different instants are never within range. Pairs
-then join into contact events by sorting (pair, time) and cutting where the gap exceeds ``event_gap_s``.
+then join into contact events by sorting (pair, time) and cutting where the gap exceeds ``event_gap_s``; an event
+shorter than ``min_event_s`` is position flicker, not a contact, and is not counted.
 """
 
 from __future__ import annotations
@@ -17,6 +18,11 @@ from scipy.spatial import cKDTree
 from topview.analytics.kinematics import dwell_weights, pack_codes, sample_period_s, sort_tracks, track_key
 
 EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
+#: the shortest contact event counted (s; one instant lasts one sample period). Shorter ones are flicker: where
+#: positions are off by about the spacing of a crowd (0.5-1.5 m), who is within 2 m of whom changes from frame to
+#: frame. On the 6 synthetic clips of ``pipelines/evaluate_proximity.py`` (25 fps), events of under 0.2 s were 18
+#: of the pipeline's 134 and 1 of the truth's 100; at 2.5 Hz (ETH) a single instant already lasts 0.4 s
+MIN_EVENT_S = 0.2
 PAIR_COLUMNS = ["camera_id", "t_s", "track_a", "track_b", "class_a", "class_b", "distance_m", "mid_x", "mid_y"]
 EVENT_COLUMNS = ["camera_id", "event_id", "track_a", "track_b", "class_a", "class_b", "start_s", "end_s",
                  "duration_s", "instants", "min_distance_m", "mid_x", "mid_y"]
@@ -69,15 +75,15 @@ def proximity_pairs(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[
     return out.sort_values(["camera_id", "track_a", "track_b", "t_s"], kind="stable").reset_index(drop=True)
 
 
-def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.0, threshold_m: float | None = None
-                   ) -> pd.DataFrame:
+def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.0, threshold_m: float | None = None,
+                   min_event_s: float = 0.0) -> pd.DataFrame:
     """Join a pair's instants into events; a gap longer than ``event_gap_s`` starts a new one.
 
     With ``threshold_m`` and ``pairs`` found with a wider radius (hysteresis), the pair's instants within the wider
     band keep an event going, so two people hovering around the threshold make one event, not many; an event
     needs at least one instant under the threshold, and its start, end, instants and minimum distance count only
-    those. ``duration_s = end - start + period`` (one instant lasts one sample period); the midpoint is where the
-    two were closest.
+    those. ``duration_s = end - start + period`` (one instant lasts one sample period); events shorter than
+    ``min_event_s`` are dropped; the midpoint is where the two were closest.
     """
     if pairs.empty:
         return pd.DataFrame(columns=EVENT_COLUMNS)
@@ -98,18 +104,20 @@ def contact_events(pairs: pd.DataFrame, period_s: float, event_gap_s: float = 1.
                end_s=("t_s", "max"), instants=("t_s", "size"), min_distance_m=("distance_m", "min"))
     ev["duration_s"] = ev["end_s"] - ev["start_s"] + period_s
     ev["mid_x"], ev["mid_y"] = closest["mid_x"], closest["mid_y"]
-    ev = ev.reset_index(drop=True)
+    ev = ev[ev["duration_s"] >= min_event_s - 1e-9].reset_index(drop=True)
     ev["event_id"] = np.arange(1, len(ev) + 1)
     return ev[EVENT_COLUMNS]
 
 
 def proximity(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[str, ...] = ("person",),
-              event_gap_s: float = 1.0, hysteresis_m: float = 0.5) -> ProximityResult:
-    """Pair-instants under ``threshold_m`` and contact events (kept going while within threshold + hysteresis)."""
+              event_gap_s: float = 1.0, hysteresis_m: float = 0.5, min_event_s: float = MIN_EVENT_S
+              ) -> ProximityResult:
+    """Pair-instants under ``threshold_m`` and contact events (kept going while within threshold + hysteresis,
+    counted when they last ``min_event_s``). Every pair-instant counts, whether or not its event does."""
     period = sample_period_s(pos) if len(pos) else 1.0
     band = proximity_pairs(pos, threshold_m + hysteresis_m, classes)
     pairs = band[band["distance_m"] < threshold_m].reset_index(drop=True)
-    return ProximityResult(pairs, contact_events(band, period, event_gap_s, threshold_m), period)
+    return ProximityResult(pairs, contact_events(band, period, event_gap_s, threshold_m, min_event_s), period)
 
 
 def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: datetime = EPOCH,

@@ -101,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--threshold", type=float, default=None, help="proximity threshold in metres (default: "
                        "the manifest's analytics.proximity_threshold_m, 2.0)")
         p.add_argument("--cell", type=float, default=None, help="occupancy cell size in metres (default 1.0)")
+        p.add_argument("--min-event", type=float, default=None, metavar="S",
+                       help="shortest contact event counted, in seconds (default: the manifest's "
+                            "analytics.min_event_s, 0.2; shorter ones are position flicker; 0 counts every one)")
         p.add_argument("--classes", nargs="+", default=["person"], metavar="CLASS",
                        help="classes whose pairs count as contacts (default: person)")
         p.add_argument("--no-clean", action="store_true", help="skip trajectory cleaning (stitch/split/drop)")

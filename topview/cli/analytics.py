@@ -14,7 +14,8 @@ def _analytics_config(args, manifest):
 
     return AnalyticsConfig(cell_m=args.cell or manifest.analytics.grid_cell_m,
                            threshold_m=args.threshold or manifest.analytics.proximity_threshold_m,
-                           classes=tuple(args.classes), clean=not args.no_clean)
+                           classes=tuple(args.classes), clean=not args.no_clean,
+                           min_event_s=(manifest.analytics.min_event_s if args.min_event is None else args.min_event))
 
 
 def cmd_analytics(args: argparse.Namespace) -> int:

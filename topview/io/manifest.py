@@ -211,6 +211,7 @@ class Outputs(_Strict):
 class Analytics(_Strict):
     grid_cell_m: float = Field(1.0, gt=0)
     proximity_threshold_m: float = Field(2.0, gt=0)
+    min_event_s: float = Field(0.2, ge=0)  # the shortest contact event counted (shorter ones are flicker)
 
 
 RoadUserClass = Literal["person", "bicycle", "car", "motorcycle", "bus", "truck"]
