@@ -211,6 +211,23 @@ def test_cleaning_rejoins_fragments_drops_spikes_and_ghosts(truth):
     assert cleaned["track_id"].nunique() == pos["track_id"].nunique()
 
 
+def test_a_person_lost_behind_another_is_stitched_despite_the_run_away_foot_point():
+    """Walking at 1.2 m/s, lost for 1.5 s; over the last 0.4 s before the loss the foot point runs off the path at
+    6 m/s (the box shrinking from below), as it did on the synthetic crowds. Predicting from the trimmed end
+    stitches the two fragments; predicting from the run-away end (``stitch_trim_s=0``) cannot."""
+    from topview.analytics.clean import CleaningConfig
+
+    t = np.arange(0, 8, 0.04)
+    x = 1.2 * t
+    y = np.where((t >= 3.6) & (t < 4.0), 6.0 * (t - 3.6), 0.0)  # the run-away, up to 2.4 m off
+    seen = (t < 4.0) | (t >= 5.5)
+    pos = pd.DataFrame({"t_s": t, "class": "person", "x": x, "y": y, "track_id": np.where(t < 4.0, 1, 2)})[seen]
+    cleaned, report = clean_trajectories(pos)
+    assert report.stitches == 1 and cleaned["track_id"].nunique() == 1
+    _, untrimmed = clean_trajectories(pos, CleaningConfig(stitch_trim_s=0.0))
+    assert untrimmed.stitches == 0
+
+
 def test_cleaning_splits_an_identity_swap():
     t = np.arange(0, 6, 0.04)
     # two cars driving toward each other; at t = 3 s the tracker swaps their ids

@@ -4,8 +4,11 @@
    detector glitch or an identity swap) and at sudden reversals of a fast-moving track (two road users crossing
    and swapping ids).
 2. Stitch fragments of one road user: a track that ends and another of the same class that starts shortly after,
-   where the first one's velocity predicts the second one's start. One assignment (Hungarian) over all gated
-   end/start pairs, so each fragment joins at most one before and one after.
+   where the first one's velocity predicts the second one's start. The last and first ``stitch_trim_s`` of the
+   two are left out of that prediction: a road user passing behind another is lost while its box shrinks from
+   below, and its foot point runs away over those frames (synthetic crowds: people walking at 1.2 m/s ended their
+   tracks at 4-20 m/s, 1-3 m off their path). One assignment (Hungarian) over all gated end/start pairs, so each
+   fragment joins at most one before and one after.
 3. Drop very short tracks (a few observations, under half a second): spurious detections.
 
 Input: a positions table with ``t_s, track_id, class, x, y`` (metres, any projected frame). Every other column is
@@ -41,6 +44,7 @@ class CleaningConfig:
     reversal_min_mps: float = 2.5  # a swap reversal needs both sides faster than this
     reversal_deg: float = 120.0
     stitch_max_gap_s: float = 4.0
+    stitch_trim_s: float = 0.4  # a fragment's end and start this long are left out of the stitch's prediction
     #: class -> (prediction error allowed at a zero gap m, its growth m/s, velocity mismatch allowed m/s)
     stitch_gates: dict = field(default_factory=lambda: dict(STITCH_GATES))
     velocity_window_s: float = 1.0
@@ -102,6 +106,18 @@ def _segment_velocity(x, y, t, first, last, k, at_end: bool):
         vx = np.where(dt > 0, (x[b] - x[a]) / dt, 0.0)
         vy = np.where(dt > 0, (y[b] - y[a]) / dt, 0.0)
     return vx, vy
+
+
+def _trimmed_ends(t, seg, starts, ends, trim_s: float, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment the row ``trim_s`` before its end and the row ``trim_s`` after its start (rows sorted by segment
+    and time); a segment too short to keep a ``window_s`` velocity window beside the trim keeps its own ends."""
+    rows = np.arange(len(t))
+    long_enough = (t[ends] - t[starts]) >= trim_s + window_s
+    before_end = t <= (t[ends] - trim_s)[seg] + 1e-9
+    after_start = t >= (t[starts] + trim_s)[seg] - 1e-9
+    end_at = np.maximum.reduceat(np.where(before_end, rows, -1), starts)
+    start_at = np.minimum.reduceat(np.where(after_start, rows, len(t)), starts)
+    return np.where(long_enough, end_at, ends), np.where(long_enough, start_at, starts)
 
 
 INTERPOLATED = ("x", "y", "t_s", "x_m", "y_m", "range_m", "clip_t_s", "frame")
@@ -195,8 +211,9 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     seg_range = (df["range_m"].to_numpy(float) if "range_m" in df else np.zeros(len(df)))[ends]
     cam = (pd.factorize(df["camera_id"])[0] if "camera_id" in df else np.zeros(len(df), int))[starts]
     kv = max(1, int(round(cfg.velocity_window_s / period)))
-    vex, vey = _segment_velocity(sx, sy, t, starts, ends, kv, at_end=True)
-    vsx, vsy = _segment_velocity(sx, sy, t, starts, ends, kv, at_end=False)
+    end_at, start_at = _trimmed_ends(t, seg, starts, ends, cfg.stitch_trim_s, cfg.velocity_window_s)
+    vex, vey = _segment_velocity(sx, sy, t, starts, end_at, kv, at_end=True)
+    vsx, vsy = _segment_velocity(sx, sy, t, start_at, ends, kv, at_end=False)
     t0, t1 = t[starts], t[ends]
     order = np.argsort(t0, kind="stable")
     lo = np.searchsorted(t0[order], t1, side="right")
@@ -205,10 +222,11 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     a = np.repeat(np.arange(n_seg), counts)
     b = order[np.concatenate([np.arange(l, h) for l, h in zip(lo, hi)])] if counts.sum() else np.zeros(0, int)
     gap = t0[b] - t1[a]
-    px, py = sx[ends[a]] + vex[a] * gap, sy[ends[a]] + vey[a] * gap
-    err = np.hypot(px - sx[starts[b]], py - sy[starts[b]])
+    horizon = t[start_at[b]] - t[end_at[a]]  # from a's trimmed end to b's trimmed start
+    px, py = sx[end_at[a]] + vex[a] * horizon, sy[end_at[a]] + vey[a] * horizon
+    err = np.hypot(px - sx[start_at[b]], py - sy[start_at[b]])
     gates = np.array([cfg.stitch_gates.get(c, STITCH_GATES["car"]) for c in cls]).reshape(-1, 3)[a]
-    radius = gates[:, 0] + gates[:, 1] * gap + cfg.jump_slack_per_m * np.nan_to_num(seg_range[a])
+    radius = gates[:, 0] + gates[:, 1] * horizon + cfg.jump_slack_per_m * np.nan_to_num(seg_range[a])
     dv = np.hypot(vex[a] - vsx[b], vey[a] - vsy[b])
     ok = (cls[a] == cls[b]) & (cam[a] == cam[b]) & (gap > 0) & (err < radius) & \
         (dv < gates[:, 2] + 0.3 * np.hypot(vex[a], vey[a]))
