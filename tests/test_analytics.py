@@ -242,6 +242,22 @@ def test_cleaning_splits_an_identity_swap():
     assert all(len(set(v)) == 1 for v in vx)
 
 
+def test_a_bobbing_foot_point_alone_is_not_an_identity_swap():
+    """Two queued cars 100 m apart whose box bottoms bob back and forth (+-3 m, every 2 s: each is hidden and shown
+    by the car in front) reverse at speed, but no other track reverses beside them: no split. With the partner
+    allowed anywhere, the two would count as each other's swap partner and be cut."""
+    from topview.analytics.clean import CleaningConfig
+
+    t = np.arange(0, 8, 0.04)
+    bob = 3.0 * np.sin(np.pi * t)
+    pos = pd.concat([pd.DataFrame({"t_s": t, "class": "car", "x": bob, "y": 20.0, "track_id": 1}),
+                     pd.DataFrame({"t_s": t, "class": "car", "x": 100 + bob, "y": 20.0, "track_id": 2})])
+    cleaned, report = clean_trajectories(pos)
+    assert report.reversal_splits == 0 and cleaned["track_id"].nunique() == 2
+    _, anywhere = clean_trajectories(pos, CleaningConfig(swap_partner_m=1e3, swap_partner_s=10.0))
+    assert anywhere.reversal_splits >= 2
+
+
 def test_track_tokens_length_time_and_geometry(truth):
     pos, _ = truth
     tracks = track_tokens(pos)

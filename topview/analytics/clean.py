@@ -2,7 +2,7 @@
 
 1. Drop single-observation spikes and split tracks at implausible jumps (faster than the class can move: a
    detector glitch or an identity swap) and at sudden reversals of a fast-moving track (two road users crossing
-   and swapping ids).
+   and swapping ids), where another track reverses at the same time and place: a swap turns two tracks around.
 2. Stitch fragments of one road user: a track that ends and another of the same class that starts shortly after,
    where the first one's velocity predicts the second one's start. The last and first ``stitch_trim_s`` of the
    two are left out of that prediction: a road user passing behind another is lost while its box shrinks from
@@ -24,6 +24,7 @@ import pandas as pd
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from topview.analytics.kinematics import sample_period_s, sort_tracks, track_key
 
@@ -43,6 +44,11 @@ class CleaningConfig:
     split_max_range_m: float = 60.0  # beyond this (with ``range_m``) positions are too noisy to judge a jump
     reversal_min_mps: float = 2.5  # a swap reversal needs both sides faster than this
     reversal_deg: float = 120.0
+    #: a reversal splits a track only with another track reversing this near (m) and this soon (s): alone it is a
+    #: box's bottom bobbing as a queued vehicle is hidden and shown by the one in front (JamCam 07355: 8 false
+    #: splits, IDF1 0.656 -> 0.609), not two road users swapping ids
+    swap_partner_m: float = 5.0
+    swap_partner_s: float = 0.5
     stitch_max_gap_s: float = 4.0
     stitch_trim_s: float = 0.4  # a fragment's end and start this long are left out of the stitch's prediction
     #: class -> (prediction error allowed at a zero gap m, its growth m/s, velocity mismatch allowed m/s)
@@ -93,6 +99,20 @@ def _steps(x, y, t, tid):
 
 def _allowed(vmax, dt, slack):
     return vmax * dt + slack
+
+
+def _with_partner(flag, tid, cam, x, y, t, within_m: float, within_s: float) -> np.ndarray:
+    """Mask of the flagged rows with a flagged row of another track of the same camera within ``within_m`` (in x
+    and in y) and ``within_s``: one KD-tree over (x, y, scaled time, camera) with the max-norm."""
+    out = np.zeros(len(flag), bool)
+    rows = np.flatnonzero(flag)
+    if len(rows) < 2:
+        return out
+    pts = np.column_stack([x[rows], y[rows], t[rows] * (within_m / within_s), cam[rows] * 10 * within_m])
+    pairs = cKDTree(pts).query_pairs(within_m, p=np.inf, output_type="ndarray")
+    pairs = pairs[tid[rows[pairs[:, 0]]] != tid[rows[pairs[:, 1]]]]
+    out[rows[pairs.ravel()]] = True
+    return out
 
 
 def _segment_velocity(x, y, t, first, last, k, at_end: bool):
@@ -195,6 +215,8 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
         cos = (vb * vf).sum(1) / (sb * sf)
     reverse = (sb > cfg.reversal_min_mps) & (sf > cfg.reversal_min_mps) & (cos < np.cos(np.radians(cfg.reversal_deg)))
     reverse = np.nan_to_num(reverse).astype(bool) & same & near
+    cam_code = pd.factorize(df["camera_id"])[0] if "camera_id" in df else np.zeros(len(df), int)
+    reverse &= _with_partner(reverse, tid, cam_code, sx, sy, t, cfg.swap_partner_m, cfg.swap_partner_s)
     # a swap at row s flags rows s-k .. s+k-1 (the windows straddling it): split once, in the run's middle
     reverse_start = np.zeros(len(df), bool)
     reverse_start[_run_middles(reverse)] = True
