@@ -20,8 +20,8 @@ from topview.analytics.kinematics import dwell_weights, pack_codes, sample_perio
 EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
 #: the shortest contact event counted (s; one instant lasts one sample period). Shorter ones are flicker: where
 #: positions are off by about the spacing of a crowd (0.5-1.5 m), who is within 2 m of whom changes from frame to
-#: frame. On the 6 synthetic clips of ``pipelines/evaluate_proximity.py`` (25 fps), events of under 0.2 s were 18
-#: of the pipeline's 134 and 1 of the truth's 100; at 2.5 Hz (ETH) a single instant already lasts 0.4 s
+#: frame. On the 6 synthetic clips of ``pipelines/evaluate_proximity.py`` (25 fps), events of under 0.2 s were 16
+#: of the pipeline's 130 and 1 of the truth's 100; at 2.5 Hz (ETH) a single instant already lasts 0.4 s
 MIN_EVENT_S = 0.2
 PAIR_COLUMNS = ["camera_id", "t_s", "track_a", "track_b", "class_a", "class_b", "distance_m", "mid_x", "mid_y"]
 EVENT_COLUMNS = ["camera_id", "event_id", "track_a", "track_b", "class_a", "class_b", "start_s", "end_s",
