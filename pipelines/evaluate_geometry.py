@@ -40,6 +40,7 @@ from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
 from topview.camera.stability import focal_stability
+from topview.frame_edge import cut_sides
 from topview.vp.lines import estimate_lines
 from topview.vp.types import ray_angle_deg
 
@@ -309,8 +310,7 @@ def detector_like_boxes(objects: pd.DataFrame, width: int, height: int, rng, jit
     would pass for the road user's own outline."""
     boxes = objects[["x1", "y1", "x2", "y2"]].to_numpy(float)
     amodal = objects[["amodal_x1", "amodal_y1", "amodal_x2", "amodal_y2"]].to_numpy(float)
-    edge = np.array([0.0, 0.0, width, height])
-    cut = (np.abs(boxes - edge) < 0.5) & np.isfinite(amodal)
+    cut = cut_sides(boxes, width, height, border_px=0.5) & np.isfinite(amodal)  # the renderer clips to the edge
     wh = np.tile(boxes[:, 2:] - boxes[:, :2], 2)
     noisy = np.where(cut, amodal, boxes) + rng.normal(0, jitter, boxes.shape) * wh
     return np.clip(noisy, 0, [width, height, width, height])

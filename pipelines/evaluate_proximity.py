@@ -27,6 +27,7 @@ import pandas as pd
 
 from topview.analytics.camera_day import AnalyticsConfig, analyse_camera
 from topview.analytics.positions import from_observations
+from topview.analytics.proximity import MIN_EVENT_S
 from topview.camera.homography import explicit_homography
 
 HERE = Path(__file__).resolve().parent
@@ -53,9 +54,6 @@ def seen_by_pipeline(pos: pd.DataFrame, H_xy: np.ndarray, size: tuple[int, int],
     keep = rng.random(len(pos)) >= miss
     ground = cam.to_ground(px[keep])
     return pos[keep].assign(x=ground[:, 0], y=ground[:, 1]).dropna(subset=["x", "y"])
-
-
-MIN_EVENT_S = AnalyticsConfig().min_event_s
 
 
 def counts(pos: pd.DataFrame, clean: bool, min_event_s: float = MIN_EVENT_S) -> dict:

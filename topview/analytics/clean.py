@@ -231,7 +231,7 @@ def clean_trajectories(pos: pd.DataFrame, config: CleaningConfig | None = None
     ends = np.r_[starts[1:] - 1, len(df) - 1]
     cls = df["class"].to_numpy()[starts]
     seg_range = (df["range_m"].to_numpy(float) if "range_m" in df else np.zeros(len(df)))[ends]
-    cam = (pd.factorize(df["camera_id"])[0] if "camera_id" in df else np.zeros(len(df), int))[starts]
+    cam = cam_code[starts]
     kv = max(1, int(round(cfg.velocity_window_s / period)))
     end_at, start_at = _trimmed_ends(t, seg, starts, ends, cfg.stitch_trim_s, cfg.velocity_window_s)
     vex, vey = _segment_velocity(sx, sy, t, starts, end_at, kv, at_end=True)

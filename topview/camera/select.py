@@ -10,8 +10,8 @@ from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.stability import focal_stability
-from topview.vp import estimate
 from topview.frame_edge import EDGE_PX, whole_boxes
+from topview.vp import estimate
 from topview.vp.types import SceneGeometry
 
 
