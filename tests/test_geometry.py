@@ -1,6 +1,8 @@
 """Camera models and the BEV: round trips, a known camera's ground points, georeferencing near the camera."""
 
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -168,6 +170,73 @@ def test_a_track_shorter_than_the_speed_window_gets_its_mean_speed():
                              25.0, vp_x)
     assert few["speed_mps"].isna().all() and not few["stationary"].any()
     assert (few["heading_source"] == "road direction (speed unknown)").all()
+
+
+def test_far_ground_points_give_no_speed_and_their_precision_goes_with_the_range_squared():
+    """A car driving away at 10 m/s from 15 m to 400 m, its boxes rounded to whole pixels as a detector's are:
+    toward the horizon a pixel is metres of ground (``ground_m_per_px``, about range^2 / (height * focal) for a
+    nearly level camera), and rounding there made speeds of hundreds of m/s (JamCam 07450 and 08926: up to
+    10,000 m/s). Speeds come only from points within MAX_GROUND_M_PER_PX; beyond, the track's last measured one.
+    The analytics leave the imprecise points out."""
+    from topview.analytics.positions import from_observations
+    from topview.geometry.observations import MAX_GROUND_M_PER_PX
+
+    cam = PinholeCamera(352, 288, 300.0, 8.0, 3.0, 0.0, 0.0)
+    cal = Calibration(cam, "metric", 1.0, {"road_yaw_deg": 0.0})
+    t = np.arange(0, 38.5, 1 / 25.0)
+    xy = np.column_stack([np.full(len(t), 0.0), 15 + 10 * t])
+    px, _ = cam.project(np.column_stack([xy, np.zeros(len(t))]))
+    foot = np.round(px)  # a detector's whole pixels
+    tracks = pd.DataFrame({"frame": np.arange(len(t)), "t_s": t, "track_id": 1, "class": "car", "x1": foot[:, 0] - 3,
+                           "y1": foot[:, 1] - 4, "x2": foot[:, 0] + 3, "y2": foot[:, 1]})
+    obs = build_observations(tracks, cal, 25.0, float(cam.vanishing_point([0, 1, 0])[0]))
+    rng = np.hypot(*cal.to_ground(np.column_stack([(obs.x1 + obs.x2) / 2, obs.y2])).T)
+    ratio = obs["ground_m_per_px"] / (rng ** 2 / (cam.height_m * cam.focal_px))
+    assert ratio[(rng > 20) & (rng < 150)].between(0.8, 1.05).all()
+    precise = (obs["ground_m_per_px"] <= MAX_GROUND_M_PER_PX).to_numpy()
+    assert 0.1 < precise.mean() < 0.5  # the clip reaches well past where the ground is measured
+    # every speed within 25% of the car's (without the limit: up to 65 m/s, a tenth of them over 24)
+    assert obs["speed_mps"].between(7.5, 12.5).all()
+    assert obs["speed_mps"][precise & (rng > 20)].median() == pytest.approx(10.0, rel=0.1)
+    assert obs["speed_mps"][~precise].median() == pytest.approx(10.0, rel=0.25)  # the last measured one
+    pos = from_observations(obs, "cam", "clip", 0.0, None, on_map=False)
+    assert len(pos) == precise.sum() and pos["range_m"].max() < 120
+
+
+def test_a_speed_no_road_user_can_reach_is_left_unknown_and_counted():
+    """A calibration a hundred times too large makes a person walk at 130 m/s: that is no speed (NaN, the road
+    direction as heading, "speed implausible") and the clip's speed check counts it."""
+    from topview.geometry.observations import IMPLAUSIBLE, speed_check
+
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    tracks = _drive(np.column_stack([np.full(40, -1.5), 15 + 10 * np.arange(40) / 25.0])).assign(**{"class": "person"})
+    walk = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    assert walk["speed_mps"].to_numpy() == pytest.approx(10.0, rel=0.1)  # a sprint, still possible
+    assert speed_check(walk) == {"measured": 40, "implausible": 0, "implausible_share": 0.0}
+    big = Calibration(dataclasses.replace(CAM, height_m=CAM.height_m * 13), "metric", 1.0, {"road_yaw_deg": 0.0})
+    fast = build_observations(tracks, big, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    assert fast["speed_mps"].isna().all() and (fast["heading_source"] == IMPLAUSIBLE).all()
+    assert not fast["stationary"].any()
+    assert speed_check(fast) == {"measured": 40, "implausible": 40, "implausible_share": 1.0}
+
+
+@needs_data
+@needs_models
+def test_real_far_traffic_gets_no_impossible_speed(tmp_path):
+    """JamCam 07450 (Trafalgar Sq) with its automatic camera: the far side of the square lies near the horizon,
+    where a pixel is tens of metres of ground, and there a car read 976 m/s before speeds were kept to the
+    points the ground is measured at. Now every speed is one a road user can reach, and the far points are
+    there but flagged by their precision."""
+    from topview.classes import MAX_SPEED_MPS
+    from topview.cli import main
+    from topview.geometry.observations import MAX_GROUND_M_PER_PX
+
+    clip = DATA / "jamcam_clips" / "00001.07450-clip7.mp4"
+    assert main(["run", str(clip), "--out", str(tmp_path), "--max-frames", "75", "--no-rerun", "-q"]) == 0
+    obs = pd.read_parquet(next(tmp_path.glob("*/*/tracks.parquet")))
+    assert (obs["ground_m_per_px"] > MAX_GROUND_M_PER_PX).any()
+    limit = obs["class"].map(MAX_SPEED_MPS)
+    assert not (obs["speed_mps"] > limit).any(), obs.loc[obs["speed_mps"] > limit, ["track_id", "speed_mps"]]
 
 
 @needs_data

@@ -55,8 +55,8 @@ def test_outputs_exist_and_agree(run_dir):
 @needs_models
 def test_geometry_columns_and_calibration(run_dir):
     tracks = pd.read_parquet(run_dir / "tracks.parquet")
-    for col in ("orientation", "x_m", "y_m", "corners_px", "footprint_m", "speed_mps", "stationary", "easting",
-                "lon"):
+    for col in ("orientation", "x_m", "y_m", "corners_px", "footprint_m", "ground_m_per_px", "speed_mps",
+                "stationary", "easting", "lon"):
         assert col in tracks.columns, col
     assert tracks["x_m"].notna().mean() > 0.9
     assert set(tracks["orientation"]) <= {"turning left", "turning right", "moving straight", "side view"}
@@ -70,6 +70,12 @@ def test_geometry_columns_and_calibration(run_dir):
     assert cal["mode"] == "metric" and 2 <= cal["camera_height_m"] <= 30 and 0 < cal["confidence"] <= 1
     # slow, queued traffic on Blackfriars Rd (over the whole clip cars median 2.3 m/s): nothing at motorway speed
     assert tracks["speed_mps"].median() < 8 and tracks["speed_mps"].quantile(0.95) < 30
+    # the clip's speed check and precision count are those of its table; this view has neither problem
+    implausible = int((tracks["heading_source"] == "road direction (speed implausible)").sum())
+    assert cal["speed_check"] == {"measured": int(tracks["speed_mps"].notna().sum()) + implausible,
+                                  "implausible": implausible, "implausible_share": 0.0}
+    assert cal["positions_beyond_precision"] == int((tracks["ground_m_per_px"] > 2.0).sum()) == 0
+    assert tracks["ground_m_per_px"].between(0.01, 2.0).all()  # Blackfriars Rd from 12 m up: 0.1 m/px in the median
 
 
 @needs_data

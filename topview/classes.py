@@ -8,6 +8,12 @@ ROAD_USER_CLASSES: tuple[str, ...] = ("person", "bicycle", "car", "motorcycle", 
 CLASS_ID: dict[str, int] = {name: i for i, name in enumerate(ROAD_USER_CLASSES)}
 VEHICLE_CLASS_IDS = np.array([CLASS_ID[c] for c in ("car", "motorcycle", "bus", "truck")])
 
+#: the fastest a road user of each class moves (m/s): a faster ground speed is a wrong calibration or a point
+#: beyond where the ground is measured, not a speed. A sprinter peaks near 12 m/s, a racing cyclist near 25;
+#: 70 m/s is 250 km/h, far over any UK limit
+MAX_SPEED_MPS: dict[str, float] = {"person": 12.0, "bicycle": 25.0, "car": 70.0, "motorcycle": 70.0, "bus": 70.0,
+                                   "truck": 70.0}
+
 #: COCO-80 index of each road-user class, in ROAD_USER_CLASSES order.
 COCO_INDEX: tuple[int, ...] = (0, 1, 2, 3, 5, 7)
 

@@ -110,7 +110,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     """
     from topview.camera.select import calibrate_clip
     from topview.camera.view import clip_background
-    from topview.geometry.observations import (add_map_coordinates, build_observations, traffic_moves_away,
+    from topview.classes import MAX_SPEED_MPS
+    from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, MAX_GROUND_M_PER_PX, add_map_coordinates,
+                                               build_observations, speed_check, traffic_moves_away,
                                                view_heading_from_road)
 
     warnings: list[str] = []
@@ -128,6 +130,14 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
                         "(calibration.image_points / ground_points) fix it")
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes)
+    speeds = speed_check(obs)
+    if speeds["implausible_share"] > IMPLAUSIBLE_WARN_SHARE:
+        warnings.append(f"{speeds['implausible']} of {speeds['measured']} measured ground speeds are faster than "
+                        f"their road user can move (over {MAX_SPEED_MPS['car']:g} m/s for a vehicle, "
+                        f"{MAX_SPEED_MPS['person']:g} m/s for a person): this clip's "
+                        "calibration is likely wrong (focal length, height or horizon); those speeds are left "
+                        "unknown, and four or more surveyed points (calibration.image_points / ground_points) "
+                        "fix the camera")
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None
     road_yaw = getattr(calibration, "evidence", {}).get("road_yaw_deg")
@@ -151,7 +161,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     evidence = {k: geometry.extra[k] for k in ("lines", "motion", "tracks", "cnn", "lines_vs_motion_deg",
                                                "track_vote_share", "lines_vs_hint_deg") if k in geometry.extra}
     record = {**calibration.as_json(), "scene": {**geometry.as_json(), "evidence": evidence}, "heading_deg": heading,
-              "visible_area_bev_m": np.round(area, 3).tolist(),
+              "visible_area_bev_m": np.round(area, 3).tolist(), "speed_check": speeds,
+              # observations beyond where the ground is measured: in tracks.parquet, left out of the analytics
+              "positions_beyond_precision": int((obs["ground_m_per_px"] > MAX_GROUND_M_PER_PX).sum()),
               "heading_source": heading_source,
               "camera_lat": camera.lat if camera else None, "camera_lon": camera.lon if camera else None}
     return obs, record, warnings

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from topview.classes import ROAD_USER_CLASSES
+from topview.geometry.observations import MAX_GROUND_M_PER_PX
 
 REQUIRED = ("t_s", "track_id", "class", "x", "y")
 BNG = "EPSG:27700"
@@ -69,6 +70,9 @@ def from_observations(obs: pd.DataFrame, camera_id: str, clip: str, day_offset_s
     if obs.empty or x_col not in obs or obs[x_col].isna().all():
         return pd.DataFrame(columns=list(REQUIRED))
     keep = obs[np.isfinite(obs[x_col].to_numpy(float))]
+    if "ground_m_per_px" in keep:
+        # beyond where the ground is measured (a pixel there is metres of ground): no place, no distance
+        keep = keep[~(keep["ground_m_per_px"].to_numpy(float) > MAX_GROUND_M_PER_PX)]
     pos = pd.DataFrame({
         "camera_id": camera_id, "clip": clip, "frame": keep["frame"].to_numpy(),
         "t_s": keep["t_s"].to_numpy(float) + day_offset_s, "clip_t_s": keep["t_s"].to_numpy(float),

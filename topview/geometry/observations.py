@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topview.classes import MAX_SPEED_MPS
 from topview.frame_edge import cut_sides
 from topview.geometry.box3d import box_corners_world, fit_boxes, project_corners
 from topview.geometry.box3d import class_sizes as class_sizes_for
@@ -17,6 +18,14 @@ from topview.geometry.orientation import orientations
 STATIONARY_MPS = 0.5
 SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
 MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter by a metre at 40 m
+#: a ground point that moves more than this (m) when its foot moves one pixel down the image is too coarse to
+#: measure a speed from: a box bottom jitters by a pixel or so, which over the velocity's one-second window is
+#: about 3 m/s here. Toward the horizon the ground moves with the square of the range (JamCam 07450 and 08926:
+#: cars 300 m to 4 km away, at 130-10,000 m/s); the analytics leave such points out too
+MAX_GROUND_M_PER_PX = 2.0
+IMPLAUSIBLE = "road direction (speed implausible)"
+#: a clip with more than this share of its measured speeds implausible warns that its calibration is wrong
+IMPLAUSIBLE_WARN_SHARE = 0.05
 
 
 def _orientations(track_id: np.ndarray, boxes: np.ndarray, vp_x: float, width: float) -> np.ndarray:
@@ -77,6 +86,14 @@ def _mean_velocity(g: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame({"vx": (s["tx"] / s["tt"]).where(enough), "vy": (s["ty"] / s["tt"]).where(enough)})
 
 
+def ground_m_per_px(to_ground, foot: np.ndarray, ground: np.ndarray) -> np.ndarray:
+    """How far (m) each ground point moves when its image point moves one pixel down: the precision of a BEV
+    position, which falls with the square of the range toward the horizon (NaN above it)."""
+    step = np.asarray(to_ground(foot + [0.0, 1.0]), float) - ground
+    with np.errstate(invalid="ignore"):
+        return np.hypot(step[:, 0], step[:, 1])
+
+
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
                        class_sizes: dict | None = None) -> pd.DataFrame:
     """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified); ``class_sizes``: the
@@ -86,6 +103,10 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     explicit mode: no 3D camera, so the ground point is the box's bottom centre and there are no 3D corners).
     A metric camera with a ``lens`` works on its undistorted canvas: the boxes are moved onto it
     (``vp_x`` is a canvas x then) and the 3D corners brought back to the frame's pixels.
+
+    ``ground_m_per_px`` says how precise each BEV position is (:func:`ground_m_per_px`). Speeds are measured
+    only from ground points within :data:`MAX_GROUND_M_PER_PX`, and a speed faster than the road user's class can
+    move is left unknown (``heading_source`` says "speed implausible").
     """
     obs = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
     cam = getattr(calibration, "camera", None)
@@ -95,11 +116,18 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     if lens is not None:
         boxes = lens.boxes_to_canvas(boxes)
     foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
-    ground0 = calibration.canvas_to_ground(foot) if lens is not None else calibration.to_ground(foot)
+    to_ground = calibration.canvas_to_ground if lens is not None else calibration.to_ground
+    ground0 = to_ground(foot)
     valid = np.isfinite(ground0).all(1)
+    m_per_px = ground_m_per_px(to_ground, foot, ground0)
+    metric = getattr(calibration, "mode", "") != "paper"  # the paper's BEV units are no metres
+    precise = (m_per_px <= MAX_GROUND_M_PER_PX) | (not metric)
     cut = _cut_sides(obs, calibration)
-    vx, vy = _velocities(obs, ground0, valid & ~cut.any(1), fps)
+    vx, vy = _velocities(obs, ground0, valid & ~cut.any(1) & precise, fps)
     speed = np.hypot(vx, vy)  # NaN where a track shows too little to measure it
+    implausible = (speed > obs["class"].map(MAX_SPEED_MPS).fillna(np.inf).to_numpy(float)) & metric
+    speed[implausible] = np.nan
+    vx[implausible] = vy[implausible] = np.nan
     stationary = speed < STATIONARY_MPS
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
     heading = np.where(stationary | np.isnan(speed), road_yaw, np.arctan2(vx, vy))
@@ -123,15 +151,27 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         footprint[valid] = corners[:, :4, :2]
     obs["orientation"] = _orientations(obs["track_id"].to_numpy(), boxes, vp_x, width)
     obs["heading_deg"] = np.degrees(heading)
-    obs["heading_source"] = np.select([stationary, np.isnan(speed)],
-                                      ["road direction (stationary)", "road direction (speed unknown)"], "track")
+    obs["heading_source"] = np.select([stationary, implausible, np.isnan(speed)],
+                                      ["road direction (stationary)", IMPLAUSIBLE, "road direction (speed unknown)"],
+                                      "track")
     obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
     obs["corners_px"] = list(corners_px.reshape(-1, 16))
     obs["footprint_m"] = list(footprint.reshape(-1, 8))
     obs["length_m"], obs["width_m"], obs["height_m"] = size[:, 0], size[:, 1], size[:, 2]
+    obs["ground_m_per_px"] = m_per_px if metric else np.nan  # unknown in the paper's BEV units
     obs["speed_mps"] = speed
     obs["stationary"] = stationary
     return obs.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
+
+
+def speed_check(obs: pd.DataFrame) -> dict:
+    """How many observations had a ground speed measured, and how many of those were faster than their class
+    can move (:data:`~topview.classes.MAX_SPEED_MPS`; their speed is NaN): a share of them says the calibration is
+    wrong, since real traffic keeps to real speeds."""
+    implausible = int((obs["heading_source"] == IMPLAUSIBLE).sum())
+    measured = int(obs["speed_mps"].notna().sum()) + implausible
+    return {"measured": measured, "implausible": implausible,
+            "implausible_share": implausible / measured if measured else 0.0}
 
 
 def add_map_coordinates(obs: pd.DataFrame, camera_lon: float | None, camera_lat: float | None,
