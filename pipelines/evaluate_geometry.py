@@ -316,8 +316,9 @@ def detector_like_boxes(objects: pd.DataFrame, width: int, height: int, rng, jit
     return np.clip(noisy, 0, [width, height, width, height])
 
 
-def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFrame:
-    """BEV position and pairwise-distance errors on synthetic scenes, per camera mode.
+def synthetic(seeds: int, frames: int = 100,
+              lens_k: float = 0.0) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """BEV position, pairwise-distance and ground-speed errors on synthetic scenes, per camera mode.
 
     The ground-truth boxes (2% corner jitter) are the tracks, so the figures isolate the geometry from detection.
     ``lens_k``: the scenes seen through a division-model lens (``topview/camera/lens.py``; < 0 barrel), to
@@ -395,7 +396,11 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
                     boxes_median = np.median(err[dist < 40])
                 if cal is dashed:
                     dashed_median = np.median(err[dist < 40])
-                rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err}))
+                # ground speed against the renderer's (the paper's BEV has no metric scale: no speed)
+                speed = obs["speed_mps"].to_numpy(float) if not name.startswith("paper") else np.nan
+                rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err,
+                                          "true_speed_mps": objects["speed_mps"].to_numpy(float),
+                                          "speed_mps": speed}))
                 # pairwise distances between objects in the same frame, both within 40 m
                 near = objects.assign(ex=est[:, 0], ey=est[:, 1])[dist < 40]
                 for f, grp in near.groupby("frame"):
@@ -449,7 +454,19 @@ def synthetic(seeds: int, frames: int = 100, lens_k: float = 0.0) -> pd.DataFram
     pairs = pd.concat(pair_rows, ignore_index=True).groupby("mode").agg(pair_median_abs_err_m=("abs_err_m", "median"),
                                                         pair_median_rel_err=("rel_err", "median"))
     within40 = df[df["distance_m"] < 40].groupby("mode")["error_m"].median().rename("median_error_within_40m")
-    return table, pd.concat([within40, pairs], axis=1)
+    return table, pd.concat([within40, pairs], axis=1), speed_table(df)
+
+
+def speed_table(df: pd.DataFrame) -> pd.DataFrame:
+    """Ground-speed error (m/s) of the moving road users (true speed over 0.5 m/s) by distance from the camera,
+    per mode: median and 95th percentile of |ours - true| where ours is known, the share known, and the fastest
+    speed we gave."""
+    moving = df[(df["true_speed_mps"] > 0.5) & ~df["mode"].str.startswith("paper")].copy()
+    moving["speed_err"] = (moving["speed_mps"] - moving["true_speed_mps"]).abs()
+    return moving.groupby(["mode", "range"], observed=True).agg(
+        median=("speed_err", "median"), p95=("speed_err", lambda e: np.nanpercentile(e, 95) if e.notna().any()
+                                            else np.nan),
+        known=("speed_mps", lambda v: v.notna().mean()), fastest=("speed_mps", "max")).unstack("range")
 
 
 def main() -> None:
@@ -470,9 +487,11 @@ def main() -> None:
     pd.set_option("display.float_format", "{:.3f}".format)
     if "synth" in args.only:
         print("\n== Synthetic scenes: BEV position error (m) by distance from the camera, per mode ==")
-        table, summary = synthetic(args.seeds, lens_k=args.lens_k)
+        table, summary, speeds = synthetic(args.seeds, lens_k=args.lens_k)
         print(table.to_string())
         print(summary.to_string())
+        print("  ground speed error (m/s) of the moving road users, by distance from the camera:")
+        print("  " + speeds.to_string().replace("\n", "\n  "))
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
         print(brno(args.still_input_size, args.brno_perturb).to_string())

@@ -179,7 +179,7 @@ def test_far_ground_points_give_no_speed_and_their_precision_goes_with_the_range
     10,000 m/s). Speeds come only from points within MAX_GROUND_M_PER_PX; beyond, the track's last measured one.
     The analytics leave the imprecise points out."""
     from topview.analytics.positions import from_observations
-    from topview.geometry.observations import MAX_GROUND_M_PER_PX
+    from topview.camera.visible import MAX_GROUND_M_PER_PX
 
     cam = PinholeCamera(352, 288, 300.0, 8.0, 3.0, 0.0, 0.0)
     cal = Calibration(cam, "metric", 1.0, {"road_yaw_deg": 0.0})
@@ -201,6 +201,26 @@ def test_far_ground_points_give_no_speed_and_their_precision_goes_with_the_range
     assert obs["speed_mps"][~precise].median() == pytest.approx(10.0, rel=0.25)  # the last measured one
     pos = from_observations(obs, "cam", "clip", 0.0, None, on_map=False)
     assert len(pos) == precise.sum() and pos["range_m"].max() < 120
+
+
+def test_visible_ground_ends_where_a_pixel_is_too_much_ground():
+    """The analysed ground of a low, nearly level camera stops where a pixel spans 2 m (about sqrt(2 h f) =
+    69 m ahead for 8 m and 300 px, a little further toward the image's sides), short of the 80 m range; a looser
+    limit reaches the range; a steep camera's ground is precise to its range."""
+    from shapely import Polygon
+
+    from topview.camera.visible import visible_ground_polygon
+
+    def reach(cam, **kw):
+        ring = visible_ground_polygon(Calibration(cam, "metric", 1.0), cam.width, cam.height, **kw)
+        return float(np.hypot(ring[:, 0], ring[:, 1]).max()), Polygon(ring)
+
+    low = PinholeCamera(352, 288, 300.0, 8.0, 3.0, 0.0, 0.0)
+    near, area = reach(low)
+    assert 65 < near < 78
+    assert reach(low, max_m_per_px=10.0)[0] == pytest.approx(80.0, abs=0.5) and area.is_valid
+    steep = PinholeCamera(352, 288, 300.0, 12.0, 30.0, 0.0, 0.0)
+    assert reach(steep)[0] == reach(steep, max_m_per_px=1e9)[0]
 
 
 def test_a_speed_no_road_user_can_reach_is_left_unknown_and_counted():
@@ -229,7 +249,7 @@ def test_real_far_traffic_gets_no_impossible_speed(tmp_path):
     there but flagged by their precision."""
     from topview.classes import MAX_SPEED_MPS
     from topview.cli import main
-    from topview.geometry.observations import MAX_GROUND_M_PER_PX
+    from topview.camera.visible import MAX_GROUND_M_PER_PX
 
     clip = DATA / "jamcam_clips" / "00001.07450-clip7.mp4"
     assert main(["run", str(clip), "--out", str(tmp_path), "--max-frames", "75", "--no-rerun", "-q"]) == 0

@@ -110,10 +110,10 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     """
     from topview.camera.select import calibrate_clip
     from topview.camera.view import clip_background
+    from topview.camera.visible import MAX_GROUND_M_PER_PX
     from topview.classes import MAX_SPEED_MPS
-    from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, MAX_GROUND_M_PER_PX, add_map_coordinates,
-                                               build_observations, speed_check, traffic_moves_away,
-                                               view_heading_from_road)
+    from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, add_map_coordinates, build_observations,
+                                               speed_check, traffic_moves_away, view_heading_from_road)
 
     warnings: list[str] = []
     # the scene without its traffic and noise: see topview.camera.view

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from topview.classes import ROAD_USER_CLASSES
-from topview.geometry.observations import MAX_GROUND_M_PER_PX
+from topview.camera.visible import MAX_GROUND_M_PER_PX
 
 REQUIRED = ("t_s", "track_id", "class", "x", "y")
 BNG = "EPSG:27700"

@@ -10,11 +10,28 @@ import numpy as np
 
 #: beyond this, boxes are a few pixels tall and BEV positions are metres off: not analysed
 DEFAULT_RANGE_M = 80.0
+#: nor where a ground point moves more than this (m) when its image point moves one pixel down: a box bottom
+#: jitters by a pixel or so, about 3 m/s over the speed's one-second window here. Toward the horizon the ground
+#: moves with the square of the range (real JamCam 07450 and 08926: cars 300 m to 4 km away read 130-10,000 m/s)
+MAX_GROUND_M_PER_PX = 2.0
+
+
+def ground_m_per_px(to_ground, px: np.ndarray, ground: np.ndarray | None = None) -> np.ndarray:
+    """How far (m) the ground point of each image point (N, 2) moves when the point moves one pixel down: the
+    precision of a BEV position, which falls with the square of the range toward the horizon (NaN above it).
+    ``to_ground``: pixels -> BEV metres; ``ground``: the points' own ground positions, when already known."""
+    px = np.asarray(px, float).reshape(-1, 2)
+    ground = np.asarray(to_ground(px), float) if ground is None else ground
+    step = np.asarray(to_ground(px + [0.0, 1.0]), float) - ground
+    with np.errstate(invalid="ignore"):
+        return np.hypot(step[:, 0], step[:, 1])
 
 
 def visible_ground_polygon(camera, width: int, height: int, max_range_m: float = DEFAULT_RANGE_M,
-                           samples: int = 48) -> np.ndarray:
-    """BEV polygon (K, 2) metres, counter-clockwise, of the ground seen in the image and within ``max_range_m``.
+                           samples: int = 48, max_m_per_px: float = MAX_GROUND_M_PER_PX) -> np.ndarray:
+    """BEV polygon (K, 2) metres, counter-clockwise, of the ground seen in the image, within ``max_range_m`` and
+    where a pixel is at most ``max_m_per_px`` of ground (:func:`ground_m_per_px`: the analytics leave coarser
+    positions out, so their cells are not observed either).
 
     ``camera`` is anything with ``to_ground(px (N, 2)) -> (N, 2)`` (NaN/inf above the horizon). A homography of a
     rectangle below the horizon is convex, so the polygon is the convex hull of a dense grid of mapped pixels,
@@ -24,8 +41,9 @@ def visible_ground_polygon(camera, width: int, height: int, max_range_m: float =
     from shapely import Point, Polygon
 
     u, v = np.meshgrid(np.linspace(0, width, samples), np.linspace(0, height, samples))
-    ground = np.asarray(camera.to_ground(np.column_stack([u.ravel(), v.ravel()])), float)
-    ok = np.isfinite(ground).all(1)
+    px = np.column_stack([u.ravel(), v.ravel()])
+    ground = np.asarray(camera.to_ground(px), float)
+    ok = np.isfinite(ground).all(1) & (ground_m_per_px(camera.to_ground, px, ground) <= max_m_per_px)
     ground = ground[ok]
     # rows just below the horizon map very far (and their sign is unstable): keep those in front, in range
     ground = ground[(ground[:, 1] > 0) & (np.hypot(ground[:, 0], ground[:, 1]) <= 4 * max_range_m)]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topview.camera.visible import MAX_GROUND_M_PER_PX, ground_m_per_px
 from topview.classes import MAX_SPEED_MPS
 from topview.frame_edge import cut_sides
 from topview.geometry.box3d import box_corners_world, fit_boxes, project_corners
@@ -18,11 +19,6 @@ from topview.geometry.orientation import orientations
 STATIONARY_MPS = 0.5
 SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
 MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter by a metre at 40 m
-#: a ground point that moves more than this (m) when its foot moves one pixel down the image is too coarse to
-#: measure a speed from: a box bottom jitters by a pixel or so, which over the velocity's one-second window is
-#: about 3 m/s here. Toward the horizon the ground moves with the square of the range (JamCam 07450 and 08926:
-#: cars 300 m to 4 km away, at 130-10,000 m/s); the analytics leave such points out too
-MAX_GROUND_M_PER_PX = 2.0
 IMPLAUSIBLE = "road direction (speed implausible)"
 #: a clip with more than this share of its measured speeds implausible warns that its calibration is wrong
 IMPLAUSIBLE_WARN_SHARE = 0.05
@@ -86,14 +82,6 @@ def _mean_velocity(g: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame({"vx": (s["tx"] / s["tt"]).where(enough), "vy": (s["ty"] / s["tt"]).where(enough)})
 
 
-def ground_m_per_px(to_ground, foot: np.ndarray, ground: np.ndarray) -> np.ndarray:
-    """How far (m) each ground point moves when its image point moves one pixel down: the precision of a BEV
-    position, which falls with the square of the range toward the horizon (NaN above it)."""
-    step = np.asarray(to_ground(foot + [0.0, 1.0]), float) - ground
-    with np.errstate(invalid="ignore"):
-        return np.hypot(step[:, 0], step[:, 1])
-
-
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
                        class_sizes: dict | None = None) -> pd.DataFrame:
     """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified); ``class_sizes``: the
@@ -113,13 +101,13 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     lens = getattr(calibration, "lens", None)
     width = cam.width if cam is not None else calibration.width
     boxes = obs[["x1", "y1", "x2", "y2"]].to_numpy(float)
+    # a pixel of the frame, as the detector's box bottom jitters, in ground metres: speeds use the precise points
+    m_per_px = ground_m_per_px(calibration.to_ground, np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]]))
     if lens is not None:
         boxes = lens.boxes_to_canvas(boxes)
     foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
-    to_ground = calibration.canvas_to_ground if lens is not None else calibration.to_ground
-    ground0 = to_ground(foot)
+    ground0 = calibration.canvas_to_ground(foot) if lens is not None else calibration.to_ground(foot)
     valid = np.isfinite(ground0).all(1)
-    m_per_px = ground_m_per_px(to_ground, foot, ground0)
     metric = getattr(calibration, "mode", "") != "paper"  # the paper's BEV units are no metres
     precise = (m_per_px <= MAX_GROUND_M_PER_PX) | (not metric)
     cut = _cut_sides(obs, calibration)
