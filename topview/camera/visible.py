@@ -11,8 +11,9 @@ import numpy as np
 #: beyond this, boxes are a few pixels tall and BEV positions are metres off: not analysed
 DEFAULT_RANGE_M = 80.0
 #: nor where a ground point moves more than this (m) when its image point moves one pixel down: a box bottom
-#: jitters by a pixel or so, about 3 m/s over the speed's one-second window here. Toward the horizon the ground
-#: moves with the square of the range (real JamCam 07450 and 08926: cars 300 m to 4 km away read 130-10,000 m/s)
+#: jitters by a pixel or so, a few m/s over the speed's one-second window here (synthetic scenes at 40-80 m: 95th
+#: percentile 1.7 m/s). Toward the horizon the ground moves with the square of the range (real JamCam 07450 and
+#: 08926: cars 300 m to 4 km away read 130-10,000 m/s; with 4 m per pixel still 30-65 m/s)
 MAX_GROUND_M_PER_PX = 2.0
 
 
