@@ -134,6 +134,8 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert cam_layer["camera_height_m"].iloc[0] == pytest.approx(calibration["camera_height_m"])
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
     assert cam_layer["prior_focal_clips"].iloc[0] == ("prior" in calibration["focal_source"])
+    assert cam_layer["implausible_speed_clips"].iloc[0] == (calibration["speed_check"]["implausible_share"] > 0.05)
+    assert "implausible_speed_clips" in cams and "implausible_speed_clips" in html
     assert cams["unstable_focal_clips"].iloc[0] == cam_layer["unstable_focal_clips"].iloc[0]
     assert "unstable_focal_clips" in html
     area = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="camera_areas").geometry.iloc[0]
@@ -230,8 +232,9 @@ def test_real_jamcam_clip_to_geopackage(tmp_path):
 
 
 def test_calibration_quality_of_a_camera_day():
-    """The least confident clip, the clips whose focal length was unstable, the median height; clips run without
-    the geometry stage (no calibration.json) count for none of them."""
+    """The least confident clip, the clips whose focal length was unstable, those whose speeds were often
+    impossible, the median height; clips run without the geometry stage (no calibration.json) count for none of
+    them."""
     from pathlib import Path
 
     from topview.daily import calibration_quality
@@ -241,11 +244,12 @@ def test_calibration_quality_of_a_camera_day():
         return RunRecord(Path("."), "00001.03601", "clip", None, 25.0, calibration)
 
     runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True},
-                 "focal_source": "60 deg field-of-view prior"}),
+                 "focal_source": "60 deg field-of-view prior", "speed_check": {"implausible_share": 0.3}}),
             run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False},
-                 "focal_source": "road VP and vertical VP"}),
+                 "focal_source": "road VP and vertical VP", "speed_check": {"implausible_share": 0.01}}),
             run({"confidence": 0.5, "camera_height_m": 30.0}), run({})]
     assert calibration_quality(runs) == {"calibration_confidence": 0.3, "unstable_focal_clips": 1,
-                                         "prior_focal_clips": 1, "camera_height_m": 10.0}
+                                         "prior_focal_clips": 1, "implausible_speed_clips": 1, "camera_height_m": 10.0}
     assert calibration_quality([run({})]) == {"calibration_confidence": None, "unstable_focal_clips": 0,
-                                              "prior_focal_clips": 0, "camera_height_m": None}
+                                              "prior_focal_clips": 0, "implausible_speed_clips": 0,
+                                              "camera_height_m": None}

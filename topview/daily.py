@@ -16,6 +16,7 @@ import shapely
 from topview.analytics.camera_day import AnalyticsConfig, CameraAnalytics, analyse_camera
 from topview.analytics.positions import from_observations, seconds_since
 from topview.geo.transform import lonlat_to_bng
+from topview.geometry.observations import IMPLAUSIBLE_WARN_SHARE
 from topview.io.manifest import Manifest
 from topview.io.runs import RunRecord, find_runs
 from topview.outputs.geopackage import merge_layers, write_geopackage
@@ -71,7 +72,8 @@ def camera_day_positions(runs: list[RunRecord], origin: datetime,
 def calibration_quality(runs: list[RunRecord]) -> dict:
     """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
-    (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), and the
+    (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), how many
+    gave more than a few speeds no road user can reach (``speed_check``: a wrong scale or horizon), and the
     median camera height (a camera whose clips disagree on it is worth a look)."""
     records = [r.calibration for r in runs if r.calibration]
     confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
@@ -79,6 +81,8 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
     return {"calibration_confidence": min(confidence) if confidence else None,
             "unstable_focal_clips": sum(1 for c in records if (c.get("stability") or {}).get("stable") is False),
             "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
+            "implausible_speed_clips": sum(1 for c in records if (c.get("speed_check") or {}).get(
+                "implausible_share", 0.0) > IMPLAUSIBLE_WARN_SHARE),
             "camera_height_m": float(pd.Series(heights).median()) if heights else None}
 
 
