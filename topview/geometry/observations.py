@@ -101,13 +101,15 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     lens = getattr(calibration, "lens", None)
     width = cam.width if cam is not None else calibration.width
     boxes = obs[["x1", "y1", "x2", "y2"]].to_numpy(float)
-    # a pixel of the frame, as the detector's box bottom jitters, in ground metres: speeds use the precise points
-    m_per_px = ground_m_per_px(calibration.to_ground, np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]]))
+    frame_foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
     if lens is not None:
         boxes = lens.boxes_to_canvas(boxes)
-    foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
-    ground0 = calibration.canvas_to_ground(foot) if lens is not None else calibration.to_ground(foot)
+        ground0 = calibration.canvas_to_ground(np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]]))
+    else:
+        ground0 = calibration.to_ground(frame_foot)
     valid = np.isfinite(ground0).all(1)
+    # a pixel of the frame, where the detector's box bottom jitters, in ground metres: speeds use the precise points
+    m_per_px = ground_m_per_px(calibration.to_ground, frame_foot, None if lens is not None else ground0)
     metric = getattr(calibration, "mode", "") != "paper"  # the paper's BEV units are no metres
     precise = (m_per_px <= MAX_GROUND_M_PER_PX) | (not metric)
     cut = _cut_sides(obs, calibration)
