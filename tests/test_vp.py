@@ -1,6 +1,7 @@
 """VP estimators against synthetic scenes with an exact VP, and their behaviour on bad input."""
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -291,6 +292,33 @@ def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
             K = np.array(m["K"])
             errors.append(ev.horizon_error(ev.zenith_polar(zeniths[i], f_of(K), K[:2, 2]), horizons[i], 640, 480))
         assert bound(np.array(errors)), max(errors)
+
+
+@needs_data
+def test_a_photographs_horizon_leaning_on_its_zenith_is_nearer_both_york_truths(monkeypatch):
+    """York Urban, every third image: the horizon with a :data:`PHOTO_ZENITH_WEIGHT` share of the zenith's polar
+    line (f = the image width) against the horizontal VPs' alone, scored against both truths (``gt_data.yml`` and
+    the line through YUD's labelled VPs). Measured on these 34 images: mean error 0.030 -> 0.025 and 0.0126 ->
+    0.0112 of the height, AUC 87.9% -> 90.0% and 95.0% -> 95.5%."""
+    import topview.vp.lines as lines
+
+    ev = pipeline_module("evaluate_vp")
+    root = DATA / "vp_york_urban"
+    fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
+    yml = fs.getNode("horizon_lines").mat()
+    meta = json.loads((root / "yud_full_gt_joined.json").read_text())
+    images = range(0, len(meta), 3)
+    frames = {i: cv2.imread(str(root / Path(meta[i]["image"]).name)) for i in images}
+    errors = {}
+    for weight in (0.0, lines.PHOTO_ZENITH_WEIGHT):
+        monkeypatch.setattr(lines, "PHOTO_ZENITH_WEIGHT", weight)
+        horizons = {i: lines.estimate_lines(frames[i], looks_down=False).horizon for i in images}
+        errors[weight] = np.array([[ev.horizon_error(horizons[i], yml[i], 640, 480),
+                                    ev.horizon_error(horizons[i], ev.yud_vp_horizon(meta[i]), 640, 480)]
+                                   for i in images])
+    alone, leaning = errors[0.0], errors[lines.PHOTO_ZENITH_WEIGHT]
+    assert (leaning.mean(axis=0) < alone.mean(axis=0) * 0.95).all(), (alone.mean(axis=0), leaning.mean(axis=0))
+    assert ev.auc(leaning[:, 0]) >= 0.89 and ev.auc(leaning[:, 1]) >= 0.945
 
 
 @pytest.mark.parametrize("bf16", [False, True])

@@ -27,6 +27,14 @@ FULL_SUPPORT_DIAGONALS = 0.5
 #: horizon's plane, :func:`elevation_deg`): JamCam 07458 (Shaftesbury Ave) chose a VP 9 deg below its own
 #: horizon, the lines of parked vehicles' roofs, and with it a road across the view and no focal length
 ON_HORIZON_DEG = 3.0
+#: weight of the zenith's own horizon (its polar line under the focal-length guess) beside the horizontal VPs'
+#: in a handheld photograph (``looks_down=False``), whose focal length is near the image width. Two independent
+#: estimates of the horizon's height: the horizontal VPs' weighted median wanders with a far VP, the polar line
+#: with the focal length (its offset goes with f^2). Chosen by two-fold cross-validation on York Urban against the
+#: horizon through YUD's own labelled VPs (not against ``gt_data.yml``, itself the polar line at f = 640 px):
+#: 0.2 on both halves. A street camera's focal length is anything from 0.9 to 2.1 image widths
+#: (BrnoCompSpeed), so there the VPs alone set the height
+PHOTO_ZENITH_WEIGHT = 0.2
 
 
 def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_vertical_px: float | None = None,
@@ -163,14 +171,16 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
 
     Args:
         mask: optional region of interest (non-zero pixels), e.g. BrnoCompSpeed's ``video_mask.png``.
-        focal_guess: focal length (px) for the zenith-only horizon fallback (default: the image width).
+        focal_guess: focal length (px) for the zenith's own horizon (default: the image width): the horizon
+            when no horizontal VP is found, and in a photograph (``looks_down=False``) a
+            :data:`PHOTO_ZENITH_WEIGHT` share of it.
         road_vp_hint: a rough road VP (e.g. from tracks); the line VP nearest to it in angle is chosen.
         looks_down: the camera looks down at the ground (every street camera does): world verticals then meet
             below the image centre, so near-vertical segments meeting above it are ground lines seen steeply
             from above (a road or a walkway running up the image). Their VP joins the horizontal ones (refitted
             with a horizontal VP in the same direction: the same road), the zenith is searched again among the
             other near-vertical segments, and the horizon is kept above the principal point. False for handheld
-            photographs (York Urban).
+            photographs (York Urban), whose horizon also leans on the zenith's (see ``focal_guess``).
         lens: a distorted view's lens (see :func:`detect_segments`); the result is on its undistorted canvas.
     """
     h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
@@ -251,10 +261,11 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         order = np.argsort(offsets)
         cum = np.cumsum(weights[order])
         offset = float(offsets[order][np.searchsorted(cum, cum[-1] / 2)])
+        if not looks_down and zen is not None and zen_in.sum() >= 3 and abs(zen[2]) > 1e-12:
+            offset = ((1 - PHOTO_ZENITH_WEIGHT) * offset
+                      + PHOTO_ZENITH_WEIGHT * _polar_offset(zen, centre, zdir, focal_guess or float(w)))
     elif zen is not None and abs(zen[2]) > 1e-12:
-        f = focal_guess or float(w)
-        zc = _euclid(zen) - centre
-        offset = -f * f / max(np.linalg.norm(zc), 1e-9) * np.sign(zc @ zdir)
+        offset = _polar_offset(zen, centre, zdir, focal_guess or float(w))
     else:
         offset = 0.0
     point = centre + offset * zdir
@@ -275,6 +286,13 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                               "segments": int(len(seg)), "diagonal": float(np.hypot(w, h))})
     geometry.confidence = _confidence(geometry, road)
     return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
+
+
+def _polar_offset(zen: np.ndarray, centre: np.ndarray, zdir: np.ndarray, focal_px: float) -> float:
+    """Signed offset along ``zdir`` from the principal point of the zenith's polar line under ``focal_px``: the
+    horizon a camera of that focal length sees, opposite the zenith at f^2 / its distance."""
+    zc = _euclid(zen) - centre
+    return float(-focal_px * focal_px / max(np.linalg.norm(zc), 1e-9) * np.sign(zc @ zdir))
 
 
 def elevation_deg(vp, horizon, width: int, height: int, focal_px: float | None = None) -> float:
