@@ -131,6 +131,20 @@ def test_cli_json_is_in_input_pixels_for_any_size(tmp_path, capsys):
         assert row(np.array(out[scale]["horizon"]), scale) == pytest.approx(row(h1, 1.0) * scale, rel=0.05, abs=3)
 
 
+@needs_data
+def test_cli_photo_flag_scores_a_handheld_photograph_as_the_evaluation_does(capsys):
+    """York Urban 018 (a photograph tilted up): the street-camera priors keep its horizon above the principal point
+    and put it 26 image heights from ``gt_data.yml``'s; ``--photo`` drops them, as ``evaluate_vp.py`` does."""
+    ev = pipeline_module("evaluate_vp")
+    fs = cv2.FileStorage(str(DATA / "vp_york_urban" / "gt_data.yml"), cv2.FILE_STORAGE_READ)
+    truth = fs.getNode("horizon_lines").mat()[18]
+    errors = {}
+    for flags in ([], ["--photo"]):
+        assert main(["vp", str(DATA / "vp_york_urban" / "018.jpg"), "--method", "lines", "--json", *flags]) == 0
+        errors[bool(flags)] = ev.horizon_error(json.loads(capsys.readouterr().out)["horizon"], truth, 640, 480)
+    assert errors[True] < 0.02 and errors[False] > 1.0, errors
+
+
 def test_unknown_method_lists_choices():
     with pytest.raises(ValueError, match="cnn, lines, tracks, motion, auto"):
         estimate(np.zeros((10, 10, 3), np.uint8), "magic")

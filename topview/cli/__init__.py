@@ -69,6 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/motion/auto")
     vp.add_argument("--pool", nargs="+", metavar="CLIP", default=None,
                     help="more clips of the same camera (same view): their trajectories are pooled with the input's")
+    vp.add_argument("--photo", action="store_true",
+                    help="a handheld photograph, not a street camera: no looking-down prior (near-vertical lines "
+                         "meeting above the centre are a zenith, the horizon may lie below the centre) and the "
+                         "horizon leans on the zenith at a focal length of the image width (as York Urban is scored)")
     vp.add_argument("--json", action="store_true", help='print {"vp": [x, y], "horizon": [a, b, c], ...}')
     vp.set_defaults(func=cmd_vp)
 

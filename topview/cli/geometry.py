@@ -32,7 +32,7 @@ def cmd_vp(args: argparse.Namespace) -> int:
         with_motion = args.method == "motion" or (args.method == "auto" and manifest.geometry.motion_vp)
         image, tracks, motion = frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks,
                                                          with_motion=with_motion)
-        geometry = estimate(image, args.method, tracks=tracks, motion=motion)
+        geometry = estimate(image, args.method, tracks=tracks, motion=motion, looks_down=not args.photo)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
