@@ -6,7 +6,8 @@
   image, over image height) summarised as AUC of its cumulative curve up to 0.25, against ``gt_data.yml``'s
   horizon and against the line through the two horizontal VPs of YUD's own labels (the two truths disagree; the
   table scores each against the other too); and the angle (deg, with the true K) between our road VP's direction
-  and the nearest of the three true orthogonal VP directions.
+  and the nearest of the three true orthogonal VP directions. Also the line estimator's two horizon heights
+  alone (horizontal VPs, zenith's polar line) and a two-fold cross-validation of the zenith's share.
 - BrnoCompSpeed sessions 0-3 (12 views, screen.png only): road VP error against the lane-line VP, as the angle at
   the image's bottom centre, as the 3D angle with the published (Dubska BMVC14) focal length, and in pixels.
 - Labelled JamCam clips: against the VP fitted from the annotated tracks (our track estimator on the human boxes);
@@ -81,6 +82,12 @@ def york(methods, cnn) -> pd.DataFrame:
             rows.append({"method": method, "image": i, "horizon_err": horizon_error(g.horizon, horizons[i], w, h),
                          "horizon_err_yud_vps": horizon_error(g.horizon, through_vps, w, h),
                          "vp_angle_deg": angle3d(g.vp, vps, K), "confidence": g.confidence})
+            if method == "lines":  # the photograph's two horizons apart, and every share between them
+                rows += [{"method": f"lines, zenith share {share:.2f}", "image": i,
+                          "horizon_err": horizon_error(line, horizons[i], w, h),
+                          "horizon_err_yud_vps": horizon_error(line, through_vps, w, h)}
+                         for share in ZENITH_SHARES
+                         for line in [horizon_with_zenith_share(g.extra["horizon_offsets_px"], share, w, h)]]
         # the two ground truths against each other, and the middle-row baseline against both
         # how the yml horizon was made: the polar line of the yml zenith under a focal length of 640 px (the image
         # width) and YUD's principal point, not under YUD's calibrated 674.9 px
@@ -91,11 +98,46 @@ def york(methods, cnn) -> pd.DataFrame:
                  for name, line in (("(gt_data.yml horizon)", horizons[i]), ("(middle row)", [0, 1, -h / 2]),
                                     *yml_polar.items())]
     df = pd.DataFrame(rows)
-    return df.groupby("method", sort=False).agg(
+    shares = df["method"].str.startswith("lines, zenith share ")
+    kept = df[~shares | df["method"].isin([f"lines, zenith share {x:.2f}" for x in (0.0, 1.0)])].replace(
+        {"method": {"lines, zenith share 0.00": "lines, horizontal VPs alone",
+                    "lines, zenith share 1.00": "lines, zenith's polar line alone (f = width)"}})
+    table = kept.groupby("method", sort=False).agg(
         horizon_auc=("horizon_err", auc), median_horizon_err=("horizon_err", "median"),
         max_horizon_err=("horizon_err", "max"),
         horizon_auc_yud_vps=("horizon_err_yud_vps", auc), median_vp_angle_deg=("vp_angle_deg", "median"),
         images=("image", "count"))
+    return table, zenith_share_cv(df[shares])
+
+
+#: the zenith shares of a photograph's horizon the York evaluation scores (see ``PHOTO_ZENITH_WEIGHT``)
+ZENITH_SHARES = np.round(np.arange(0.0, 1.0001, 0.05), 2)
+
+
+def horizon_with_zenith_share(offsets: dict, share: float, width: int, height: int) -> np.ndarray:
+    """The horizon of :func:`~topview.vp.lines.estimate_lines` rebuilt with another share of its height from
+    the zenith's polar line (``extra["horizon_offsets_px"]``); either height alone where the other is missing."""
+    vp, polar = offsets["horizontal_vps"], offsets["zenith_polar"]
+    offset = (vp if polar is None else polar if vp is None else (1 - share) * vp + share * polar) or 0.0
+    zdir = np.asarray(offsets["direction"], float)
+    point = np.array([width / 2, height / 2]) + offset * zdir
+    return np.array([zdir[0], zdir[1], -(zdir @ point)])
+
+
+def zenith_share_cv(df: pd.DataFrame) -> pd.DataFrame:
+    """Two-fold cross-validation of the zenith's share (even / odd images): the share with the best AUC against
+    the horizon through YUD's labelled VPs on one half, scored on the other half against both truths."""
+    df = df.assign(share=df["method"].str.rsplit(" ", n=1).str[-1].astype(float), half=df["image"] % 2)
+    rows = []
+    for half in (0, 1):
+        train, test = df[df["half"] == half], df[df["half"] != half]
+        best = train.groupby("share")["horizon_err_yud_vps"].agg(auc).idxmax()
+        for share, name in ((best, "chosen on the other half"), (0.0, "horizontal VPs alone")):
+            held = test[test["share"] == share]
+            rows.append({"held_out": "odd" if half == 0 else "even", "share": share, "what": name,
+                         "horizon_auc": auc(held["horizon_err"]),
+                         "horizon_auc_yud_vps": auc(held["horizon_err_yud_vps"]), "images": len(held)})
+    return pd.DataFrame(rows)
 
 
 def zenith_polar(zenith, focal_px: float, principal_point) -> np.ndarray:
@@ -263,7 +305,12 @@ def main() -> None:
     pd.set_option("display.float_format", "{:.3f}".format)
     if "york" in args.only:
         print("\n== York Urban: horizon AUC (error <= 0.25 of height) and road-VP angle to nearest true VP ==")
-        print(york(methods, cnn).to_string())
+        table, cv = york(methods, cnn)
+        print(table.to_string())
+        if len(cv):
+            print("\n  a photograph's horizon: the zenith's share of its height, two-fold cross-validated "
+                  "(chosen against YUD's VP horizon)")
+            print(cv.to_string(index=False))
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3, screen.png only: road VP vs lane-line VP ==")
         print(brno(methods, cnn).to_string())

@@ -309,7 +309,7 @@ def test_york_yml_horizon_is_its_zenith_polar_at_the_image_width():
 
 
 @needs_data
-def test_a_photographs_horizon_leaning_on_its_zenith_is_nearer_both_york_truths(monkeypatch):
+def test_a_photographs_horizon_leaning_on_its_zenith_is_nearer_both_york_truths():
     """York Urban, every third image: the horizon with a :data:`PHOTO_ZENITH_WEIGHT` share of the zenith's polar
     line (f = the image width) against the horizontal VPs' alone, scored against both truths (``gt_data.yml`` and
     the line through YUD's labelled VPs). Measured on these 34 images: mean error 0.030 -> 0.025 and 0.0126 ->
@@ -325,11 +325,15 @@ def test_a_photographs_horizon_leaning_on_its_zenith_is_nearer_both_york_truths(
     frames = {i: cv2.imread(str(root / Path(meta[i]["image"]).name)) for i in images}
     errors = {}
     for weight in (0.0, lines.PHOTO_ZENITH_WEIGHT):
-        monkeypatch.setattr(lines, "PHOTO_ZENITH_WEIGHT", weight)
-        horizons = {i: lines.estimate_lines(frames[i], looks_down=False).horizon for i in images}
+        horizons = {i: lines.estimate_lines(frames[i], looks_down=False, zenith_weight=weight).horizon
+                    for i in images}
         errors[weight] = np.array([[ev.horizon_error(horizons[i], yml[i], 640, 480),
                                     ev.horizon_error(horizons[i], ev.yud_vp_horizon(meta[i]), 640, 480)]
                                    for i in images])
+    # the evaluation's rebuilt horizons (any share, from the recorded heights) are the estimator's own
+    g = lines.estimate_lines(frames[0], looks_down=False)
+    rebuilt = ev.horizon_with_zenith_share(g.extra["horizon_offsets_px"], lines.PHOTO_ZENITH_WEIGHT, 640, 480)
+    assert ev.horizon_error(rebuilt, g.horizon, 640, 480) < 1e-9
     alone, leaning = errors[0.0], errors[lines.PHOTO_ZENITH_WEIGHT]
     assert (leaning.mean(axis=0) < alone.mean(axis=0) * 0.95).all(), (alone.mean(axis=0), leaning.mean(axis=0))
     assert ev.auc(leaning[:, 0]) >= 0.89 and ev.auc(leaning[:, 1]) >= 0.945

@@ -166,7 +166,8 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                    focal_guess: float | None = None, road_vp_hint: np.ndarray | None = None,
                    threshold_deg: float = 1.5, max_vps: int = 4, iterations: int = 1500,
                    vertical_deg: float = 75.0, distance_scale: float = 1.0,
-                   distance_power: float = 2.0, looks_down: bool = True, lens=None) -> SceneGeometry:
+                   distance_power: float = 2.0, looks_down: bool = True, lens=None,
+                   zenith_weight: float | None = None) -> SceneGeometry:
     """Road VP and horizon from line segments.
 
     Args:
@@ -182,6 +183,10 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
             other near-vertical segments, and the horizon is kept above the principal point. False for handheld
             photographs (York Urban), whose horizon also leans on the zenith's (see ``focal_guess``).
         lens: a distorted view's lens (see :func:`detect_segments`); the result is on its undistorted canvas.
+        zenith_weight: share of the horizon's height taken from the zenith's polar line when horizontal VPs are
+            found (default :data:`PHOTO_ZENITH_WEIGHT` for a photograph, 0 for a street camera). Both heights
+            are kept in ``extra["horizon_offsets_px"]`` (along its ``direction``, the zenith's, from the image
+            centre), so an evaluation can weigh them afresh without another run.
     """
     h, w = image_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
     seg = detect_segments(image_bgr, mask, ZENITH_MIN_SEGMENT_PX, vertical_deg, lens=lens)
@@ -252,6 +257,11 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
     if looks_down:
         # a camera looking down has its horizon above the principal point
         finite = [(v, s) for v, s in finite if (_euclid(v) - centre) @ zdir < 0] or finite
+    # the zenith's own horizon under the focal-length guess, and how much of the height it sets
+    polar = (_polar_offset(zen, centre, zdir, focal_guess or float(w))
+             if zen is not None and abs(zen[2]) > 1e-12 else None)
+    zenith_share = zenith_weight if zenith_weight is not None else (0.0 if looks_down else PHOTO_ZENITH_WEIGHT)
+    vp_offset = None
     if finite:
         pts = np.array([_euclid(v) - centre for v, _ in finite])
         dist = np.linalg.norm(pts, axis=1)
@@ -260,14 +270,11 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         offsets = pts @ zdir
         order = np.argsort(offsets)
         cum = np.cumsum(weights[order])
-        offset = float(offsets[order][np.searchsorted(cum, cum[-1] / 2)])
-        if not looks_down and zen is not None and zen_in.sum() >= 3 and abs(zen[2]) > 1e-12:
-            offset = ((1 - PHOTO_ZENITH_WEIGHT) * offset
-                      + PHOTO_ZENITH_WEIGHT * _polar_offset(zen, centre, zdir, focal_guess or float(w)))
-    elif zen is not None and abs(zen[2]) > 1e-12:
-        offset = _polar_offset(zen, centre, zdir, focal_guess or float(w))
+        offset = vp_offset = float(offsets[order][np.searchsorted(cum, cum[-1] / 2)])
+        if zenith_share and polar is not None and zen_in.sum() >= 3:
+            offset = (1 - zenith_share) * vp_offset + zenith_share * polar
     else:
-        offset = 0.0
+        offset = polar if polar is not None else 0.0
     point = centre + offset * zdir
     horizon = normalise_line([zdir[0], zdir[1], -(zdir @ point)])
     # the road VP: the best-supported VP in the lower half (where the road is), or the one nearest a hint;
@@ -283,7 +290,10 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                              {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
                               "on_horizon": on_horizon,
                               "total_length": total, "zenith": None if zen is None else _euclid(zen).tolist(),
-                              "segments": int(len(seg)), "diagonal": float(np.hypot(w, h))})
+                              "segments": int(len(seg)), "diagonal": float(np.hypot(w, h)),
+                              "horizon_offsets_px": {"horizontal_vps": vp_offset, "zenith_polar": polar,
+                                                     "zenith_weight": float(zenith_share),
+                                                     "direction": zdir.tolist()}})
     geometry.confidence = _confidence(geometry, road)
     return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
 
