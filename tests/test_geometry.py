@@ -304,6 +304,50 @@ def test_lane_period_finds_the_lane_width_among_shoulders_and_missing_lines(offs
     assert period == pytest.approx(width * 0.37, rel=0.02) and explained >= 2
 
 
+def test_lane_period_takes_the_lane_width_the_road_users_expect_over_a_half_lane():
+    """Gaps as BrnoCompSpeed session2_left shows them without its mask (3.5 m lanes, a shoulder, an edge line and
+    the far carriageway's markings): by score alone a half lane wins; where the road users' sizes expect a
+    width, the lanes within 1.35x of it that explain two gaps do; an expectation no candidate meets changes
+    nothing."""
+    from topview.camera.calibrate import lane_period
+
+    offsets = np.cumsum([0.0, 2.73, 3.46, 3.54, 1.84, 1.58])
+    alone, _ = lane_period(offsets)
+    assert alone == pytest.approx(1.75, rel=0.1)
+    for near in (2.8, 3.5, 4.5):
+        assert lane_period(offsets, near=near)[0] == pytest.approx(3.5, rel=0.02)
+    assert lane_period(offsets, near=1.6)[0] == pytest.approx(alone)
+    assert lane_period(offsets, near=12.0)[0] == pytest.approx(alone)
+
+
+@needs_data
+@needs_models
+def test_a_brnocompspeed_still_without_its_mask_takes_the_lane_width_its_vehicles_agree_with():
+    """session0_left as ``topview camera STILL`` sees it (its detected vehicles, no mask): its lane markings
+    score a half lane best (13.0 m of camera height beside the vehicles' 8.5 m), which put the surveyed pairs
+    23% off; the lane width that agrees with the vehicles brings them within 10% (measured 6.7%)."""
+    import json
+
+    import cv2
+
+    from topview.camera.select import calibrate_clip
+    from topview.detect.still import road_users_in_still
+    from topview.io.manifest import load_manifest
+
+    session = DATA / "brnocompspeed" / "dataset" / "session0_left"
+    gt = json.loads((session / "gt_data.json").read_text())
+    pairs = gt["distanceMeasurement"]
+    p1, p2 = (np.array([np.asarray(p[k], float)[:2] / p[k][2] for p in pairs]) for k in ("p1", "p2"))
+    true = np.array([p["distance"] for p in pairs])
+    frame = cv2.imread(str(session / "screen.png"))
+    vehicles = road_users_in_still(frame, load_manifest(ROOT / "data_manifest.yaml"))
+    cal, _ = calibrate_clip(frame, vehicles, None, mode="metric")
+    measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+    heights = cal.evidence["height_estimates_m"]
+    assert len(heights) == 2 and max(heights) / min(heights) < 1.35, cal.evidence["scale_source"]
+    assert np.mean(np.abs(measured - true) / true) < 0.10
+
+
 def test_lane_period_gives_up_on_one_marking():
     from topview.camera.calibrate import lane_period
 

@@ -35,6 +35,9 @@ ONE_ROAD_USER_ERROR = {"people": 0.10, "vehicles": 0.12}
 #: (a standard's broken lines are painted to within a few percent: under the truth-fitted calibration of
 #: BrnoCompSpeed they measure 9.1, 3.1 and 17.5-17.8 m for 9, 3 and 18 m patterns)
 PRIOR_BIAS = {"objects": 0.02, "lanes": 0.07, "dashes": 0.02}
+#: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
+#: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleet's sizes by a few percent
+LANES_NEAR_RATIO = 1.35
 
 
 @dataclass
@@ -145,15 +148,20 @@ def unit_camera(vp, horizon, width, height, focal_px: float | None = None, vp2=N
     return PinholeCamera(width, height, float(f), 1.0, tilt, 0.0, roll), {"focal_source": source, "road_yaw_deg": yaw}
 
 
-def lane_period(offsets: np.ndarray, tolerance: float = 0.15) -> tuple[float | None, int]:
+def lane_period(offsets: np.ndarray, tolerance: float = 0.15, near: float | None = None,
+                max_ratio: float = LANES_NEAR_RATIO) -> tuple[float | None, int]:
     """The lane width (in the offsets' units) of painted lines across a road, and how many neighbour gaps it
     explains.
 
     Neighbouring markings are one lane apart, or two where a line is worn or hidden; the narrow gaps of hard
     shoulders, double lines and kerbs are not lanes. Each gap is tried as the width: it scores the gaps that are
     one (weight 1) or two (0.5) widths within ``tolerance`` and loses one for every other gap of half a width or
-    more (no lane count fits it); narrower gaps are ignored. The best width is refined as the mean of the gaps it
-    explains, each divided by its lane count.
+    more (no lane count fits it); narrower gaps are ignored. A width is refined as the mean of the gaps it
+    explains, each divided by its lane count. The best score wins, then the widest; but where the other size
+    evidence expects a width (``near``), the best of the widths within ``max_ratio`` of it that explain two gaps
+    or more wins, whatever its score: the narrow gaps of shoulders, edge lines and the far carriageway's
+    markings score a half lane above the lanes themselves (BrnoCompSpeed without its mask: session0_left and
+    session2_left took 13.0 and 14.2 m from half lanes beside the vehicles' 8.5 and 9.4 m).
     """
     gaps = np.diff(np.sort(np.asarray(offsets, float)))
     gaps = gaps[gaps > 1e-9]
@@ -164,11 +172,15 @@ def lane_period(offsets: np.ndarray, tolerance: float = 0.15) -> tuple[float | N
     fits = (np.abs(ratio - count) < tolerance * count) & (count >= 1) & (count <= 2)
     misfit = ~fits & (ratio >= 0.5)
     score = (fits * np.where(count == 1, 1.0, 0.5)).sum(1) - misfit.sum(1)
-    best = int(np.lexsort((-gaps, -score))[0])  # best score, then the widest
-    if score[best] <= 0:
+    width = (gaps[None, :] / np.maximum(count, 1) * fits).sum(1) / np.maximum(fits.sum(1), 1)
+    eligible = score > 0
+    if near is not None:
+        agrees = (np.abs(np.log(width / near)) <= np.log(max_ratio)) & (fits.sum(1) >= 2)
+        eligible = agrees if agrees.any() else eligible
+    if not eligible.any():
         return None, 0
-    ok = fits[best]
-    return float(np.mean(gaps[ok] / count[best][ok])), int(ok.sum())
+    best = int(np.lexsort((-gaps, -score, ~eligible))[0])  # eligible, then the best score, then the widest
+    return float(width[best]), int(fits[best].sum())
 
 
 def unoccluded(tracks: pd.DataFrame, max_overlap: float = 0.05) -> np.ndarray:
@@ -272,7 +284,8 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
             sources.append(f"{name} ({len(votes)} {noun}: {est:.2f} +- {errors[-1]:.2f} m)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         lane_m = lane_width_m or LANE_WIDTH_M
-        period, explained = lane_period(lane_offsets_unit)
+        near = lane_m / combine_heights(estimates, errors) if estimates else None  # the road users' lane width
+        period, explained = lane_period(lane_offsets_unit, near=near)
         lane_h = lane_m / period if period else None
         if lane_h is not None and MIN_HEIGHT_M <= lane_h <= MAX_HEIGHT_M:
             estimates.append(lane_h)
