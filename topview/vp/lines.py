@@ -271,7 +271,9 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         order = np.argsort(offsets)
         cum = np.cumsum(weights[order])
         offset = vp_offset = float(offsets[order][np.searchsorted(cum, cum[-1] / 2)])
-        if zenith_share and polar is not None and zen_in.sum() >= 3:
+        if polar is not None and zen_in.sum() < 3:
+            polar = None  # too weak a zenith to set a height beside the VPs (nor the horizon's direction)
+        if zenith_share and polar is not None:
             offset = (1 - zenith_share) * vp_offset + zenith_share * polar
     else:
         offset = polar if polar is not None else 0.0
