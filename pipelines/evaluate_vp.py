@@ -117,11 +117,11 @@ ZENITH_SHARES = np.round(np.arange(0.0, 1.0001, 0.05), 2)
 def horizon_with_zenith_share(offsets: dict, share: float, width: int, height: int) -> np.ndarray:
     """The horizon of :func:`~topview.vp.lines.estimate_lines` rebuilt with another share of its height from
     the zenith's polar line (``extra["horizon_offsets_px"]``); either height alone where the other is missing."""
+    from topview.vp.lines import horizon_at
+
     vp, polar = offsets["horizontal_vps"], offsets["zenith_polar"]
     offset = (vp if polar is None else polar if vp is None else (1 - share) * vp + share * polar) or 0.0
-    zdir = np.asarray(offsets["direction"], float)
-    point = np.array([width / 2, height / 2]) + offset * zdir
-    return np.array([zdir[0], zdir[1], -(zdir @ point)])
+    return horizon_at(offset, offsets["direction"], width, height)
 
 
 def zenith_share_cv(df: pd.DataFrame) -> pd.DataFrame:

@@ -325,13 +325,12 @@ def test_a_photographs_horizon_leaning_on_its_zenith_is_nearer_both_york_truths(
     frames = {i: cv2.imread(str(root / Path(meta[i]["image"]).name)) for i in images}
     errors = {}
     for weight in (0.0, lines.PHOTO_ZENITH_WEIGHT):
-        horizons = {i: lines.estimate_lines(frames[i], looks_down=False, zenith_weight=weight).horizon
-                    for i in images}
-        errors[weight] = np.array([[ev.horizon_error(horizons[i], yml[i], 640, 480),
-                                    ev.horizon_error(horizons[i], ev.yud_vp_horizon(meta[i]), 640, 480)]
+        found = {i: lines.estimate_lines(frames[i], looks_down=False, zenith_weight=weight) for i in images}
+        errors[weight] = np.array([[ev.horizon_error(found[i].horizon, yml[i], 640, 480),
+                                    ev.horizon_error(found[i].horizon, ev.yud_vp_horizon(meta[i]), 640, 480)]
                                    for i in images])
     # the evaluation's rebuilt horizons (any share, from the recorded heights) are the estimator's own
-    g = lines.estimate_lines(frames[0], looks_down=False)
+    g = found[0]
     rebuilt = ev.horizon_with_zenith_share(g.extra["horizon_offsets_px"], lines.PHOTO_ZENITH_WEIGHT, 640, 480)
     assert ev.horizon_error(rebuilt, g.horizon, 640, 480) < 1e-9
     alone, leaning = errors[0.0], errors[lines.PHOTO_ZENITH_WEIGHT]

@@ -24,6 +24,11 @@ IMPLAUSIBLE = "road direction (speed implausible)"
 IMPLAUSIBLE_WARN_SHARE = 0.05
 
 
+def _bottom_centres(boxes: np.ndarray) -> np.ndarray:
+    """(N, 2) bottom-centre pixel of each (x1, y1, x2, y2) box: where a road user meets the ground."""
+    return np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
+
+
 def _orientations(track_id: np.ndarray, boxes: np.ndarray, vp_x: float, width: float) -> np.ndarray:
     """Algorithm 1 per observation; rows sorted by track and frame (the trajectory's order)."""
     centre = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, (boxes[:, 1] + boxes[:, 3]) / 2])
@@ -101,10 +106,10 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     lens = getattr(calibration, "lens", None)
     width = cam.width if cam is not None else calibration.width
     boxes = obs[["x1", "y1", "x2", "y2"]].to_numpy(float)
-    frame_foot = np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]])
+    frame_foot = _bottom_centres(boxes)
     if lens is not None:
         boxes = lens.boxes_to_canvas(boxes)
-        ground0 = calibration.canvas_to_ground(np.column_stack([(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]]))
+        ground0 = calibration.canvas_to_ground(_bottom_centres(boxes))
     else:
         ground0 = calibration.to_ground(frame_foot)
     valid = np.isfinite(ground0).all(1)

@@ -277,8 +277,7 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
             offset = (1 - zenith_share) * vp_offset + zenith_share * polar
     else:
         offset = polar if polar is not None else 0.0
-    point = centre + offset * zdir
-    horizon = normalise_line([zdir[0], zdir[1], -(zdir @ point)])
+    horizon = horizon_at(offset, zdir, w, h)
     # the road VP: the best-supported VP in the lower half (where the road is), or the one nearest a hint;
     # looking down, only among the VPs on the horizon (a ground direction's VP lies on it)
     cands = [v for v, _, _ in vps]
@@ -298,6 +297,14 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                                                      "direction": zdir.tolist()}})
     geometry.confidence = _confidence(geometry, road)
     return with_road_vp(geometry, road_vp_hint, w, h) if road_vp_hint is not None else geometry
+
+
+def horizon_at(offset: float, direction, width: int, height: int) -> np.ndarray:
+    """The horizon normal to ``direction`` (the zenith's, unit) at ``offset`` px along it from the image centre:
+    how :func:`estimate_lines` places it, and how ``extra["horizon_offsets_px"]`` rebuilds it."""
+    zdir = np.asarray(direction, float)
+    point = np.array([width / 2, height / 2]) + offset * zdir
+    return normalise_line([zdir[0], zdir[1], -(zdir @ point)])
 
 
 def _polar_offset(zen: np.ndarray, centre: np.ndarray, zdir: np.ndarray, focal_px: float) -> float:
