@@ -320,12 +320,9 @@ def test_lane_period_takes_the_lane_width_the_road_users_expect_over_a_half_lane
     assert lane_period(offsets, near=12.0)[0] == pytest.approx(alone)
 
 
-@needs_data
-@needs_models
-def test_a_brnocompspeed_still_without_its_mask_takes_the_lane_width_its_vehicles_agree_with():
-    """session0_left as ``topview camera STILL`` sees it (its detected vehicles, no mask): its lane markings
-    score a half lane best (13.0 m of camera height beside the vehicles' 8.5 m), which put the surveyed pairs
-    23% off; the lane width that agrees with the vehicles brings them within 10% (measured 6.7%)."""
+def _brno_still_as_the_cli_sees_it(session: str):
+    """``topview camera screen.png`` on a BrnoCompSpeed view (its detected road users, no mask): the calibration
+    and its mean relative error on the view's surveyed distance pairs."""
     import json
 
     import cv2
@@ -334,18 +331,44 @@ def test_a_brnocompspeed_still_without_its_mask_takes_the_lane_width_its_vehicle
     from topview.detect.still import road_users_in_still
     from topview.io.manifest import load_manifest
 
-    session = DATA / "brnocompspeed" / "dataset" / "session0_left"
-    gt = json.loads((session / "gt_data.json").read_text())
-    pairs = gt["distanceMeasurement"]
+    folder = DATA / "brnocompspeed" / "dataset" / session
+    pairs = json.loads((folder / "gt_data.json").read_text())["distanceMeasurement"]
     p1, p2 = (np.array([np.asarray(p[k], float)[:2] / p[k][2] for p in pairs]) for k in ("p1", "p2"))
     true = np.array([p["distance"] for p in pairs])
-    frame = cv2.imread(str(session / "screen.png"))
-    vehicles = road_users_in_still(frame, load_manifest(ROOT / "data_manifest.yaml"))
-    cal, _ = calibrate_clip(frame, vehicles, None, mode="metric")
+    frame = cv2.imread(str(folder / "screen.png"))
+    cal, _ = calibrate_clip(frame, road_users_in_still(frame, load_manifest(ROOT / "data_manifest.yaml")), None,
+                            mode="metric")
     measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+    return cal, float(np.mean(np.abs(measured - true) / true))
+
+
+@needs_data
+@needs_models
+def test_a_brnocompspeed_still_without_its_mask_takes_the_lane_width_its_vehicles_agree_with():
+    """session0_left as ``topview camera STILL`` sees it (its detected vehicles, no mask): its lane markings
+    score a half lane best (13.0 m of camera height beside the vehicles' 8.5 m), which put the surveyed pairs
+    23% off; the lane width that agrees with the vehicles brings them within 10% (measured 7.3%)."""
+    cal, error = _brno_still_as_the_cli_sees_it("session0_left")
     heights = cal.evidence["height_estimates_m"]
     assert len(heights) == 2 and max(heights) / min(heights) < 1.35, cal.evidence["scale_source"]
-    assert np.mean(np.abs(measured - true) / true) < 0.10
+    assert error < 0.10
+
+
+@needs_data
+@needs_models
+def test_a_few_agreeing_cars_do_not_outvote_a_stills_lane_markings():
+    """session2_left: its three detected cars agree on 9.35 m of camera height within 2%, but Czech cars are
+    smaller than the 4.5 x 1.8 x 1.5 m prior (0.89 x its size under the truth-fitted cameras). With their spread
+    as their error they outweighed the lane markings' 7.0 m seven to one, and the surveyed pairs were 14.7% off;
+    with the fleet's own uncertainty (8%) the two are averaged, and the pairs come within 5% (measured 2.4%)."""
+    from topview.camera.calibrate import PRIOR_BIAS
+
+    cal, error = _brno_still_as_the_cli_sees_it("session2_left")
+    assert "3 vehicles" in cal.evidence["scale_source"] and "lane width" in cal.evidence["scale_source"]
+    cars, lanes = cal.evidence["height_estimates_m"]
+    assert cal.evidence["height_errors_m"][0] == pytest.approx(PRIOR_BIAS["vehicles"] * cars)
+    assert min(cars, lanes) < cal.camera.height_m < max(cars, lanes)
+    assert error < 0.05
 
 
 def test_lane_period_gives_up_on_one_marking():

@@ -31,10 +31,17 @@ MIN_SIZED_TRACKS = 3  # road users of a class whose spread measures their estima
 #: still) this, divided by sqrt(n), is their estimate's error; their spread says too little.
 ONE_ROAD_USER_ERROR = {"people": 0.10, "vehicles": 0.12}
 #: relative error a size prior keeps however many road users agree: the class's mean size differs from the
-#: prior's by about this much from place to place (fleet mix, lane-width standards)
-#: (a standard's broken lines are painted to within a few percent: under the truth-fitted calibration of
-#: BrnoCompSpeed they measure 9.1, 3.1 and 17.5-17.8 m for 9, 3 and 18 m patterns)
-PRIOR_BIAS = {"objects": 0.02, "lanes": 0.07, "dashes": 0.02}
+#: prior's by about this much from place to place.
+#: - vehicles: the fleet's mix. BrnoCompSpeed's cars fit the 4.5 x 1.8 x 1.5 m box at 0.89 x its size under the
+#:   truth-fitted cameras, and KITTI's mean car (Karlsruhe) is 3.88 m long. At 0.02, three Czech cars that
+#:   agreed within 2% outvoted session2_left's lane markings: 14.7% distance error, against 2.4% at 0.08.
+#: - people: adults' mean height differs between countries by a few percent (1.65-1.78 m). On the 12 synthetic
+#:   scenes (true sizes) 0.03 beside 0.08 for vehicles keeps the median error within 40 m at 0.47 m; raising
+#:   people's to 0.08 as well took it to 0.59 m (it let a class with a wider spread outweigh them).
+#: - lanes: widths of 3.0-3.75 m.
+#: - dashes: a standard's broken lines are painted to within a few percent. Under the truth-fitted calibration
+#:   of BrnoCompSpeed they measure 9.1, 3.1 and 17.5-17.8 m for 9, 3 and 18 m patterns.
+PRIOR_BIAS = {"people": 0.03, "vehicles": 0.08, "lanes": 0.07, "dashes": 0.02}
 #: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
 #: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleet's sizes by a few percent
 LANES_NEAR_RATIO = 1.35
@@ -280,7 +287,7 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
             if len(votes) < MIN_SIZED_TRACKS:  # too few to measure their spread
                 se = ONE_ROAD_USER_ERROR[noun] * est / np.sqrt(len(votes))
             estimates.append(est)
-            errors.append(max(se, PRIOR_BIAS["objects"] * est))
+            errors.append(max(se, PRIOR_BIAS[noun] * est))
             sources.append(f"{name} ({len(votes)} {noun}: {est:.2f} +- {errors[-1]:.2f} m)")
     if lane_offsets_unit is not None and len(lane_offsets_unit) >= 2:
         lane_m = lane_width_m or LANE_WIDTH_M
