@@ -16,7 +16,9 @@ the road plane normal to VP3 at distance 10, times their scale), the paper's man
 the truth (its best case), ours again with the lane width set to the Czech roads' 3.75 m instead of the 3.5 m
 default, with the cars given a European fleet's size (KITTI's mean car) instead of 4.5 x 1.8 x 1.5 m, with both,
 with the Czech broken-line standards given (the dashes' period as a length along the road), with all three, and a
-diagnostic: ours with the focal length of the truth-fitted calibration. Those use the session's video_mask.png;
+diagnostic: ours with the focal length of the truth-fitted calibration, and another: ours with the one scale that
+fits the truth best, which leaves only the shape (VP, horizon, focal length) to err, so that the rest of our error
+is the camera height's. Those use the session's video_mask.png;
 ``topview camera STILL (no mask)`` is what the CLI and the pipeline give on the same still (its road users, its
 own VP and lens check, no mask: none of our cameras has one), with the defaults and with the Czech dashes.
 """
@@ -176,6 +178,9 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         cal_fd = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, focal_px=f_opt,
                                   lane_offsets_unit=cal_f_offsets, dashed_lines=dashed_f, dash_patterns=CZECH_DASHES_M)
         d_fd = ground_distances(cal_fd, p1, p2)
+        # diagnostic: ours with the one scale that fits the truth best, i.e. only the shape (VP, horizon, focal
+        # length) left to err; the rest of our error is the camera height
+        best_scale = float(np.median(true / ours))
         for name, est in (("topview metric (auto)", ours),
                           (f"topview metric (auto), lane width {CZECH_LANE_WIDTH_M:g} m", ours_lane),
                           ("topview metric (auto), KITTI car size", ours_car),
@@ -188,7 +193,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                           ("dubska_bmvc14 (published)", theirs),
                           ("paper z=1 x=0, scale fitted to truth", d_paper),
                           ("diagnostic: ours with the truth-fitted focal length", d_f),
-                          ("diagnostic: ours with the truth-fitted focal length, Czech lane dashes", d_fd)):
+                          ("diagnostic: ours with the truth-fitted focal length, Czech lane dashes", d_fd),
+                          ("diagnostic: ours with the scale fitted to truth (shape only)", ours * best_scale)):
             rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
                                       "focal_stable": stability.stable, "rel_err": np.abs(est - true) / true}))
         print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
@@ -197,7 +203,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
               f"(with the Czech lane dashes {np.mean(np.abs(ours_dash - true) / true):.1%}), "
               f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}; `topview camera` (no mask) "
               f"{np.mean(np.abs(ours_cli - true) / true):.1%} (with the dashes "
-              f"{np.mean(np.abs(ours_cli_dash - true) / true):.1%}); {stability.describe()}")
+              f"{np.mean(np.abs(ours_cli_dash - true) / true):.1%}); the scale that fits the truth is {best_scale:.2f}x ours "
+              f"(with it {np.mean(np.abs(ours * best_scale - true) / true):.1%}); {stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
     ours_rows = df[df["method"].isin(["topview metric (auto)", "topview metric (auto), Czech lane dashes"])]
     by_stability = ours_rows.groupby(["method", "focal_stable"]).agg(

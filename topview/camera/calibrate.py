@@ -43,7 +43,7 @@ ONE_ROAD_USER_ERROR = {"people": 0.10, "vehicles": 0.12}
 #:   of BrnoCompSpeed they measure 9.1, 3.1 and 17.5-17.8 m for 9, 3 and 18 m patterns.
 PRIOR_BIAS = {"people": 0.03, "vehicles": 0.08, "lanes": 0.07, "dashes": 0.02}
 #: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
-#: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleet's sizes by a few percent
+#: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleets' sizes by about a tenth
 LANES_NEAR_RATIO = 1.35
 
 
