@@ -85,6 +85,11 @@ CZECH_DASHES_M = [(3.0, 6.0), (6.0, 12.0), (1.5, 1.5)]
 SYNTH_DASHES_M = [(3.0, 6.0), (4.0, 5.0)]
 
 
+def relative_errors(measured: np.ndarray, true: np.ndarray) -> np.ndarray:
+    """|measured - true| / true, per pair."""
+    return np.abs(measured - true) / true
+
+
 def ground_distances(calibration, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     """Ground distance between the image points p1[i] and p2[i] under a calibration (or homography)."""
     return np.linalg.norm(calibration.to_ground(p1) - calibration.to_ground(p2), axis=1)
@@ -181,6 +186,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         # diagnostic: ours with the one scale that fits the truth best, i.e. only the shape (VP, horizon, focal
         # length) left to err; the rest of our error is the camera height
         best_scale = float(np.median(true / ours))
+        shape_only = ours * best_scale
         for name, est in (("topview metric (auto)", ours),
                           (f"topview metric (auto), lane width {CZECH_LANE_WIDTH_M:g} m", ours_lane),
                           ("topview metric (auto), KITTI car size", ours_car),
@@ -194,17 +200,17 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                           ("paper z=1 x=0, scale fitted to truth", d_paper),
                           ("diagnostic: ours with the truth-fitted focal length", d_f),
                           ("diagnostic: ours with the truth-fitted focal length, Czech lane dashes", d_fd),
-                          ("diagnostic: ours with the scale fitted to truth (shape only)", ours * best_scale)):
+                          ("diagnostic: ours with the scale fitted to truth (shape only)", shape_only)):
             rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
-                                      "focal_stable": stability.stable, "rel_err": np.abs(est - true) / true}))
+                                      "focal_stable": stability.stable, "rel_err": relative_errors(est, true)}))
         print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
               f"({cal.evidence['scale_source']}), lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}), "
-              f"mean err ours {np.mean(np.abs(ours - true) / true):.1%} "
-              f"(with the Czech lane dashes {np.mean(np.abs(ours_dash - true) / true):.1%}), "
-              f"Dubska {np.mean(np.abs(theirs - true) / true):.1%}; `topview camera` (no mask) "
-              f"{np.mean(np.abs(ours_cli - true) / true):.1%} (with the dashes "
-              f"{np.mean(np.abs(ours_cli_dash - true) / true):.1%}); the scale that fits the truth is {best_scale:.2f}x ours "
-              f"(with it {np.mean(np.abs(ours * best_scale - true) / true):.1%}); {stability.describe()}")
+              f"mean err ours {relative_errors(ours, true).mean():.1%} "
+              f"(with the Czech lane dashes {relative_errors(ours_dash, true).mean():.1%}), "
+              f"Dubska {relative_errors(theirs, true).mean():.1%}; `topview camera` (no mask) "
+              f"{relative_errors(ours_cli, true).mean():.1%} (with the dashes "
+              f"{relative_errors(ours_cli_dash, true).mean():.1%}); the scale that fits the truth is "
+              f"{best_scale:.2f}x ours (with it {relative_errors(shape_only, true).mean():.1%}); {stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
     ours_rows = df[df["method"].isin(["topview metric (auto)", "topview metric (auto), Czech lane dashes"])]
     by_stability = ours_rows.groupby(["method", "focal_stable"]).agg(

@@ -61,7 +61,7 @@ def angle3d(vp, vps_true, K) -> float:
     return best
 
 
-def york(methods, cnn) -> pd.DataFrame:
+def york(methods, cnn) -> tuple[pd.DataFrame, pd.DataFrame]:
     root = DATA / "vp_york_urban"
     fs = cv2.FileStorage(str(root / "gt_data.yml"), cv2.FILE_STORAGE_READ)
     horizons = fs.getNode("horizon_lines").mat()
