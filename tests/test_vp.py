@@ -175,6 +175,27 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
 
 
 @pytest.mark.skipif(not WEIGHTS.exists(), reason="VP CNN weights not trained yet")
+def test_the_exported_networks_folded_stem_computes_the_normalised_network_up_to_the_frames_border():
+    """The export folds the input normalisation into the stem; the frame's border, where the stem's zero padding
+    meets normalised values, is where a careless fold differs, so edges are drawn along all four sides."""
+    import torch
+
+    from topview.vp.cnn import edges_300, folded_network, load_model
+
+    model = load_model()
+    edges = np.stack([edges_300(rendered(s)[0]) for s in SEEDS[:2]] + [np.zeros((300, 300), np.uint8)])
+    edges[:, [0, -1], :] = 255
+    edges[:, :, [0, -1]] = 255
+    edges[2, 100:200, 100:200] = 255
+    with torch.inference_mode():
+        x = torch.from_numpy(edges)
+        reference = model(model.normalise(x)).numpy()
+        folded = folded_network(model)(x).numpy()
+    assert np.ptp(reference, axis=0).max() > 0.01  # the frames give different VPs: the comparison can tell
+    np.testing.assert_allclose(folded, reference, atol=1e-5)
+
+
+@pytest.mark.skipif(not WEIGHTS.exists(), reason="VP CNN weights not trained yet")
 def test_onnx_export_matches_torch_and_a_stale_export_is_not_used(tmp_path):
     """The shipped ONNX network (the default backend) gives the torch network's VP; an export of other weights
     is refused by its recorded sha256 and auto falls back to torch."""

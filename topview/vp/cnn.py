@@ -91,26 +91,51 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def export_onnx(weights: Path | str = WEIGHTS, out: Path | str = ONNX_WEIGHTS) -> Path:
-    """Export uint8 edges (B, 300, 300) -> normalised VP (B, 2), input normalisation included; the .pt's sha256
-    is kept in the file's metadata so a stale export is never used."""
-    import onnx
+def folded_network(model):
+    """The same function as ``model(model.normalise(edges))``, with the input normalisation folded into the stem:
+    the three identical, normalised channels and the stem's batch norm become one 2-channel convolution of the
+    raw edges and a channel of ones (zero-padded like the normalised input, so the frame's border stays exact).
+    It saves the normalisation's passes over 3 x 300 x 300 floats and a third of the stem (5% of the time in
+    onnxruntime on 2 cores, ``benchmarks/bench_vp.py``); the outputs agree to 1e-6."""
     import torch
+    import torch.nn.functional as F
 
-    model = load_model(weights)
+    conv, bn = model.trunk[0][0], model.trunk[0][1]
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    w = conv.weight * scale.view(-1, 1, 1, 1)
+    mean, std = model.mean.view(1, 3, 1, 1), model.std.view(1, 3, 1, 1)
+    # normalised channel c = edges / (255 std_c) - mean_c / std_c
+    stem_weight = torch.cat([(w / std).sum(1, keepdim=True) / 255, -(w * mean / std).sum(1, keepdim=True)], 1)
 
     class EdgesToVP(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            self.model = model
+            self.register_buffer("stem_weight", stem_weight.detach().clone())
+            self.register_buffer("stem_bias", (bn.bias - bn.running_mean * scale).detach().clone())
+            self.rest, self.head_x, self.head_y = model.trunk[1:], model.head_x, model.head_y
 
         def forward(self, edges):
-            return self.model(self.model.normalise(edges))
+            x = edges.float().unsqueeze(1)
+            x = F.conv2d(torch.cat([x, torch.ones_like(x)], 1), self.stem_weight, self.stem_bias,
+                         stride=conv.stride, padding=conv.padding).clamp(0, 6)
+            for block in self.rest:
+                x = block(x)
+            z = x.mean(dim=(2, 3))
+            return torch.cat([self.head_x(z), self.head_y(z)], dim=1)
+
+    return EdgesToVP().eval()
+
+
+def export_onnx(weights: Path | str = WEIGHTS, out: Path | str = ONNX_WEIGHTS) -> Path:
+    """Export uint8 edges (B, 300, 300) -> normalised VP (B, 2) (:func:`folded_network`); the .pt's sha256
+    is kept in the file's metadata so a stale export is never used."""
+    import onnx
+    import torch
 
     out = Path(out)
-    torch.onnx.export(EdgesToVP().eval(), (torch.zeros(1, INPUT_SIZE, INPUT_SIZE, dtype=torch.uint8),), str(out),
-                      input_names=["edges"], output_names=["vp"], dynamic_axes={"edges": {0: "b"}, "vp": {0: "b"}},
-                      opset_version=17, dynamo=False)
+    torch.onnx.export(folded_network(load_model(weights)), (torch.zeros(1, INPUT_SIZE, INPUT_SIZE, dtype=torch.uint8),),
+                      str(out), input_names=["edges"], output_names=["vp"],
+                      dynamic_axes={"edges": {0: "b"}, "vp": {0: "b"}}, opset_version=17, dynamo=False)
     proto = onnx.load(str(out))
     onnx.helper.set_model_props(proto, {"source_sha256": _sha256(Path(weights))})
     onnx.save(proto, str(out))
