@@ -69,7 +69,7 @@ def test_corrupt_payload_reports_frames_decoded(tmp_path):
     assert 0 < len(got) < 242  # the frames before the damage were still handed over
 
 
-def test_empty_and_non_video_files(tmp_path):
+def test_empty_and_non_video_files(tmp_path, capfd):
     empty = tmp_path / "empty.mp4"
     empty.write_bytes(b"")
     text = tmp_path / "text.mp4"
@@ -80,6 +80,7 @@ def test_empty_and_non_video_files(tmp_path):
         ClipReader(text)
     with pytest.raises(ClipError, match="does not exist"):
         ClipReader(tmp_path / "missing.mp4")
+    assert "WARN" not in capfd.readouterr().err  # only the ClipError speaks, not OpenCV beside it
 
 
 @pytest.mark.parametrize("name, cam", [

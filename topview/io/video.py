@@ -59,6 +59,17 @@ class Frame:
     image_bgr: np.ndarray
 
 
+def _open_quietly(path: Path) -> cv2.VideoCapture:
+    """OpenCV's capture, without its own warning on a file it cannot open ("backend is generally available but
+    can't be used to capture by name"): the ClipError that follows says what is wrong, and where."""
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        return cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+
+
 class ClipReader:
     """Open a clip, check it, then stream its frames.
 
@@ -78,7 +89,7 @@ class ClipReader:
         if self.path.suffix.lower() in STILL_SUFFIXES:
             raise ClipError(self.path, f"a still image ({self.path.suffix}), not a video clip; "
                                        f"stills go through topview.io.images.read_image")
-        self._cap = cv2.VideoCapture(str(self.path), cv2.CAP_FFMPEG)
+        self._cap = _open_quietly(self.path)
         if not self._cap.isOpened():
             raise ClipError(self.path, "not a readable video (the decoder could not open it; truncated or not a video?)")
         fps = float(self._cap.get(cv2.CAP_PROP_FPS))
