@@ -33,7 +33,7 @@ RESAMPLINGS = {
     "blurred 0.5 px": ((0.0, 0.0), lambda img: cv2.GaussianBlur(img, (0, 0), 0.5)),
 }
 #: largest / smallest focal length over the copies above which the focal length is called unstable. The seven
-#: BrnoCompSpeed views whose focal length stays within 5% measure 7.8% mean distance error (5.0% with the Czech
+#: BrnoCompSpeed views whose focal length stays within 5% measure 6.2% mean distance error (4.5% with the Czech
 #: broken-line standards given), the five that move 1.33-4.4x 11.8% (6.3%) (``pipelines/evaluate_geometry.py
 #: --only brno``); a focal length from the field-of-view prior is stable and says nothing, which the confidence
 #: already tells
