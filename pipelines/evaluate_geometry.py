@@ -12,7 +12,9 @@ are arbitrary); the same again with the scale fitted to the truth, which isolate
 (ii) BrnoCompSpeed sessions 0-3: our automatic calibration from the session's own screen.png alone (its line
 segments, lane markings and the vehicles our detector finds in it; never the ground-truth lines) against every
 ``distanceMeasurement`` pair, beside the published Dubska BMVC14 calibration on the same pairs (their projector:
-the road plane normal to VP3 at distance 10, times their scale), the paper's manual mode with its scale fitted to
+the road plane normal to VP3 at distance 10, times their scale) and the two bounds of the same file: their
+calibration fitted to the ground truth (``dubska_optimal_calib``) and their VPs with only the scale fitted
+(``dubska_optimal_scale``, beside our shape-only diagnostic below), the paper's manual mode with its scale fitted to
 the truth (its best case), ours again with the lane width set to the Czech roads' 3.75 m instead of the 3.5 m
 default, with the cars given a European fleet's size (KITTI's mean car) instead of 4.5 x 1.8 x 1.5 m, with both,
 with the Czech broken-line standards given (the dashes' period as a length along the road), with all three, and a
@@ -65,6 +67,12 @@ def dubska_projector(vp1, vp2, pp):
         t = -np.dot(plane, np.append(ppw, 1)) / np.dot(plane[:3], d)
         return ppw + t * d
     return project
+
+
+def published_distances(calibration: dict, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
+    """Ground distances of the pairs under one of ``results_camera_calibrations.json``'s calibrations."""
+    project = dubska_projector(calibration["vp1"], calibration["vp2"], calibration["pp"])
+    return np.array([calibration["scale"] * np.linalg.norm(project(a) - project(b)) for a, b in zip(p1, p2)])
 
 
 #: lanes of Czech motorways and expressways (CSN 73 6101; quoted from memory, the standard is not available
@@ -146,7 +154,6 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         # how far the focal length moves when the still is resampled by half a pixel (the pipeline's check)
         stability = focal_stability(img, g.vp, cal.camera.focal_px, cal.camera.tilt_deg, ev["focal_source"])
         dub = published[session]["dubska_bmvc14"]
-        dproj = dubska_projector(dub["vp1"], dub["vp2"], dub["pp"])
         pairs = gt["distanceMeasurement"]
         p1 = np.array([np.asarray(p["p1"], float)[:2] / p["p1"][2] for p in pairs])
         p2 = np.array([np.asarray(p["p2"], float)[:2] / p["p2"][2] for p in pairs])
@@ -164,7 +171,11 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         cli, _ = calibrate_clip(img, vehicles, None, mode="metric")
         cli_dash, _ = calibrate_clip(img, vehicles, None, mode="metric", dash_patterns=CZECH_DASHES_M)
         ours_cli, ours_cli_dash = (ground_distances(c, p1, p2) for c in (cli, cli_dash))
-        theirs = np.array([dub["scale"] * np.linalg.norm(dproj(a) - dproj(b)) for a, b in zip(p1, p2)])
+        theirs = published_distances(dub, p1, p2)
+        # the bounds the issue quotes: the calibration fitted to the ground truth (VPs and scale), and the published
+        # VPs with only the scale fitted (beside our shape-only diagnostic below)
+        fitted = published_distances(published[session]["dubska_optimal_calib"], p1, p2)
+        their_shape = published_distances(published[session]["dubska_optimal_scale"], p1, p2)
         along = np.array([bool(p["toVP1"]) for p in pairs])
         # the paper's manual mode has no metric scale: give it the one scale that fits the truth best (its best case)
         paper = paper_homography(g.vp, w, h)
@@ -197,6 +208,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                           ("topview camera STILL (no mask)", ours_cli),
                           ("topview camera STILL (no mask), Czech lane dashes", ours_cli_dash),
                           ("dubska_bmvc14 (published)", theirs),
+                          ("dubska_optimal_calib (fitted to the ground truth, published)", fitted),
+                          ("dubska_optimal_scale (their VPs, the scale fitted to the ground truth)", their_shape),
                           ("paper z=1 x=0, scale fitted to truth", d_paper),
                           ("diagnostic: ours with the truth-fitted focal length", d_f),
                           ("diagnostic: ours with the truth-fitted focal length, Czech lane dashes", d_fd),

@@ -633,3 +633,28 @@ def test_one_frame_edge_test_for_every_stage():
     np.testing.assert_array_equal(cut_sides(table, 352, 288), expected)
     assert whole_boxes(table, 352, 288)["track_id"].tolist() == [1, 4]
     assert cut_sides(np.zeros((0, 4)), 352, 288).shape == (0, 4)
+
+
+@needs_data
+def test_the_brno_projector_reproduces_the_published_calibrations_errors_that_the_issue_quotes():
+    """Our re-implementation of the BrnoCompSpeed projector, on every distanceMeasurement pair of sessions 0-3:
+    the published automatic calibration (Dubska BMVC14) measures 14.1% mean error and the one fitted to the ground
+    truth 1.7% (the figures of the dataset's authors, quoted in issue 5). A projector off by a convention (the pixel
+    centre, VP3's sign, the plane's distance) would not reach both."""
+    import json
+
+    ev = pipeline_module("evaluate_geometry")
+    root = DATA / "brnocompspeed"
+    published = json.loads((root / "results_camera_calibrations.json").read_text())
+    errors = {"dubska_bmvc14": [], "dubska_optimal_calib": []}
+    for session_dir in sorted((root / "dataset").glob("session[0-3]_*")):
+        pairs = json.loads((session_dir / "gt_data.json").read_text())["distanceMeasurement"]
+        p1 = np.array([np.asarray(p["p1"], float)[:2] / p["p1"][2] for p in pairs])
+        p2 = np.array([np.asarray(p["p2"], float)[:2] / p["p2"][2] for p in pairs])
+        true = np.array([p["distance"] for p in pairs])
+        for name in errors:
+            measured = ev.published_distances(published[session_dir.name][name], p1, p2)
+            errors[name].append(ev.relative_errors(measured, true))
+    assert sum(len(e) for e in errors["dubska_bmvc14"]) > 90
+    assert np.concatenate(errors["dubska_bmvc14"]).mean() == pytest.approx(0.141, abs=0.01)
+    assert np.concatenate(errors["dubska_optimal_calib"]).mean() == pytest.approx(0.017, abs=0.004)
