@@ -103,6 +103,25 @@ def ground_distances(calibration, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     return np.linalg.norm(calibration.to_ground(p1) - calibration.to_ground(p2), axis=1)
 
 
+def surveyed(calibration, seed: int, clicks_px: float = 1.0, points: int = 6):
+    """Explicit mode as a surveyed camera would have it: ``points`` ground points spread over the road 5-40 m
+    from the camera (farthest-point picks from a 12 x 12 grid of pixels, their ground from ``calibration``, the
+    truth), each clicked ``clicks_px`` off in the image (Gaussian)."""
+    from topview.camera.homography import explicit_homography
+
+    w, h = calibration.camera.width, calibration.camera.height
+    grid = np.stack(np.meshgrid(np.linspace(0.04, 0.96, 12) * w, np.linspace(0.04, 0.96, 12) * h), -1).reshape(-1, 2)
+    ground = calibration.to_ground(grid)
+    ok = np.isfinite(ground).all(1) & (np.hypot(*ground.T) > 5) & (np.hypot(*ground.T) < 40)
+    grid, ground = grid[ok], ground[ok]
+    picked = [int(np.argmin(np.hypot(*ground.T)))]
+    for _ in range(points - 1):  # farthest-point sampling over the ground
+        gap = np.min(np.linalg.norm(ground[:, None] - ground[picked][None], axis=2), axis=1)
+        picked.append(int(np.argmax(gap)))
+    clicked = grid[picked] + np.random.default_rng(seed).normal(0, clicks_px, (points, 2))
+    return explicit_homography(w, h, image_points=clicked, ground_points=ground[picked])
+
+
 def _manifest(still_input_size: int | None):
     """The project manifest, its detector run at ``still_input_size`` when given (``detector.input_size``)."""
     from topview.io.manifest import load_manifest
@@ -402,6 +421,9 @@ def synthetic(seeds: int, frames: int = 100,
                      ("metric (automatic), the scenes' lane dashes given", dashed, geometry.vp[0]),
                      ("metric, true camera (upper bound)", oracle, geometry.vp[0]),
                      ("paper z=1 x=0, scale fitted to truth", paper, geometry.vp[0])]
+            if not lens_k:  # a surveyed camera (the truth's frame is the survey's: no alignment needed)
+                modes.insert(4, ("explicit, 6 surveyed points (1 px click error)", surveyed(oracle, k),
+                                 geometry.vp[0]))
             if lens_k:
                 pinhole, pinhole_geometry = calibrate_clip(frame, tracks, mode="metric", lens="off")
                 modes.insert(1, ("metric (automatic), lens correction off", pinhole, pinhole_geometry.vp[0]))
