@@ -103,11 +103,14 @@ def ground_distances(calibration, p1: np.ndarray, p2: np.ndarray) -> np.ndarray:
     return np.linalg.norm(calibration.to_ground(p1) - calibration.to_ground(p2), axis=1)
 
 
-def surveyed(calibration, seed: int, clicks_px: float = 1.0, points: int = 6):
+def surveyed(calibration, geometry, seed: int, clicks_px: float = 1.0, points: int = 6):
     """Explicit mode as a surveyed camera would have it: ``points`` ground points spread over the road 5-40 m
     from the camera (farthest-point picks from a 12 x 12 grid of pixels, their ground from ``calibration``, the
-    truth), each clicked ``clicks_px`` off in the image (Gaussian)."""
-    from topview.camera.homography import explicit_homography
+    truth), each clicked ``clicks_px`` off in the image (Gaussian), through the manifest's explicit mode
+    (:func:`topview.camera.select.surveyed_camera`: the pinhole camera fitted to the survey)."""
+    from types import SimpleNamespace
+
+    from topview.camera.select import surveyed_camera
 
     w, h = calibration.camera.width, calibration.camera.height
     grid = np.stack(np.meshgrid(np.linspace(0.04, 0.96, 12) * w, np.linspace(0.04, 0.96, 12) * h), -1).reshape(-1, 2)
@@ -119,7 +122,9 @@ def surveyed(calibration, seed: int, clicks_px: float = 1.0, points: int = 6):
         gap = np.min(np.linalg.norm(ground[:, None] - ground[picked][None], axis=2), axis=1)
         picked.append(int(np.argmax(gap)))
     clicked = grid[picked] + np.random.default_rng(seed).normal(0, clicks_px, (points, 2))
-    return explicit_homography(w, h, image_points=clicked, ground_points=ground[picked])
+    survey = SimpleNamespace(homography=None, image_points=clicked.tolist(), ground_points=ground[picked].tolist(),
+                             road_yaw_deg=None, confidence=None)
+    return surveyed_camera(survey, w, h, geometry)
 
 
 def _manifest(still_input_size: int | None):
@@ -422,7 +427,7 @@ def synthetic(seeds: int, frames: int = 100,
                      ("metric, true camera (upper bound)", oracle, geometry.vp[0]),
                      ("paper z=1 x=0, scale fitted to truth", paper, geometry.vp[0])]
             if not lens_k:  # a surveyed camera (the truth's frame is the survey's: no alignment needed)
-                modes.insert(4, ("explicit, 6 surveyed points (1 px click error)", surveyed(oracle, k),
+                modes.insert(4, ("explicit, 6 surveyed points (1 px click error)", surveyed(oracle, geometry, k),
                                  geometry.vp[0]))
             if lens_k:
                 pinhole, pinhole_geometry = calibrate_clip(frame, tracks, mode="metric", lens="off")

@@ -658,3 +658,98 @@ def test_the_brno_projector_reproduces_the_published_calibrations_errors_that_th
     assert sum(len(e) for e in errors["dubska_bmvc14"]) > 90
     assert np.concatenate(errors["dubska_bmvc14"]).mean() == pytest.approx(0.141, abs=0.01)
     assert np.concatenate(errors["dubska_optimal_calib"]).mean() == pytest.approx(0.017, abs=0.004)
+
+
+def _survey_of(camera, ground_bev, rotation_deg: float, offset, mirror: float = 1.0):
+    """Ground points of ``camera``'s BEV as a survey would give them: rotated, offset (national-grid sized) and
+    optionally in a left-handed frame (y flipped)."""
+    a = np.radians(rotation_deg)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    return (ground_bev @ rot.T + offset) * [1.0, mirror]
+
+
+@pytest.mark.parametrize("mirror", [1.0, -1.0])
+def test_a_surveyed_cameras_pinhole_is_recovered_from_its_point_pairs(mirror):
+    """Six surveyed points in national-grid metres (and in a left-handed frame) give back CAM's focal length,
+    height, tilt and roll, and the calibration maps pixels to the survey's frame and back."""
+    from topview.camera.survey import fit_survey
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    survey = _survey_of(CAM, ground, 40.0, [531000.0, 181000.0], mirror)
+    fit = fit_survey(px, survey, CAM.width, CAM.height)
+    cam = fit.camera
+    assert cam.focal_px == pytest.approx(CAM.focal_px, rel=1e-6) and cam.height_m == pytest.approx(CAM.height_m, rel=1e-6)
+    assert cam.tilt_deg == pytest.approx(CAM.tilt_deg, abs=1e-6) and cam.roll_deg == pytest.approx(CAM.roll_deg, abs=1e-6)
+    cal = Calibration(cam, "explicit", 1.0, {}, None, fit.frame)
+    probe = np.array([[2.0, 15.0], [-3.0, 33.0]])
+    probe_px, _ = CAM.project(np.column_stack([probe, np.zeros(2)]))
+    np.testing.assert_allclose(cal.to_ground(probe_px), _survey_of(CAM, probe, 40.0, [531000.0, 181000.0], mirror),
+                               atol=1e-4)
+    np.testing.assert_allclose(cal.to_image(cal.to_ground(probe_px)), probe_px, atol=1e-6)
+    # clicked a pixel off, the camera is still close
+    noisy = fit_survey(px + np.random.default_rng(1).normal(0, 1.0, px.shape), survey, CAM.width, CAM.height)
+    assert noisy.camera.focal_px == pytest.approx(CAM.focal_px, rel=0.05)
+    assert noisy.camera.height_m == pytest.approx(CAM.height_m, rel=0.05)
+
+
+def test_explicit_mode_fits_3d_boxes_in_the_surveys_frame_and_keeps_the_homography_where_no_camera_fits():
+    """Through calibrate_clip, a survey gives a metric camera: a car driving away is placed at its true ground
+    point (the 3D box's, not the box bottom's), in the survey's frame, heading the survey's way. A survey no
+    pinhole over flat ground can produce (one point 15 m off) falls back to the homography and says so."""
+    from types import SimpleNamespace
+
+    from topview.camera.homography import HomographyCamera
+    from topview.camera.select import calibrate_clip
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    survey = _survey_of(CAM, ground, 90.0, [100.0, 200.0])  # the view looks along the survey's -x
+    override = SimpleNamespace(mode="explicit", homography=None, image_points=px.tolist(),
+                               ground_points=survey.tolist(), road_yaw_deg=None, confidence=None)
+    frame = np.zeros((CAM.height, CAM.width, 3), np.uint8)
+    xy = np.column_stack([np.full(50, -1.5), 15 + 10 * np.arange(50) / 25.0])
+    tracks = _drive(xy)
+    cal, _ = calibrate_clip(frame, tracks, override)
+    assert isinstance(cal, Calibration) and cal.mode == "explicit"
+    assert cal.as_json()["survey"]["reprojection_rms_px"] < 1e-3
+    obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), _survey_of(CAM, xy, 90.0, [100.0, 200.0]), atol=0.05)
+    assert np.abs(((obs["heading_deg"].iloc[15:35] + 90 + 180) % 360) - 180).max() < 2  # due -x: -90 deg
+    assert np.isfinite(np.stack(obs["corners_px"].to_numpy())).all()
+    bent = survey.copy()
+    bent[2] += [15.0, 0.0]
+    flat, _ = calibrate_clip(frame, tracks, SimpleNamespace(**{**vars(override), "ground_points": bent.tolist()}))
+    assert isinstance(flat, HomographyCamera) and "no pinhole camera" in flat.evidence["camera_fit"]
+
+
+def test_explicit_mode_fits_the_pinhole_of_a_manifest_homography_too():
+    from types import SimpleNamespace
+
+    from topview.camera.select import calibrate_clip
+
+    override = SimpleNamespace(mode="explicit", homography=np.linalg.inv(CAM.image_from_ground()).tolist(),
+                               image_points=None, ground_points=None, road_yaw_deg=None, confidence=None)
+    cal, _ = calibrate_clip(np.zeros((CAM.height, CAM.width, 3), np.uint8), _drive(np.array([[0.0, 20.0]] * 3)),
+                            override)
+    assert cal.camera.focal_px == pytest.approx(CAM.focal_px, rel=1e-4)
+    assert cal.camera.height_m == pytest.approx(CAM.height_m, rel=1e-4)
+    np.testing.assert_allclose(cal.to_ground(CAM.project(np.array([[2.0, 30.0, 0.0]]))[0]), [[2.0, 30.0]], atol=1e-3)
+
+
+def test_a_surveyed_cameras_visible_ground_is_its_bevs_carried_to_the_surveys_frame():
+    from topview.camera.survey import fit_survey
+    from topview.camera.visible import visible_ground_polygon
+    from shapely import Polygon
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    bev = visible_ground_polygon(Calibration(CAM, "metric", 1.0, {}), CAM.width, CAM.height)
+    for mirror in (1.0, -1.0):
+        fit = fit_survey(px, _survey_of(CAM, ground, 30.0, [531000.0, 181000.0], mirror), CAM.width, CAM.height)
+        poly = visible_ground_polygon(Calibration(fit.camera, "explicit", 1.0, {}, None, fit.frame), CAM.width,
+                                      CAM.height)
+        assert Polygon(poly).area == pytest.approx(Polygon(bev).area, rel=1e-3) and Polygon(bev).area > 100
+        assert Polygon(poly).exterior.is_ccw == Polygon(bev).exterior.is_ccw  # the same turn, mirrored or not
+        np.testing.assert_allclose(poly.mean(0), _survey_of(CAM, bev, 30.0, [531000.0, 181000.0], mirror).mean(0),
+                                   atol=1e-3)

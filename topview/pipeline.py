@@ -141,7 +141,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None
     road_yaw = getattr(calibration, "evidence", {}).get("road_yaw_deg")
-    if heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None:
+    # (a surveyed camera's ground is the survey's frame, not the view's: the road bearing cannot turn it)
+    if heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None \
+            and getattr(calibration, "ground_frame", None) is None:
         heading = view_heading_from_road(override.road_bearing_deg, road_yaw, traffic_moves_away(obs))
         heading_source = "road bearing in the manifest + dominant track direction"
     if camera is None:

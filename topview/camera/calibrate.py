@@ -17,6 +17,7 @@ import pandas as pd
 from topview.camera.dashes import height_from_dashes
 from topview.camera.lens import DivisionLens
 from topview.camera.pinhole import PinholeCamera
+from topview.camera.survey import GroundFrame
 from topview.frame_edge import EDGE_PX, whole_boxes
 from topview.vp.lines import ground_candidates
 from topview.vp.types import SceneGeometry, is_far_vp
@@ -57,19 +58,25 @@ class Calibration:
     confidence: float
     evidence: dict = field(default_factory=dict)
     lens: DivisionLens | None = None
+    #: a surveyed camera's ground is the survey's frame, not the camera's BEV (:mod:`topview.camera.survey`)
+    ground_frame: GroundFrame | None = None
 
     def to_ground(self, px) -> np.ndarray:
-        """BEV metres (origin under the camera, +y along its view, +x right) of frame pixels (N, 2)."""
+        """BEV metres (origin under the camera, +y along its view, +x right; a surveyed camera: the survey's
+        frame) of frame pixels (N, 2)."""
         px = np.asarray(px, float).reshape(-1, 2)
         return self.canvas_to_ground(self.lens.to_canvas(px) if self.lens is not None else px)
 
     def canvas_to_ground(self, px) -> np.ndarray:
-        """BEV metres of points on the camera's own (undistorted) image; the frame's pixels without a lens."""
-        return self.camera.ground_from_image(px) - [self.camera.x_m, 0.0]
+        """Ground metres of points on the camera's own (undistorted) image; the frame's pixels without a lens."""
+        bev = self.camera.ground_from_image(px) - [self.camera.x_m, 0.0]
+        return bev if self.ground_frame is None else self.ground_frame.from_bev(bev)
 
     def to_image(self, ground_m) -> np.ndarray:
-        """Frame pixels of BEV points (N, 2)."""
+        """Frame pixels of ground points (N, 2), in the frame :meth:`to_ground` gives."""
         g = np.asarray(ground_m, float).reshape(-1, 2)
+        if self.ground_frame is not None:
+            g = self.ground_frame.to_bev(g)
         px, _ = self.camera.project(np.column_stack([g[:, 0] + self.camera.x_m, g[:, 1], np.zeros(len(g))]))
         return self.lens.to_frame(px) if self.lens is not None else px
 
@@ -80,8 +87,9 @@ class Calibration:
                 "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg, "roll_deg": c.roll_deg,
                 "road_yaw_deg": self.evidence.get("road_yaw_deg"), "scale_source": self.evidence.get("scale_source"),
                 "confidence": self.confidence,
+                **({} if self.ground_frame is None else {"ground_frame": self.ground_frame.as_json()}),
                 **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
-                                                         "stability")}}
+                                                         "stability", "survey")}}
 
 
 def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:

@@ -44,6 +44,38 @@ def saved_camera(override, width: int, height: int):
     return cal, SceneGeometry(vp, cam.horizon(), "saved camera", confidence, {})
 
 
+def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
+    """Explicit mode: the pinhole camera of the manifest's surveyed points (or of its homography, sampled), so
+    that road users get 3D boxes and ground-contact points as in metric mode, their ground in the survey's frame;
+    the bare homography (box bottom centres) where no camera above the ground fits the survey."""
+    from topview.camera.calibrate import Calibration
+    from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey, survey_points_of_homography
+
+    flat = explicit_homography(width, height, override.homography, override.image_points, override.ground_points)
+    if override.image_points:
+        image_points, ground_points = np.asarray(override.image_points, float), np.asarray(override.ground_points, float)
+    else:
+        image_points, ground_points = survey_points_of_homography(override.homography, width, height)
+    fit = fit_survey(image_points, ground_points, width, height)
+    if fit is None:
+        flat.evidence["camera_fit"] = (f"no pinhole camera above the ground reprojects the survey within "
+                                       f"{MAX_REPROJECTION_SHARE:.0%} of the image diagonal: box bottom centres are "
+                                       f"taken as ground points")
+        return flat
+    cam = fit.camera
+    ray = cam.R.T @ np.linalg.inv(cam.K) @ np.array([geometry.vp[0], geometry.vp[1], 1.0])
+    road_yaw = override.road_yaw_deg if override.road_yaw_deg is not None else float(np.degrees(np.arctan2(ray[0], ray[1])))
+    confidence = override.confidence if override.confidence is not None else 1.0
+    source = flat.evidence["source"]
+    survey = {"source": source, "points": len(image_points), "reprojection_rms_px": fit.rms_px,
+              **{k: v for k, v in flat.evidence.items() if k == "fit_rms_m"}}
+    return Calibration(cam, "explicit", confidence,
+                       {"road_yaw_deg": road_yaw, "focal_source": f"survey ({source})",
+                        "scale_source": f"survey ({source})", "vp": cam.vanishing_point(
+                            [np.sin(np.radians(road_yaw)), np.cos(np.radians(road_yaw)), 0.0]).tolist(),
+                        "horizon": cam.horizon().tolist(), "survey": survey}, None, fit.frame)
+
+
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
                    vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto",
                    motion: pd.DataFrame | None = None, dash_patterns: DashPatterns | None = None):
@@ -71,8 +103,7 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
         if override is None or not (override.homography or override.image_points):
             raise ValueError("explicit mode needs calibration.homography or image_points/ground_points in the "
                              "manifest")
-        return explicit_homography(w, h, override.homography, override.image_points, override.ground_points), \
-            geometry
+        return surveyed_camera(override, w, h, geometry), geometry
     if mode == "paper":
         z = override.z if override is not None and override.z else 1.0
         x = override.x if override is not None and override.x is not None else 0.0

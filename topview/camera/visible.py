@@ -41,6 +41,16 @@ def visible_ground_polygon(camera, width: int, height: int, max_range_m: float =
     from scipy.spatial import ConvexHull
     from shapely import Point, Polygon
 
+    frame = getattr(camera, "ground_frame", None)
+    if frame is not None:  # a surveyed camera: the polygon of its own BEV, carried to the survey's frame
+        import dataclasses
+
+        bev = visible_ground_polygon(dataclasses.replace(camera, ground_frame=None), width, height, max_range_m,
+                                     samples, max_m_per_px)
+        if not len(bev):
+            return bev
+        poly = frame.from_bev(bev)
+        return poly[::-1] if np.linalg.det(frame.rotation) < 0 else poly  # a left-handed survey: still ccw
     u, v = np.meshgrid(np.linspace(0, width, samples), np.linspace(0, height, samples))
     px = np.column_stack([u.ravel(), v.ravel()])
     ground = np.asarray(camera.to_ground(px), float)

@@ -6,6 +6,8 @@ paper's Algorithm 1 (each track's own trajectory against each of its boxes).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 
@@ -101,6 +103,15 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     only from ground points within :data:`MAX_GROUND_M_PER_PX`, and a speed faster than the road user's class can
     move is left unknown (``heading_source`` says "speed implausible").
     """
+    frame = getattr(calibration, "ground_frame", None)
+    if frame is not None:  # a surveyed camera: fitted in its own BEV, then carried to the survey's frame
+        obs = build_observations(tracks, dataclasses.replace(calibration, ground_frame=None), fps, vp_x, class_sizes)
+        xy = frame.from_bev(obs[["x_m", "y_m"]].to_numpy(float))
+        obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
+        obs["footprint_m"] = list(frame.from_bev(np.stack(obs["footprint_m"].to_numpy()).reshape(-1, 2))
+                                  .reshape(-1, 8))
+        obs["heading_deg"] = frame.heading_from_bev(obs["heading_deg"].to_numpy(float))
+        return obs
     obs = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
     cam = getattr(calibration, "camera", None)
     lens = getattr(calibration, "lens", None)
