@@ -77,6 +77,12 @@ def _initial_pose(H: np.ndarray, width: int, height: int):
     return None
 
 
+def _view_rotation(yaw_rad: float) -> np.ndarray:
+    """BEV -> survey rotation of a camera whose view has compass-like ``yaw`` in the survey's frame: BEV +y (the
+    view) goes to (sin yaw, cos yaw), BEV +x (its right) to (cos yaw, -sin yaw)."""
+    return np.array([[np.cos(yaw_rad), np.sin(yaw_rad)], [-np.sin(yaw_rad), np.cos(yaw_rad)]])
+
+
 def _pinhole(width, height, f, R, centre):
     """The camera in its own BEV frame and the frame's place in the survey's."""
     forward, right = R[2], R[0]
@@ -86,15 +92,19 @@ def _pinhole(width, height, f, R, centre):
     down0 = np.cross(forward, right0)
     roll = np.degrees(np.arctan2(right @ down0, right @ right0))
     camera = PinholeCamera(width, height, float(f), float(centre[2]), float(tilt), 0.0, float(roll))
-    rotation = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
-    return camera, GroundFrame(rotation, centre[:2].copy())
+    return camera, GroundFrame(_view_rotation(yaw), centre[:2].copy())
 
 
-def _reprojection(camera: PinholeCamera, frame: GroundFrame, image_points, ground_points) -> np.ndarray:
+def _project(camera: PinholeCamera, frame: GroundFrame, ground_points) -> np.ndarray:
+    """Pixels of survey ground points; inf for those behind the camera."""
     bev = frame.to_bev(ground_points)
     px, depth = camera.project(np.column_stack([bev, np.zeros(len(bev))]))
     px[depth <= 0] = np.inf
-    return np.linalg.norm(px - image_points, axis=1)
+    return px
+
+
+def _reprojection(camera: PinholeCamera, frame: GroundFrame, image_points, ground_points) -> np.ndarray:
+    return np.linalg.norm(_project(camera, frame, ground_points) - image_points, axis=1)
 
 
 def fit_survey(image_points, ground_points, width: int, height: int) -> SurveyFit | None:
@@ -120,15 +130,11 @@ def fit_survey(image_points, ground_points, width: int, height: int) -> SurveyFi
 
         def build(p):
             cam = PinholeCamera(width, height, float(np.exp(p[0])), float(p[1]), float(p[2]), 0.0, float(p[3]))
-            y = np.radians(p[4])
-            return cam, GroundFrame(np.array([[np.cos(y), np.sin(y)], [-np.sin(y), np.cos(y)]]), p[5:7].copy())
+            return cam, GroundFrame(_view_rotation(np.radians(p[4])), p[5:7].copy())
 
         def residuals(p):
-            cam, fr = build(p)
-            bev = fr.to_bev(ground)
-            px, depth = cam.project(np.column_stack([bev, np.zeros(len(bev))]))
-            r = (px - image_points).ravel()
-            return np.where(np.isfinite(r), r, 1e6) + 1e3 * np.repeat(depth <= 0, 2)
+            r = (_project(*build(p), ground) - image_points).ravel()
+            return np.where(np.isfinite(r), r, 1e6)
 
         sol = least_squares(residuals, x0, method="lm" if len(ground) * 2 >= len(x0) else "trf")
         camera, frame = build(sol.x)

@@ -95,7 +95,9 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     3D box sizes per class over the defaults (:func:`~topview.geometry.box3d.class_sizes`).
 
     ``calibration`` is a metric :class:`Calibration` (3D boxes are fitted) or a homography camera (paper /
-    explicit mode: no 3D camera, so the ground point is the box's bottom centre and there are no 3D corners).
+    explicit mode where no pinhole fits the survey: no 3D camera, so the ground point is the box's bottom centre
+    and there are no 3D corners). A surveyed camera (``ground_frame``) is fitted in its own BEV and carried to the
+    survey's frame.
     A metric camera with a ``lens`` works on its undistorted canvas: the boxes are moved onto it
     (``vp_x`` is a canvas x then) and the 3D corners brought back to the frame's pixels.
 
