@@ -330,9 +330,24 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
                          "position_p95_m": np.percentile(pos_err, 95), "points_on_ground": f"{ok.mean():.0%}"})
         summary.append(f"  {seq}: {len(people)} road users detected ({', '.join(sorted(set(people['class'])))}), "
                        f"f={cal.camera.focal_px:.0f}px ({cal.evidence['focal_source']}), tilt "
-                       f"{cal.camera.tilt_deg:.1f} deg, h={cal.camera.height_m:.2f} m ({cal.evidence['scale_source']})")
+                       f"{cal.camera.tilt_deg:.1f} deg, h={cal.camera.height_m:.2f} m ({cal.evidence['scale_source']})"
+                       f"; {survey_camera_of(px, world, w, h)}")
     print("\n".join(summary))
     return pd.DataFrame(rows).set_index(["sequence", "method"])
+
+
+def survey_camera_of(px: np.ndarray, world: np.ndarray, w: int, h: int, points: int = 300) -> str:
+    """The truth's homography read as a survey (explicit mode's pinhole fit to a sample of its points): the true
+    camera, where it is a centred pinhole, to set beside ours."""
+    from topview.camera.survey import fit_survey
+
+    pick = np.random.default_rng(0).choice(len(px), min(points, len(px)), replace=False)
+    fit = fit_survey(px[pick], world[pick], w, h)
+    if fit is None:
+        return "H.txt fits no pinhole with its principal point at the centre and square pixels"
+    c = fit.camera
+    return (f"H.txt as a survey: f={c.focal_px:.0f}px, tilt {c.tilt_deg:.1f} deg, h={c.height_m:.2f} m, roll "
+            f"{c.roll_deg:.1f} deg ({fit.rms_px:.2f} px RMS)")
 
 
 def _through_lens(lens, frame: np.ndarray, tracks: pd.DataFrame, corners_px: np.ndarray

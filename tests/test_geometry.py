@@ -753,3 +753,22 @@ def test_a_surveyed_cameras_visible_ground_is_its_bevs_carried_to_the_surveys_fr
         assert Polygon(poly).exterior.is_ccw == Polygon(bev).exterior.is_ccw  # the same turn, mirrored or not
         np.testing.assert_allclose(poly.mean(0), _survey_of(CAM, bev, 30.0, [531000.0, 181000.0], mirror).mean(0),
                                    atol=1e-3)
+
+
+@needs_data
+def test_a_real_surveyed_homography_reads_as_a_pinhole_or_is_refused():
+    """ETH's H.txt (a real image <-> ground survey) is a centred pinhole's: the fitted camera reprojects 300 of
+    its annotated points within a pixel and stands above the ground looking down. Hotel's is no such camera
+    (720 x 576 PAL frames) and gets none: explicit mode would keep its homography."""
+    from topview.camera.survey import fit_survey
+
+    def survey(seq):
+        root = DATA / "opentraj_eth" / seq
+        world = np.loadtxt(root / "obsmat.txt")[:, [2, 4]]
+        rc = np.column_stack([world, np.ones(len(world))]) @ np.linalg.inv(np.loadtxt(root / "H.txt")).T
+        pick = np.random.default_rng(0).choice(len(world), 300, replace=False)
+        return (rc[:, [1, 0]] / rc[:, 2:3])[pick], world[pick]
+
+    fit = fit_survey(*survey("seq_eth"), 640, 480)
+    assert fit.rms_px < 1.0 and fit.camera.height_m > 5 and 30 < fit.camera.tilt_deg < 90
+    assert fit_survey(*survey("seq_hotel"), 720, 576) is None
