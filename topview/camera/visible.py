@@ -50,7 +50,7 @@ def visible_ground_polygon(camera, width: int, height: int, max_range_m: float =
         if not len(bev):
             return bev
         poly = frame.from_bev(bev)
-        return poly[::-1] if np.linalg.det(frame.rotation) < 0 else poly  # a left-handed survey: still ccw
+        return poly[::-1] if np.linalg.det(frame.rotation) < 0 else poly  # a left-handed survey: the same turn
     u, v = np.meshgrid(np.linspace(0, width, samples), np.linspace(0, height, samples))
     px = np.column_stack([u.ravel(), v.ravel()])
     ground = np.asarray(camera.to_ground(px), float)
