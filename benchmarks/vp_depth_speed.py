@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from topview.io.video import ClipReader
+from topview.nn.mobilenet_v2 import output_channels
 from topview.vp.cnn import INPUT_SIZE, edges_300, folded_network, load_model
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,7 +36,7 @@ def cut_session(blocks: int):
     model = load_model()
     if blocks < len(model.trunk):
         model.trunk = model.trunk[:blocks]
-        width = [m for m in model.trunk[-1].modules() if isinstance(m, torch.nn.Conv2d)][-1].out_channels
+        width = output_channels(model.trunk)
         for head in (model.head_x, model.head_y):
             head[0] = torch.nn.Linear(width, head[0].out_features)
     buffer = io.BytesIO()

@@ -108,9 +108,8 @@ def surveyed(calibration, geometry, seed: int, clicks_px: float = 1.0, points: i
     from the camera (farthest-point picks from a 12 x 12 grid of pixels, their ground from ``calibration``, the
     truth), each clicked ``clicks_px`` off in the image (Gaussian), through the manifest's explicit mode
     (:func:`topview.camera.select.surveyed_camera`: the pinhole camera fitted to the survey)."""
-    from types import SimpleNamespace
-
     from topview.camera.select import surveyed_camera
+    from topview.io.manifest import CalibrationOverride
 
     w, h = calibration.camera.width, calibration.camera.height
     grid = np.stack(np.meshgrid(np.linspace(0.04, 0.96, 12) * w, np.linspace(0.04, 0.96, 12) * h), -1).reshape(-1, 2)
@@ -122,8 +121,7 @@ def surveyed(calibration, geometry, seed: int, clicks_px: float = 1.0, points: i
         gap = np.min(np.linalg.norm(ground[:, None] - ground[picked][None], axis=2), axis=1)
         picked.append(int(np.argmax(gap)))
     clicked = grid[picked] + np.random.default_rng(seed).normal(0, clicks_px, (points, 2))
-    survey = SimpleNamespace(homography=None, image_points=clicked.tolist(), ground_points=ground[picked].tolist(),
-                             road_yaw_deg=None, confidence=None)
+    survey = CalibrationOverride(mode="explicit", image_points=clicked.tolist(), ground_points=ground[picked].tolist())
     return surveyed_camera(survey, w, h, geometry)
 
 

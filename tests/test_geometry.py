@@ -697,16 +697,14 @@ def test_explicit_mode_fits_3d_boxes_in_the_surveys_frame_and_keeps_the_homograp
     """Through calibrate_clip, a survey gives a metric camera: a car driving away is placed at its true ground
     point (the 3D box's, not the box bottom's), in the survey's frame, heading the survey's way. A survey no
     pinhole over flat ground can produce (one point 15 m off) falls back to the homography and says so."""
-    from types import SimpleNamespace
-
     from topview.camera.homography import HomographyCamera
     from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride
 
     ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
     px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
     survey = _survey_of(CAM, ground, 90.0, [100.0, 200.0])  # the view looks along the survey's -x
-    override = SimpleNamespace(mode="explicit", homography=None, image_points=px.tolist(),
-                               ground_points=survey.tolist(), road_yaw_deg=None, confidence=None)
+    override = CalibrationOverride(mode="explicit", image_points=px.tolist(), ground_points=survey.tolist())
     frame = np.zeros((CAM.height, CAM.width, 3), np.uint8)
     xy = np.column_stack([np.full(50, -1.5), 15 + 10 * np.arange(50) / 25.0])
     tracks = _drive(xy)
@@ -719,17 +717,15 @@ def test_explicit_mode_fits_3d_boxes_in_the_surveys_frame_and_keeps_the_homograp
     assert np.isfinite(np.stack(obs["corners_px"].to_numpy())).all()
     bent = survey.copy()
     bent[2] += [15.0, 0.0]
-    flat, _ = calibrate_clip(frame, tracks, SimpleNamespace(**{**vars(override), "ground_points": bent.tolist()}))
+    flat, _ = calibrate_clip(frame, tracks, override.model_copy(update={"ground_points": bent.tolist()}))
     assert isinstance(flat, HomographyCamera) and "no pinhole camera" in flat.evidence["camera_fit"]
 
 
 def test_explicit_mode_fits_the_pinhole_of_a_manifest_homography_too():
-    from types import SimpleNamespace
-
     from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride
 
-    override = SimpleNamespace(mode="explicit", homography=np.linalg.inv(CAM.image_from_ground()).tolist(),
-                               image_points=None, ground_points=None, road_yaw_deg=None, confidence=None)
+    override = CalibrationOverride(mode="explicit", homography=np.linalg.inv(CAM.image_from_ground()).tolist())
     cal, _ = calibrate_clip(np.zeros((CAM.height, CAM.width, 3), np.uint8), _drive(np.array([[0.0, 20.0]] * 3)),
                             override)
     assert cal.camera.focal_px == pytest.approx(CAM.focal_px, rel=1e-4)

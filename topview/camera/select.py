@@ -48,7 +48,7 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     """Explicit mode: the pinhole camera of the manifest's surveyed points (or of its homography, sampled), so
     that road users get 3D boxes and ground-contact points as in metric mode, their ground in the survey's frame;
     the bare homography (box bottom centres) where no camera above the ground fits the survey."""
-    from topview.camera.calibrate import Calibration
+    from topview.camera.calibrate import Calibration, _angles
     from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey, survey_points_of_homography
 
     flat = explicit_homography(width, height, override.homography, override.image_points, override.ground_points)
@@ -63,8 +63,8 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
                                        f"taken as ground points")
         return flat
     cam = fit.camera
-    ray = cam.R.T @ np.linalg.inv(cam.K) @ np.array([geometry.vp[0], geometry.vp[1], 1.0])
-    road_yaw = override.road_yaw_deg if override.road_yaw_deg is not None else float(np.degrees(np.arctan2(ray[0], ray[1])))
+    road_yaw = override.road_yaw_deg if override.road_yaw_deg is not None else \
+        _angles(geometry.vp, cam.horizon(), cam.focal_px, width, height)[2]
     confidence = override.confidence if override.confidence is not None else 1.0
     source = flat.evidence["source"]
     survey = {"source": source, "points": len(image_points), "reprojection_rms_px": fit.rms_px,

@@ -103,10 +103,6 @@ def _project(camera: PinholeCamera, frame: GroundFrame, ground_points) -> np.nda
     return px
 
 
-def _reprojection(camera: PinholeCamera, frame: GroundFrame, image_points, ground_points) -> np.ndarray:
-    return np.linalg.norm(_project(camera, frame, ground_points) - image_points, axis=1)
-
-
 def fit_survey(image_points, ground_points, width: int, height: int) -> SurveyFit | None:
     """The pinhole camera of >= 4 image <-> ground point pairs (principal point at the image centre, square
     pixels), refined by least squares on the reprojection error; None where no camera above the ground fits
@@ -136,12 +132,12 @@ def fit_survey(image_points, ground_points, width: int, height: int) -> SurveyFi
             r = (_project(*build(p), ground) - image_points).ravel()
             return np.where(np.isfinite(r), r, 1e6)
 
-        sol = least_squares(residuals, x0, method="lm" if len(ground) * 2 >= len(x0) else "trf")
+        sol = least_squares(residuals, x0, method="lm")  # >= 4 pairs: >= 8 residuals for the 7 parameters
         camera, frame = build(sol.x)
         if camera.height_m <= 0:
             continue
         frame = GroundFrame(np.diag([1.0, mirror]) @ frame.rotation, (frame.offset + origin) * [1.0, mirror])
-        rms = float(np.sqrt(np.mean(_reprojection(camera, frame, image_points, ground_points) ** 2)))
+        rms = float(np.sqrt(np.mean(np.sum((_project(camera, frame, ground_points) - image_points) ** 2, axis=1))))
         if best is None or rms < best.rms_px:
             best = SurveyFit(camera, frame, rms)
     if best is None or not best.rms_px <= MAX_REPROJECTION_SHARE * np.hypot(width, height):

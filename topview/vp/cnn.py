@@ -95,7 +95,7 @@ def folded_network(model):
     """The same function as ``model(model.normalise(edges))``, with the input normalisation folded into the stem:
     the three identical, normalised channels and the stem's batch norm become one 2-channel convolution of the
     raw edges and a channel of ones (zero-padded like the normalised input, so the frame's border stays exact).
-    It saves the normalisation's passes over 3 x 300 x 300 floats and a third of the stem (5% of the time in
+    It saves the normalisation's passes over 3 x 300 x 300 floats and a third of the stem (3-8% of the time in
     onnxruntime on 2 cores, ``benchmarks/bench_vp.py``); the outputs agree to 1e-6."""
     import torch
     import torch.nn.functional as F
@@ -112,16 +112,13 @@ def folded_network(model):
             super().__init__()
             self.register_buffer("stem_weight", stem_weight.detach().clone())
             self.register_buffer("stem_bias", (bn.bias - bn.running_mean * scale).detach().clone())
-            self.rest, self.head_x, self.head_y = model.trunk[1:], model.head_x, model.head_y
+            self.model = model
 
         def forward(self, edges):
             x = edges.float().unsqueeze(1)
             x = F.conv2d(torch.cat([x, torch.ones_like(x)], 1), self.stem_weight, self.stem_bias,
                          stride=conv.stride, padding=conv.padding).clamp(0, 6)
-            for block in self.rest:
-                x = block(x)
-            z = x.mean(dim=(2, 3))
-            return torch.cat([self.head_x(z), self.head_y(z)], dim=1)
+            return self.model(x, start=1)  # the regressor's own blocks and heads after its stem
 
     return EdgesToVP().eval()
 
