@@ -15,6 +15,12 @@ cameras:
     lat: 51.5072
     lon: -0.10443
     view: NORTH-Blackfriars Rd
+    # A surveyed camera (explicit mode): >= 4 pixels and where they are on the ground, e.g. clicked on an OS map
+    # (the numbers below show the format only; they are no survey of this camera):
+    # calibration:
+    #   image_points: [[52, 270], [300, 262], [231, 121], [120, 125]]
+    #   ground_points: [[531560.1, 180390.4], [531571.9, 180385.0], [531580.2, 180428.7], [531566.0, 180431.2]]
+    #   ground_crs: EPSG:27700   # or EPSG:4326 with [lon, lat] pairs; unset: metres in a local frame
 
 # The clip archive: a root and a glob, and/or an explicit list of files.
 clips:

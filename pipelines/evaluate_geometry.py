@@ -450,7 +450,8 @@ def synthetic(seeds: int, frames: int = 100,
             for name, cal, vp_x in modes:
                 obs = build_observations(tracks, cal, truth["fps"], float(vp_x))
                 obs = obs.set_index(["frame", "track_id"]).loc[list(zip(objects["frame"], objects["object_id"]))]
-                est = obs[["x_m", "y_m"]].to_numpy()
+                # (a surveyed camera's places in the survey's frame, which is the truth's here)
+                est = obs[["survey_x_m", "survey_y_m"] if "survey_x_m" in obs else ["x_m", "y_m"]].to_numpy()
                 if name.startswith("paper"):
                     # the paper's BEV has no metric scale: give it the best similarity fit to the truth
                     ok = np.isfinite(est).all(1) & (dist < 40)

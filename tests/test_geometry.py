@@ -2,6 +2,7 @@
 
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -693,10 +694,11 @@ def test_a_surveyed_cameras_pinhole_is_recovered_from_its_point_pairs(mirror):
     assert noisy.camera.height_m == pytest.approx(CAM.height_m, rel=0.05)
 
 
-def test_explicit_mode_fits_3d_boxes_in_the_surveys_frame_and_keeps_the_homography_where_no_camera_fits():
+def test_explicit_mode_fits_3d_boxes_and_gives_the_surveys_coordinates_and_keeps_the_homography_where_no_camera_fits():
     """Through calibrate_clip, a survey gives a metric camera: a car driving away is placed at its true ground
-    point (the 3D box's, not the box bottom's), in the survey's frame, heading the survey's way. A survey no
-    pinhole over flat ground can produce (one point 15 m off) falls back to the homography and says so."""
+    point (the 3D box's, not the box bottom's) in the camera's BEV, heading along its view, and at the survey's
+    coordinates of it. A survey no pinhole over flat ground can produce (one point 15 m off) falls back to the
+    homography and says so."""
     from topview.camera.homography import HomographyCamera
     from topview.camera.select import calibrate_clip
     from topview.io.manifest import CalibrationOverride
@@ -711,14 +713,117 @@ def test_explicit_mode_fits_3d_boxes_in_the_surveys_frame_and_keeps_the_homograp
     cal, _ = calibrate_clip(frame, tracks, override)
     assert isinstance(cal, Calibration) and cal.mode == "explicit"
     assert cal.as_json()["survey"]["reprojection_rms_px"] < 1e-3
+    assert "map_pose" not in cal.evidence  # a local frame: the manifest's lat/lon and heading place it
     obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
-    np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), _survey_of(CAM, xy, 90.0, [100.0, 200.0]), atol=0.05)
-    assert np.abs(((obs["heading_deg"].iloc[15:35] + 90 + 180) % 360) - 180).max() < 2  # due -x: -90 deg
+    np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), xy, atol=0.05)
+    np.testing.assert_allclose(obs[["survey_x_m", "survey_y_m"]].to_numpy(), _survey_of(CAM, xy, 90.0, [100.0, 200.0]),
+                               atol=0.05)
+    assert np.abs(obs["heading_deg"].iloc[15:35]).max() < 2  # along the view
     assert np.isfinite(np.stack(obs["corners_px"].to_numpy())).all()
     bent = survey.copy()
     bent[2] += [15.0, 0.0]
     flat, _ = calibrate_clip(frame, tracks, override.model_copy(update={"ground_points": bent.tolist()}))
     assert isinstance(flat, HomographyCamera) and "no pinhole camera" in flat.evidence["camera_fit"]
+
+
+def _camera_entry(calibration: dict, **position):
+    from topview.io.manifest import Camera
+
+    return Camera.model_validate({"id": "00001.08853", "calibration": calibration, **position})
+
+
+#: where the test's camera stands on the national grid, and its view's grid bearing
+SURVEY_E, SURVEY_N, SURVEY_BEARING = 531000.0, 181000.0, 40.0
+
+
+def _grid_survey(ground_bev):
+    """BEV points of CAM as a national-grid survey has them: the camera at (SURVEY_E, SURVEY_N), looking at
+    SURVEY_BEARING."""
+    return np.column_stack(bev_to_bng(ground_bev[:, 0], ground_bev[:, 1], *_lonlat(SURVEY_E, SURVEY_N),
+                                      SURVEY_BEARING))
+
+
+def _lonlat(e, n):
+    from topview.geo import bng_to_lonlat
+
+    return tuple(float(v) for v in bng_to_lonlat(e, n))
+
+
+@pytest.mark.parametrize("crs", ["EPSG:27700", "EPSG:4326"])
+def test_a_survey_in_a_map_crs_places_the_camera_and_its_road_users_on_the_map_by_itself(crs):
+    """Six points clicked on a map (national grid, or lon/lat from a web map) place a camera the manifest gives no
+    lat/lon or heading for: the clip's road users land at their true eastings/northings (within 5 cm), the
+    camera's position and view heading come from the survey, and the BEV stays the camera's own."""
+    from topview.geo import bng_to_lonlat
+    from topview.pipeline import geometry_stage
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    survey = _grid_survey(ground)
+    if crs == "EPSG:4326":
+        survey = np.column_stack(bng_to_lonlat(survey[:, 0], survey[:, 1]))
+    camera = _camera_entry({"image_points": px.tolist(), "ground_points": survey.tolist(), "ground_crs": crs})
+    xy = np.column_stack([np.full(50, -1.5), 15 + 10 * np.arange(50) / 25.0])
+    obs, record, warnings = geometry_stage(Path("unused.mp4"), _drive(xy), 25.0, camera,
+                                           background=np.zeros((CAM.height, CAM.width, 3), np.uint8))
+    np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), xy, atol=0.05)
+    np.testing.assert_allclose(obs[["easting", "northing"]].to_numpy(), _grid_survey(xy), atol=0.05)
+    np.testing.assert_allclose([record["camera_lon"], record["camera_lat"]], _lonlat(SURVEY_E, SURVEY_N), atol=1e-7)
+    assert record["heading_deg"] == pytest.approx(SURVEY_BEARING, abs=0.01)
+    assert "survey" in record["heading_source"] and not [w for w in warnings if "map" in w]
+    assert record["survey"]["crs"] == crs and record["survey"]["frame"] == "EPSG:27700"
+
+
+def test_a_map_survey_that_disagrees_with_the_manifest_says_so_and_a_local_one_in_grid_numbers_is_told_its_crs():
+    from topview.pipeline import geometry_stage
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    survey = {"image_points": px.tolist(), "ground_points": _grid_survey(ground).tolist()}
+    lon, lat = _lonlat(SURVEY_E + 400, SURVEY_N)  # the manifest's lat/lon 400 m east, its heading 90 deg off
+    tracks, frame = _drive(np.array([[0.0, 20.0]] * 3)), np.zeros((CAM.height, CAM.width, 3), np.uint8)
+    _, record, warnings = geometry_stage(Path("unused.mp4"), tracks, 25.0, _camera_entry(
+        survey | {"ground_crs": "EPSG:27700"}, lon=lon, lat=lat, heading_deg=130.0), background=frame)
+    assert any("400 m from its lat/lon" in w for w in warnings) and any("heading_deg 130" in w for w in warnings)
+    assert record["camera_lon"] == pytest.approx(_lonlat(SURVEY_E, SURVEY_N)[0], abs=1e-7)  # the survey's
+    _, record, warnings = geometry_stage(Path("unused.mp4"), tracks, 25.0, _camera_entry(survey, lon=lon, lat=lat),
+                                         background=frame)
+    assert any("look like map coordinates; set calibration.ground_crs" in w for w in warnings)
+
+
+def test_a_map_survey_no_pinhole_fits_still_maps_its_homography():
+    """A bent survey in a map CRS keeps the bare homography (box bottom centres), and its ground still goes to
+    the right eastings/northings (the points that fit, within a few metres of a 15 m typo)."""
+    from topview.camera.homography import HomographyCamera
+    from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18], [-2, 30]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    bent = _grid_survey(ground)
+    bent[2] += [15.0, 0.0]
+    override = CalibrationOverride(image_points=px.tolist(), ground_points=bent.tolist(), ground_crs="EPSG:27700")
+    flat, _ = calibrate_clip(np.zeros((CAM.height, CAM.width, 3), np.uint8), _drive(ground[:3]), override)
+    assert isinstance(flat, HomographyCamera)
+    g = flat.to_ground(px)
+    e, n = bev_to_bng(g[:, 0], g[:, 1], *flat.evidence["map_pose"])
+    assert np.median(np.hypot(e - bent[:, 0], n - bent[:, 1])) < 5.0
+    assert np.abs(g).max() < 100  # the frame is about the survey's centre, not the grid's origin
+
+
+@pytest.mark.parametrize("calibration, message", [
+    ({"image_points": [[0, 0], [1, 0], [1, 1], [0, 1]], "ground_points": [[0, 0], [1, 0], [1, 1], [0, 1]],
+      "ground_crs": "EPSG:2272"}, "US survey foot, not metres"),
+    ({"image_points": [[0, 0], [1, 0], [1, 1], [0, 1]], "ground_points": [[0, 0], [1, 0], [1, 1], [0, 1]],
+      "ground_crs": "EPSG:99999999"}, "unknown CRS"),
+    ({"ground_crs": "EPSG:27700"}, "give them"),
+])
+def test_a_bad_ground_crs_is_a_manifest_error_naming_the_camera(calibration, message):
+    from topview.io.manifest import ManifestError, parse_manifest
+
+    with pytest.raises(ManifestError, match=r"cameras\[0\]\.calibration") as err:
+        parse_manifest({"cameras": [{"id": "00001.08853", "calibration": calibration}]})
+    assert message in str(err.value)
 
 
 def test_explicit_mode_fits_the_pinhole_of_a_manifest_homography_too():
@@ -733,7 +838,9 @@ def test_explicit_mode_fits_the_pinhole_of_a_manifest_homography_too():
     np.testing.assert_allclose(cal.to_ground(CAM.project(np.array([[2.0, 30.0, 0.0]]))[0]), [[2.0, 30.0]], atol=1e-3)
 
 
-def test_a_surveyed_cameras_visible_ground_is_its_bevs_carried_to_the_surveys_frame():
+def test_a_surveyed_cameras_visible_ground_is_its_own_bev_counter_clockwise():
+    """A surveyed camera's visible ground is in its BEV, as its road users' positions are (the pose places both
+    on the map), and is the true camera's, mirrored survey or not; the ring turns counter-clockwise."""
     from topview.camera.survey import fit_survey
     from topview.camera.visible import visible_ground_polygon
     from shapely import Polygon
@@ -741,14 +848,12 @@ def test_a_surveyed_cameras_visible_ground_is_its_bevs_carried_to_the_surveys_fr
     ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
     px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
     bev = visible_ground_polygon(Calibration(CAM, "metric", 1.0, {}), CAM.width, CAM.height)
+    assert Polygon(bev).exterior.is_ccw and Polygon(bev).area > 100
     for mirror in (1.0, -1.0):
         fit = fit_survey(px, _survey_of(CAM, ground, 30.0, [531000.0, 181000.0], mirror), CAM.width, CAM.height)
         poly = visible_ground_polygon(Calibration(fit.camera, "explicit", 1.0, {}, None, fit.frame), CAM.width,
                                       CAM.height)
-        assert Polygon(poly).area == pytest.approx(Polygon(bev).area, rel=1e-3) and Polygon(bev).area > 100
-        assert Polygon(poly).exterior.is_ccw == Polygon(bev).exterior.is_ccw  # the same turn, mirrored or not
-        np.testing.assert_allclose(poly.mean(0), _survey_of(CAM, bev, 30.0, [531000.0, 181000.0], mirror).mean(0),
-                                   atol=1e-3)
+        assert Polygon(poly).symmetric_difference(Polygon(bev)).area < 1e-3 * Polygon(bev).area
 
 
 @needs_data

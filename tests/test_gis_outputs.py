@@ -231,6 +231,54 @@ def test_real_jamcam_clip_to_geopackage(tmp_path):
     assert len(cells) and cells.crs.to_epsg() == 27700
 
 
+@needs_data
+@needs_models
+def test_real_jamcam_clip_surveyed_in_lon_lat_to_geopackage(tmp_path):
+    """A camera the manifest knows only by its survey: six pixels of the Blackfriars Rd clip and where they lie in
+    lon/lat (EPSG:4326, as clicked on a web map; here those of a pinhole like our automatic camera of this view,
+    standing at TfL's position and looking at 350 deg). No lat/lon, no heading: the survey places the camera, its
+    road users and the ground it sees on the national grid, and the report's layers agree with one another."""
+    import yaml
+    import shapely
+
+    from topview.camera.pinhole import PinholeCamera
+    from topview.geo import bev_to_bng, bng_to_lonlat, lonlat_to_bng
+
+    lat, lon, heading = 51.5072, -0.10443, 350.0
+    cam = PinholeCamera(352, 288, 305.0, 12.2, 35.3, 0.0, 0.0)
+    ground = np.array([[-8, 12], [8, 12], [10, 45], [-10, 45], [0, 25.0], [4, 18]])
+    px, _ = cam.project(np.column_stack([ground, np.zeros(len(ground))]))
+    survey = np.column_stack(bng_to_lonlat(*bev_to_bng(ground[:, 0], ground[:, 1], lon, lat, heading)))
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({
+        "cameras": [{"id": "00001.03601", "calibration": {"image_points": px.tolist(),
+                                                          "ground_points": survey.tolist(),
+                                                          "ground_crs": "EPSG:4326"}}],
+        "outputs": {"root": str(tmp_path / "runs")}}))
+    assert main(["run", str(CLIP_03601), "--manifest", str(manifest), "--max-frames", "60", "--no-rerun", "-q"]) == 0
+    run = tmp_path / "runs" / "00001.03601" / CLIP_03601.stem
+    calibration = json.loads((run / "calibration.json").read_text())
+    assert calibration["mode"] == "explicit" and calibration["heading_deg"] == pytest.approx(heading, abs=0.05)
+    assert "survey" in calibration["heading_source"]
+    east, north = lonlat_to_bng(lon, lat)
+    placed = lonlat_to_bng(calibration["camera_lon"], calibration["camera_lat"])
+    assert np.hypot(placed[0] - east, placed[1] - north) < 0.05
+    tracks = pd.read_parquet(run / "tracks.parquet")
+    assert tracks["easting"].notna().mean() > 0.8
+    np.testing.assert_allclose(tracks[["survey_x_m", "survey_y_m"]].dropna().to_numpy(),
+                               tracks.loc[tracks["survey_x_m"].notna(), ["easting", "northing"]].to_numpy(), atol=0.05)
+    assert main(["report", "--manifest", str(manifest), "--date", "2019-06-28", "--out", str(tmp_path / "rep")]) == 0
+    gpkg = tmp_path / "rep" / "2019-06-28" / "00001.03601.gpkg"
+    cams = pyogrio.read_dataframe(gpkg, layer="cameras")
+    assert np.hypot(cams.geometry.x[0] - east, cams.geometry.y[0] - north) < 0.05  # where the survey put it
+    obs = pyogrio.read_dataframe(gpkg, layer="observations")
+    assert obs.crs.to_epsg() == 27700 and len(obs) > 50
+    assert np.hypot(obs.geometry.x - east, obs.geometry.y - north).max() < 200
+    area = pyogrio.read_dataframe(gpkg, layer="camera_areas").geometry.iloc[0]
+    inside = shapely.contains_xy(area.buffer(1.0), obs.geometry.x.to_numpy(), obs.geometry.y.to_numpy())
+    assert inside.mean() > 0.95, inside.mean()  # the seen ground and the road users on it: the same pose
+
+
 def test_calibration_quality_of_a_camera_day():
     """The least confident clip, the clips whose focal length was unstable, those whose speeds were often
     impossible, the median height; clips run without the geometry stage (no calibration.json) count for none of

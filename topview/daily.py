@@ -115,11 +115,15 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
         if not on_map:
             off_map.append(camera_id)
         attrs = {"clips": len(camera_runs)}
-        if cam is not None and cam.has_position:
-            e, n = lonlat_to_bng(cam.lon, cam.lat)
-            pose = next((r.pose for r in camera_runs if r.pose is not None), None)
-            attrs |= {"name": cam.name or "", "view": cam.view or "", "lon": cam.lon, "lat": cam.lat,
-                      "easting": float(e), "northing": float(n), "heading_deg": pose[2] if pose else None}
+        # where the clips placed the camera (its lat/lon, or where its survey in a map CRS puts it), else the table's
+        pose = next((r.pose for r in camera_runs if r.pose is not None), None)
+        if pose is not None or (cam is not None and cam.has_position):
+            lon, lat = pose[:2] if pose is not None else (cam.lon, cam.lat)
+            e, n = lonlat_to_bng(lon, lat)
+            attrs |= {"lon": lon, "lat": lat, "easting": float(e), "northing": float(n),
+                      "heading_deg": pose[2] if pose else None}
+        if cam is not None:
+            attrs |= {"name": cam.name or "", "view": cam.view or ""}
         attrs |= calibration_quality(camera_runs)
         result = analyse_camera(pos, camera_id, origin, attrs, area, cfg, on_map=on_map)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,

@@ -138,23 +138,34 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         "calibration is likely wrong (focal length, height or horizon); those speeds are left "
                         "unknown, and four or more surveyed points (calibration.image_points / ground_points) "
                         "fix the camera")
+    lon, lat = (camera.lon, camera.lat) if camera is not None else (None, None)
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None
     road_yaw = getattr(calibration, "evidence", {}).get("road_yaw_deg")
-    # (a surveyed camera's ground is the survey's frame, not the view's: the road bearing cannot turn it)
-    if heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None \
-            and getattr(calibration, "ground_frame", None) is None:
+    surveyed_pose = getattr(calibration, "evidence", {}).get("map_pose")
+    if surveyed_pose is not None:  # a survey in a map CRS places the camera itself
+        viewed = getattr(calibration, "ground_frame", None) is not None  # a fitted camera, not a bare homography
+        warnings += _pose_disagreements(camera, surveyed_pose, viewed)
+        lon, lat, heading = surveyed_pose
+        heading_source = f"survey (calibration.ground_crs {override.ground_crs})" if viewed else \
+            f"survey (calibration.ground_crs {override.ground_crs}; no camera fits it: the grid's north, not a view)"
+    elif heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None:
         heading = view_heading_from_road(override.road_bearing_deg, road_yaw, traffic_moves_away(obs))
         heading_source = "road bearing in the manifest + dominant track direction"
+    frame_offset = getattr(getattr(calibration, "ground_frame", None), "offset", None)
+    if surveyed_pose is None and frame_offset is not None and np.hypot(*frame_offset) > LOCAL_SURVEY_MAX_M:
+        warnings.append(f"camera {camera.id}'s surveyed ground_points put it {np.hypot(*frame_offset) / 1000:.0f} km "
+                        "from their origin: they look like map coordinates; set calibration.ground_crs (e.g. "
+                        "EPSG:27700) to place the clip on the map from them")
     if camera is None:
         warnings.append("camera not in the manifest: no map coordinates")
-    elif not camera.has_position:
+    elif lon is None or lat is None:
         warnings.append(f"camera {camera.id} has no lat/lon (in the manifest or TfL's metadata): BEV metres only, "
                         "no map coordinates")
     elif heading is None:
         warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
                         "BEV metres only, no map coordinates")
-    obs = add_map_coordinates(obs, camera.lon if camera else None, camera.lat if camera else None, heading)
+    obs = add_map_coordinates(obs, lon, lat, heading)
     from topview.camera.visible import visible_ground_polygon
 
     area = visible_ground_polygon(calibration, frame.shape[1], frame.shape[0]) if mode != "paper" and \
@@ -167,8 +178,38 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
               # observations beyond where the ground is measured: in tracks.parquet, left out of the analytics
               "positions_beyond_precision": int((obs["ground_m_per_px"] > MAX_GROUND_M_PER_PX).sum()),
               "heading_source": heading_source,
-              "camera_lat": camera.lat if camera else None, "camera_lon": camera.lon if camera else None}
+              "camera_lat": lat, "camera_lon": lon}
     return obs, record, warnings
+
+
+#: a local survey frame (no ground_crs) whose origin is farther than this from the camera is likely map coordinates
+LOCAL_SURVEY_MAX_M = 10_000.0
+#: the manifest's camera position / heading further than these from a survey's own: say so (a wrong CRS, swapped
+#: axes, or a manifest entry for another camera)
+POSE_AGREEMENT_M, POSE_AGREEMENT_DEG = 100.0, 20.0
+
+
+def _pose_disagreements(camera, surveyed_pose, viewed: bool = True) -> list[str]:
+    """Where the manifest's own lat/lon or heading_deg disagrees with the camera a survey in a map CRS fixed
+    (``viewed``: the survey fitted a camera, whose pose has a view heading; a bare homography's has none)."""
+    from topview.geo.transform import lonlat_to_bng
+
+    out = []
+    lon, lat, heading = surveyed_pose
+    if not viewed:  # its pose is the grid about the survey's centre: neither where the camera stands nor looks
+        return out
+    if camera is not None and camera.has_position:
+        d = float(np.hypot(*(np.subtract(lonlat_to_bng(camera.lon, camera.lat), lonlat_to_bng(lon, lat)))))
+        if d > POSE_AGREEMENT_M:
+            out.append(f"camera {camera.id}: the survey (calibration.ground_crs) puts the camera {d:.0f} m from its "
+                       f"lat/lon in the manifest or TfL's metadata; the survey's position is used (check the CRS "
+                       "and the order of the ground_points' coordinates)")
+    if camera is not None and camera.heading_deg is not None:
+        turn = abs((camera.heading_deg - heading + 180) % 360 - 180)
+        if turn > POSE_AGREEMENT_DEG:
+            out.append(f"camera {camera.id}: the survey's view heading is {heading:.0f} deg, the manifest's "
+                       f"heading_deg {camera.heading_deg:.0f} deg; the survey's is used")
+    return out
 
 
 def _camera_for_view(camera, manifest: Manifest, clip: Path, background: np.ndarray):

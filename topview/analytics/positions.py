@@ -44,17 +44,13 @@ def check_positions(pos: pd.DataFrame, source: str = "positions") -> pd.DataFram
 
 def to_bng(pos: pd.DataFrame, crs: str) -> pd.DataFrame:
     """Positions reprojected to the British National Grid (a no-op when already there)."""
-    from pyproj import CRS, Transformer
+    from topview.geo.transform import crs_to_bng
 
-    src = CRS.from_user_input(crs)
-    if src == CRS.from_user_input(BNG):
-        return pos
-    if not src.is_projected and not src.is_geographic:
-        raise PositionsError(f"CRS {crs} is neither projected nor geographic")
-    tf = Transformer.from_crs(src, BNG, always_xy=True)
-    out = pos.copy()
-    out["x"], out["y"] = tf.transform(out["x"].to_numpy(), out["y"].to_numpy())
-    return out
+    try:
+        x, y = crs_to_bng(pos["x"].to_numpy(), pos["y"].to_numpy(), crs)
+    except ValueError as err:
+        raise PositionsError(str(err)) from err
+    return pos.assign(x=x, y=y)
 
 
 def from_observations(obs: pd.DataFrame, camera_id: str, clip: str, day_offset_s: float,

@@ -89,7 +89,7 @@ class Calibration:
                 "confidence": self.confidence,
                 **({} if self.ground_frame is None else {"ground_frame": self.ground_frame.as_json()}),
                 **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
-                                                         "stability", "survey")}}
+                                                         "stability", "survey", "map_pose")}}
 
 
 def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:

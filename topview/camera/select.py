@@ -44,20 +44,42 @@ def saved_camera(override, width: int, height: int):
     return cal, SceneGeometry(vp, cam.horizon(), "saved camera", confidence, {})
 
 
+def survey_pairs(override, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """The manifest survey's image <-> ground point pairs (a homography's own, sampled: see
+    :func:`~topview.camera.survey.survey_points_of_homography`); the ground in the national grid (EPSG:27700)
+    when the survey gives its ``ground_crs``."""
+    from topview.camera.survey import survey_points_of_homography
+    from topview.geo.transform import crs_to_bng
+
+    if override.image_points:
+        image_points, ground = np.asarray(override.image_points, float), np.asarray(override.ground_points, float)
+    else:
+        image_points, ground = survey_points_of_homography(override.homography, width, height)
+    if override.ground_crs:
+        ground = np.column_stack(crs_to_bng(ground[:, 0], ground[:, 1], override.ground_crs))
+    return image_points, ground
+
+
 def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     """Explicit mode: the pinhole camera of the manifest's surveyed points (or of its homography, sampled), so
-    that road users get 3D boxes and ground-contact points as in metric mode, their ground in the survey's frame;
-    the bare homography (box bottom centres) where no camera above the ground fits the survey."""
+    that road users get 3D boxes and ground-contact points as in metric mode, in its BEV, and their place in the
+    survey's frame (``to_ground``); the bare homography (box bottom centres) where no camera above the ground fits
+    the survey. A survey in a map CRS (``ground_crs``) places the camera itself: ``evidence["map_pose"]``."""
     from topview.camera.calibrate import Calibration, _angles
-    from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey, survey_points_of_homography
+    from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey
+    from topview.geo.transform import map_pose
 
-    flat = explicit_homography(width, height, override.homography, override.image_points, override.ground_points)
-    if override.image_points:
-        image_points, ground_points = np.asarray(override.image_points, float), np.asarray(override.ground_points, float)
-    else:
-        image_points, ground_points = survey_points_of_homography(override.homography, width, height)
-    fit = fit_survey(image_points, ground_points, width, height)
+    image_points, ground_points = survey_pairs(override, width, height)
+    on_map = override.ground_crs is not None
+    fit = fit_survey(image_points, ground_points, width, height, right_handed=on_map)
     if fit is None:
+        if on_map:  # no camera: the frame is the grid's, about the survey's centre (metres stay small)
+            centre = ground_points.mean(axis=0)
+            flat = explicit_homography(width, height, None, image_points, ground_points - centre)
+            flat.evidence["map_pose"] = map_pose(*centre, 0.0)
+        else:
+            flat = explicit_homography(width, height, override.homography, override.image_points,
+                                       override.ground_points)
         flat.evidence["camera_fit"] = (f"no pinhole camera above the ground reprojects the survey within "
                                        f"{MAX_REPROJECTION_SHARE:.0%} of the image diagonal: box bottom centres are "
                                        f"taken as ground points")
@@ -66,14 +88,16 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     road_yaw = override.road_yaw_deg if override.road_yaw_deg is not None else \
         _angles(geometry.vp, cam.horizon(), cam.focal_px, width, height)[2]
     confidence = override.confidence if override.confidence is not None else 1.0
-    source = flat.evidence["source"]
+    source = "homography from the manifest" if not override.image_points else \
+        f"{len(image_points)} surveyed point pairs"
     survey = {"source": source, "points": len(image_points), "reprojection_rms_px": fit.rms_px,
-              **{k: v for k, v in flat.evidence.items() if k == "fit_rms_m"}}
-    return Calibration(cam, "explicit", confidence,
-                       {"road_yaw_deg": road_yaw, "focal_source": f"survey ({source})",
-                        "scale_source": f"survey ({source})", "vp": cam.vanishing_point(
-                            [np.sin(np.radians(road_yaw)), np.cos(np.radians(road_yaw)), 0.0]).tolist(),
-                        "horizon": cam.horizon().tolist(), "survey": survey}, None, fit.frame)
+              **({"crs": override.ground_crs, "frame": "EPSG:27700"} if on_map else {})}
+    evidence = {"road_yaw_deg": road_yaw, "focal_source": f"survey ({source})", "scale_source": f"survey ({source})",
+                "vp": cam.vanishing_point([np.sin(np.radians(road_yaw)), np.cos(np.radians(road_yaw)), 0.0]).tolist(),
+                "horizon": cam.horizon().tolist(), "survey": survey}
+    if on_map:
+        evidence["map_pose"] = map_pose(*fit.frame.offset, fit.frame.view_bearing_deg())
+    return Calibration(cam, "explicit", confidence, evidence, None, fit.frame)
 
 
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,

@@ -42,6 +42,11 @@ class GroundFrame:
         d = np.column_stack([np.sin(h), np.cos(h)]) @ self.rotation.T
         return np.degrees(np.arctan2(d[:, 0], d[:, 1]))
 
+    def view_bearing_deg(self) -> float:
+        """The direction of the camera's view (BEV +y) in the survey's frame, clockwise from its +y axis (grid
+        north for a national-grid survey)."""
+        return float(np.degrees(np.arctan2(self.rotation[0, 1], self.rotation[1, 1])) % 360)
+
     def as_json(self) -> dict:
         return {"rotation": self.rotation.tolist(), "offset_m": self.offset.tolist()}
 
@@ -103,15 +108,17 @@ def _project(camera: PinholeCamera, frame: GroundFrame, ground_points) -> np.nda
     return px
 
 
-def fit_survey(image_points, ground_points, width: int, height: int) -> SurveyFit | None:
+def fit_survey(image_points, ground_points, width: int, height: int,
+               right_handed: bool = False) -> SurveyFit | None:
     """The pinhole camera of >= 4 image <-> ground point pairs (principal point at the image centre, square
     pixels), refined by least squares on the reprojection error; None where no camera above the ground fits
-    (then explicit mode keeps the bare homography)."""
+    (then explicit mode keeps the bare homography). ``right_handed``: the survey's frame is known to be (a map
+    grid: x east, y north), so no mirrored fit is tried."""
     from scipy.optimize import least_squares
 
     image_points, ground_points = np.asarray(image_points, float), np.asarray(ground_points, float)
     best = None
-    for mirror in (1.0, -1.0):  # the survey's frame may be left-handed (e.g. x east, y south)
+    for mirror in (1.0,) if right_handed else (1.0, -1.0):  # a local frame may be left-handed (x east, y south)
         ground = ground_points * [1.0, mirror]
         origin = ground.mean(axis=0)  # survey coordinates may be national-grid metres: fit about their centre
         ground = ground - origin

@@ -40,17 +40,12 @@ def visible_ground_polygon(camera, width: int, height: int, max_range_m: float =
     """
     from scipy.spatial import ConvexHull
     from shapely import Point, Polygon
+    from shapely.geometry.polygon import orient
 
-    frame = getattr(camera, "ground_frame", None)
-    if frame is not None:  # a surveyed camera: the polygon of its own BEV, carried to the survey's frame
+    if getattr(camera, "ground_frame", None) is not None:  # a surveyed camera: its own BEV, as its road users'
         import dataclasses
 
-        bev = visible_ground_polygon(dataclasses.replace(camera, ground_frame=None), width, height, max_range_m,
-                                     samples, max_m_per_px)
-        if not len(bev):
-            return bev
-        poly = frame.from_bev(bev)
-        return poly[::-1] if np.linalg.det(frame.rotation) < 0 else poly  # a left-handed survey: the same turn
+        camera = dataclasses.replace(camera, ground_frame=None)
     u, v = np.meshgrid(np.linspace(0, width, samples), np.linspace(0, height, samples))
     px = np.column_stack([u.ravel(), v.ravel()])
     ground = np.asarray(camera.to_ground(px), float)
@@ -67,4 +62,4 @@ def visible_ground_polygon(camera, width: int, height: int, max_range_m: float =
     area = Polygon(hull).intersection(Point(0, 0).buffer(max_range_m, 64))
     if area.is_empty or area.geom_type != "Polygon":
         return np.zeros((0, 2))
-    return np.asarray(area.exterior.coords)[:-1]
+    return np.asarray(orient(area, 1.0).exterior.coords)[:-1]

@@ -85,7 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     cam.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
     cam.add_argument("--camera", default=None, help="camera id (default: parsed from the file name)")
     cam.add_argument("--max-frames", type=int, default=None)
-    cam.add_argument("--to-ground", nargs="+", metavar="X,Y", help="image points to map to ground metres")
+    cam.add_argument("--to-ground", nargs="+", metavar="X,Y",
+                     help="image points to map to ground metres (the BEV; a surveyed camera: the survey's frame, "
+                          "the national grid for one with calibration.ground_crs)")
     cam.add_argument("--lane-width", type=float, default=None, metavar="M",
                      help="lane width of the road in metres where its standard is known (default: the manifest's "
                           "calibration.lane_width_m, else 3.5); it scales a still's lane markings")

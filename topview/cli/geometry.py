@@ -124,7 +124,15 @@ def cmd_camera(args: argparse.Namespace) -> int:
         except ValueError:
             print(f"error: --to-ground takes X,Y pixel pairs, got {args.to_ground}", file=sys.stderr)
             return 2
-        out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in calibration.to_ground(pts)]
+        ground = calibration.to_ground(pts)
+        pose = calibration.evidence.get("map_pose")
+        if pose is not None:  # a survey in a map CRS: its ground on the national grid
+            if getattr(calibration, "ground_frame", None) is None:  # (a bare homography's frame is about its centre)
+                from topview.geo.transform import bev_to_bng
+
+                ground = np.column_stack(bev_to_bng(ground[:, 0], ground[:, 1], *pose))
+            out["ground_crs"] = "EPSG:27700"
+        out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in ground]
     if args.save:
         error = _save_pooled_camera(args, camera, calibration, frame.shape, out)
         if error:

@@ -29,6 +29,34 @@ def bng_to_lonlat(easting, northing) -> tuple[np.ndarray, np.ndarray]:
     return _transformer(BNG, WGS84).transform(np.asarray(easting, float), np.asarray(northing, float))
 
 
+def ground_crs(crs: str):
+    """The pyproj CRS of a user's ground coordinates, checked: a projected CRS in metres or a geographic one
+    (lon, lat); a ValueError that says which otherwise."""
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        c = CRS.from_user_input(crs)
+    except CRSError as err:
+        raise ValueError(f"unknown CRS {crs!r} ({err})") from err
+    if c.is_projected:
+        unit = c.axis_info[0].unit_name if c.axis_info else ""
+        if unit not in ("metre", "meter"):
+            raise ValueError(f"CRS {crs!r} is projected in {unit or 'unknown units'}, not metres")
+    elif not c.is_geographic:
+        raise ValueError(f"CRS {crs!r} is neither projected (metres) nor geographic (lon, lat)")
+    return c
+
+
+def crs_to_bng(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
+    """Easting/northing of points given in ``crs`` (x, y in the CRS's own order: lon, lat for a geographic one)."""
+    c = ground_crs(crs)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if c.equals(BNG):
+        return x, y
+    return _transformer(c.to_wkt(), BNG).transform(x, y)
+
+
 def bev_to_bng(x_m, y_m, camera_lon: float, camera_lat: float, heading_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """Easting/northing of BEV points; ``heading_deg`` is the view direction clockwise from grid north.
 
@@ -39,3 +67,10 @@ def bev_to_bng(x_m, y_m, camera_lon: float, camera_lat: float, heading_deg: floa
     h = np.radians(heading_deg)
     x, y = np.asarray(x_m, float), np.asarray(y_m, float)
     return e0 + x * np.cos(h) + y * np.sin(h), n0 - x * np.sin(h) + y * np.cos(h)
+
+
+def map_pose(easting: float, northing: float, heading_deg: float) -> list[float]:
+    """[lon, lat, heading] of a BEV frame whose origin is at (``easting``, ``northing``) and whose +y has grid
+    bearing ``heading_deg``: the pose :func:`bev_to_bng` places it on the map with."""
+    lon, lat = bng_to_lonlat(easting, northing)
+    return [float(lon), float(lat), float(heading_deg % 360)]

@@ -96,8 +96,9 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
 
     ``calibration`` is a metric :class:`Calibration` (3D boxes are fitted) or a homography camera (paper /
     explicit mode where no pinhole fits the survey: no 3D camera, so the ground point is the box's bottom centre
-    and there are no 3D corners). A surveyed camera (``ground_frame``) is fitted in its own BEV and carried to the
-    survey's frame.
+    and there are no 3D corners). A surveyed camera (``ground_frame``) is fitted in its own BEV like any other
+    (``x_m, y_m``, footprints and headings: origin under the camera, +y along its view) and its road users'
+    places in the survey's frame are added as ``survey_x_m, survey_y_m``.
     A metric camera with a ``lens`` works on its undistorted canvas: the boxes are moved onto it
     (``vp_x`` is a canvas x then) and the 3D corners brought back to the frame's pixels.
 
@@ -106,13 +107,10 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     move is left unknown (``heading_source`` says "speed implausible").
     """
     frame = getattr(calibration, "ground_frame", None)
-    if frame is not None:  # a surveyed camera: fitted in its own BEV, then carried to the survey's frame
+    if frame is not None:  # a surveyed camera: fitted in its own BEV; its survey's coordinates beside
         obs = build_observations(tracks, dataclasses.replace(calibration, ground_frame=None), fps, vp_x, class_sizes)
         xy = frame.from_bev(obs[["x_m", "y_m"]].to_numpy(float))
-        obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
-        obs["footprint_m"] = list(frame.from_bev(np.stack(obs["footprint_m"].to_numpy()).reshape(-1, 2))
-                                  .reshape(-1, 8))
-        obs["heading_deg"] = frame.heading_from_bev(obs["heading_deg"].to_numpy(float))
+        obs["survey_x_m"], obs["survey_y_m"] = xy[:, 0], xy[:, 1]
         return obs
     obs = tracks.sort_values(["track_id", "frame"], kind="stable").reset_index(drop=True)
     cam = getattr(calibration, "camera", None)

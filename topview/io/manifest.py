@@ -45,6 +45,11 @@ class CalibrationOverride(_Strict):
     homography: list[list[float]] | None = Field(None, description="3x3 image -> ground (metres)")
     image_points: list[tuple[float, float]] | None = None
     ground_points: list[tuple[float, float]] | None = None
+    ground_crs: str | None = Field(None, description="explicit mode: the CRS of ground_points (or of the "
+                                   "homography's ground), e.g. EPSG:27700, or EPSG:4326 for lon/lat clicked on a "
+                                   "web map; the survey then places the camera and its road users on the map "
+                                   "itself (no lat/lon or heading needed). Unset: metres in a local frame of the "
+                                   "surveyor's choosing, placed on the map by the camera's lat/lon and heading_deg")
     road_bearing_deg: float | None = Field(None, ge=0, lt=360)
     lane_width_m: float | None = Field(None, ge=LANE_WIDTH_RANGE_M[0], le=LANE_WIDTH_RANGE_M[1],
                                        description="metric mode: width of the painted lanes, the lane markings' "
@@ -72,6 +77,12 @@ class CalibrationOverride(_Strict):
             raise ValueError("homography must be a 3x3 list of lists")
         if (self.image_points is None) != (self.ground_points is None):
             raise ValueError("image_points and ground_points must be given together")
+        if self.ground_crs is not None:
+            if self.image_points is None and self.homography is None:
+                raise ValueError("ground_crs is the CRS of ground_points or of the homography's ground: give them")
+            from topview.geo.transform import ground_crs
+
+            ground_crs(self.ground_crs)
         if self.image_points is not None:
             if len(self.image_points) != len(self.ground_points):
                 raise ValueError(f"{len(self.image_points)} image_points but {len(self.ground_points)} ground_points")
@@ -348,7 +359,8 @@ class Manifest(_Strict):
             # the entry's own keys over TfL's (a heading or a calibration added to a TfL camera)
             table[cam.id] = (Camera.model_validate(tfl.model_dump() | cam.model_dump(exclude_unset=True)) if tfl
                              else cam)
-            if not table[cam.id].has_position:
+            surveyed_on_map = cam.calibration is not None and cam.calibration.ground_crs is not None
+            if not table[cam.id].has_position and not surveyed_on_map:
                 log.warning("%s: cameras[%d] (%s) has no lat/lon, here or in TfL's metadata: its clips get BEV "
                             "metres, no map positions", self.source or "<manifest>", i, cam.id)
         return table
