@@ -720,10 +720,30 @@ def test_explicit_mode_fits_3d_boxes_and_gives_the_surveys_coordinates_and_keeps
                                atol=0.05)
     assert np.abs(obs["heading_deg"].iloc[15:35]).max() < 2  # along the view
     assert np.isfinite(np.stack(obs["corners_px"].to_numpy())).all()
+    assert len(cal.as_json()["survey"]["reprojection_px"]) == 6
     bent = survey.copy()
     bent[2] += [15.0, 0.0]
     flat, _ = calibrate_clip(frame, tracks, override.model_copy(update={"ground_points": bent.tolist()}))
     assert isinstance(flat, HomographyCamera) and "no pinhole camera" in flat.evidence["camera_fit"]
+    # the point to check is named, with how far the others' camera puts it
+    assert f"without point 2 (pixel {np.round(px[2], 1).tolist()})" in flat.evidence["camera_fit"]
+    assert "15.0 m from its surveyed ground point" in flat.evidence["camera_fit"]
+
+
+def test_a_survey_point_a_few_metres_off_still_fits_and_stands_out_in_the_residuals():
+    """Three metres of typo on one of six points still fits a camera within 1% of the diagonal; its residual is
+    the largest, so the survey's record says which point to check."""
+    from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    off = ground.copy()
+    off[4] += [0.0, 3.0]
+    cal, _ = calibrate_clip(np.zeros((CAM.height, CAM.width, 3), np.uint8), _drive(ground[:3]),
+                            CalibrationOverride(image_points=px.tolist(), ground_points=off.tolist()))
+    residuals = cal.as_json()["survey"]["reprojection_px"]
+    assert isinstance(cal, Calibration) and int(np.argmax(residuals)) == 4 and max(residuals) > 2 * sorted(residuals)[-2]
 
 
 def _camera_entry(calibration: dict, **position):

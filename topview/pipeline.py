@@ -121,6 +121,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     override = camera.calibration if camera is not None else None
     calibration, geometry = calibrate_clip(frame, tracks, override, mode, class_sizes=class_sizes, motion=motion,
                                            dash_patterns=dash_patterns)
+    camera_fit = getattr(calibration, "evidence", {}).get("camera_fit")
+    if camera_fit:  # a survey no camera fits: its points need a look
+        warnings.append(f"camera {camera.id}'s survey (calibration.image_points / ground_points): {camera_fit}")
     stability = getattr(calibration, "evidence", {}).get("stability")
     if stability is not None and not stability["stable"]:
         from topview.camera.stability import focal_copies

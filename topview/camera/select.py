@@ -66,7 +66,7 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     survey's frame (``to_ground``); the bare homography (box bottom centres) where no camera above the ground fits
     the survey. A survey in a map CRS (``ground_crs``) places the camera itself: ``evidence["map_pose"]``."""
     from topview.camera.calibrate import Calibration, _angles
-    from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey
+    from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey, odd_point_out, reprojection_px
     from topview.geo.transform import map_pose
 
     image_points, ground_points = survey_pairs(override, width, height)
@@ -80,9 +80,13 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
         else:
             flat = explicit_homography(width, height, override.homography, override.image_points,
                                        override.ground_points)
-        flat.evidence["camera_fit"] = (f"no pinhole camera above the ground reprojects the survey within "
-                                       f"{MAX_REPROJECTION_SHARE:.0%} of the image diagonal: box bottom centres are "
-                                       f"taken as ground points")
+        odd = odd_point_out(image_points, ground_points, width, height, right_handed=on_map)
+        flat.evidence["camera_fit"] = (
+            f"no pinhole camera above the ground reprojects the survey within {MAX_REPROJECTION_SHARE:.0%} of the "
+            f"image diagonal: box bottom centres are taken as ground points"
+            + ("" if odd is None else f"; without point {odd[0]} (pixel {np.round(image_points[odd[0]], 1).tolist()}) "
+               f"the others fit one, which puts that pixel {odd[1]:.1f} m from its surveyed ground point: check it "
+               "(a typo, or a point off the road's plane)"))
         return flat
     cam = fit.camera
     road_yaw = override.road_yaw_deg if override.road_yaw_deg is not None else \
@@ -90,7 +94,9 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     confidence = override.confidence if override.confidence is not None else 1.0
     source = "homography from the manifest" if not override.image_points else \
         f"{len(image_points)} surveyed point pairs"
+    miss = reprojection_px(fit, image_points, ground_points)
     survey = {"source": source, "points": len(image_points), "reprojection_rms_px": fit.rms_px,
+              "reprojection_px": np.round(miss, 2).tolist(),  # per point: the one to check first is the largest
               **({"crs": override.ground_crs, "frame": "EPSG:27700"} if on_map else {})}
     evidence = {"road_yaw_deg": road_yaw, "focal_source": f"survey ({source})", "scale_source": f"survey ({source})",
                 "vp": cam.vanishing_point([np.sin(np.radians(road_yaw)), np.cos(np.radians(road_yaw)), 0.0]).tolist(),

@@ -108,6 +108,11 @@ def _project(camera: PinholeCamera, frame: GroundFrame, ground_points) -> np.nda
     return px
 
 
+def reprojection_px(fit: SurveyFit, image_points, ground_points) -> np.ndarray:
+    """How far (pixels) the fitted camera puts each surveyed ground point from its clicked pixel."""
+    return np.hypot(*(_project(fit.camera, fit.frame, ground_points) - np.asarray(image_points, float)).T)
+
+
 def fit_survey(image_points, ground_points, width: int, height: int,
                right_handed: bool = False) -> SurveyFit | None:
     """The pinhole camera of >= 4 image <-> ground point pairs (principal point at the image centre, square
@@ -144,12 +149,35 @@ def fit_survey(image_points, ground_points, width: int, height: int,
         if camera.height_m <= 0:
             continue
         frame = GroundFrame(np.diag([1.0, mirror]) @ frame.rotation, (frame.offset + origin) * [1.0, mirror])
-        rms = float(np.sqrt(np.mean(np.sum((_project(camera, frame, ground_points) - image_points) ** 2, axis=1))))
+        fit = SurveyFit(camera, frame, 0.0)
+        rms = float(np.sqrt(np.mean(reprojection_px(fit, image_points, ground_points) ** 2)))
         if best is None or rms < best.rms_px:
             best = SurveyFit(camera, frame, rms)
     if best is None or not best.rms_px <= MAX_REPROJECTION_SHARE * np.hypot(width, height):
         return None
     return best
+
+
+def odd_point_out(image_points, ground_points, width: int, height: int,
+                  right_handed: bool = False) -> tuple[int, float] | None:
+    """Where a survey of >= 5 points fits no camera: the one point without which the others fit one (the best
+    fitting such camera), and how far, in ground units, that camera puts its pixel from its surveyed ground
+    point (inf: above the camera's horizon); None where no single point explains it. A typo, or a point off the
+    road's plane (a kerb top, a bridge), is what a surveyor checks first."""
+    image_points, ground_points = np.asarray(image_points, float), np.asarray(ground_points, float)
+    n = len(image_points)
+    best = None
+    for i in range(n) if n >= 5 else ():
+        keep = np.arange(n) != i
+        fit = fit_survey(image_points[keep], ground_points[keep], width, height, right_handed)
+        if fit is not None and (best is None or fit.rms_px < best[0].rms_px):
+            best = fit, i
+    if best is None:
+        return None
+    fit, i = best
+    bev = fit.camera.ground_from_image(image_points[i:i + 1]) - [fit.camera.x_m, 0.0]
+    miss = float(np.hypot(*(fit.frame.from_bev(bev)[0] - ground_points[i])))
+    return i, miss if np.isfinite(miss) else float("inf")
 
 
 def survey_points_of_homography(H_image_to_ground, width: int, height: int, n: int = 8):
