@@ -829,6 +829,14 @@ def test_a_map_survey_no_pinhole_fits_still_maps_its_homography():
     e, n = bev_to_bng(g[:, 0], g[:, 1], *flat.evidence["map_pose"])
     assert np.median(np.hypot(e - bent[:, 0], n - bent[:, 1])) < 5.0
     assert np.abs(g).max() < 100  # the frame is about the survey's centre, not the grid's origin
+    # its visible ground, which has no camera to be in front of, holds every surveyed pixel's ground
+    from shapely import Polygon, contains_xy
+
+    from topview.camera.visible import visible_ground_polygon
+
+    ring = visible_ground_polygon(flat, CAM.width, CAM.height)
+    area = Polygon(np.column_stack(bev_to_bng(ring[:, 0], ring[:, 1], *flat.evidence["map_pose"])))
+    assert contains_xy(area.buffer(0.01), e, n).all()
 
 
 @pytest.mark.parametrize("calibration, message", [

@@ -51,15 +51,18 @@ def visible_ground_polygon(camera, width: int, height: int, max_range_m: float =
     ground = np.asarray(camera.to_ground(px), float)
     ok = np.isfinite(ground).all(1) & (ground_m_per_px(camera.to_ground, px, ground) <= max_m_per_px)
     ground = ground[ok]
-    # rows just below the horizon map very far (and their sign is unstable): keep those in front, in range
-    ground = ground[(ground[:, 1] > 0) & (np.hypot(ground[:, 0], ground[:, 1]) <= 4 * max_range_m)]
+    # a bare surveyed homography's frame is the survey's: it has no camera to be in front of or in range of (its
+    # horizon is already cut, and the precision limit keeps the rows just below it out)
+    under_camera = getattr(camera, "camera", None) is not None
+    if under_camera:  # rows just below the horizon map very far (and their sign is unstable): those in front, in range
+        ground = ground[(ground[:, 1] > 0) & (np.hypot(ground[:, 0], ground[:, 1]) <= 4 * max_range_m)]
     if len(ground) < 3:
         return np.zeros((0, 2))
     try:
         hull = ground[ConvexHull(ground).vertices]
     except Exception:  # noqa: BLE001 - degenerate (collinear) samples: no area
         return np.zeros((0, 2))
-    area = Polygon(hull).intersection(Point(0, 0).buffer(max_range_m, 64))
+    area = Polygon(hull).intersection(Point(0, 0).buffer(max_range_m, 64)) if under_camera else Polygon(hull)
     if area.is_empty or area.geom_type != "Polygon":
         return np.zeros((0, 2))
     return np.asarray(orient(area, 1.0).exterior.coords)[:-1]
