@@ -255,7 +255,7 @@ def test_real_jamcam_clip_surveyed_in_lon_lat_to_geopackage(tmp_path):
                                                           "ground_points": survey.tolist(),
                                                           "ground_crs": "EPSG:4326"}}],
         "outputs": {"root": str(tmp_path / "runs")}}))
-    assert main(["run", str(CLIP_03601), "--manifest", str(manifest), "--max-frames", "60", "--no-rerun", "-q"]) == 0
+    assert main(["run", str(CLIP_03601), "--manifest", str(manifest), "--max-frames", "60", "--no-frames", "-q"]) == 0
     run = tmp_path / "runs" / "00001.03601" / CLIP_03601.stem
     calibration = json.loads((run / "calibration.json").read_text())
     assert calibration["mode"] == "explicit" and calibration["heading_deg"] == pytest.approx(heading, abs=0.05)
@@ -263,6 +263,11 @@ def test_real_jamcam_clip_surveyed_in_lon_lat_to_geopackage(tmp_path):
     east, north = lonlat_to_bng(lon, lat)
     placed = lonlat_to_bng(calibration["camera_lon"], calibration["camera_lat"])
     assert np.hypot(placed[0] - east, placed[1] - north) < 0.05
+    # the recording's map view shows the camera there too
+    from topview.outputs.rerun_log import read_recording
+
+    shown = read_recording(run / "recording.rrd")["/map/camera:GeoPoints:positions"].dropna().iloc[0]
+    np.testing.assert_allclose(np.stack([np.asarray(v, float) for v in shown]).ravel(), [lat, lon], atol=1e-6)
     tracks = pd.read_parquet(run / "tracks.parquet")
     assert tracks["easting"].notna().mean() > 0.8
     np.testing.assert_allclose(tracks[["survey_x_m", "survey_y_m"]].dropna().to_numpy(),

@@ -259,11 +259,13 @@ def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: in
 
         blurred = out_dir / f".blurred-{info.path.stem}.mp4"
         video = write_blurred(info.path, blurred, tracks, max_frames=frames)
+    # where the geometry stage placed the camera (a survey in a map CRS places it itself), else the manifest's
+    placed = (calibration or {}).get("camera_lon"), (calibration or {}).get("camera_lat")
+    lonlat = placed if None not in placed else (camera.lonlat if camera else None)
     try:
         write_recording(out_dir / "recording.rrd", clip_id=recording_id(info.camera_id, out_dir.name),
                         tracks=tracks, num_frames=frames, video_path=video, fps=info.fps, calibration=calibration,
-                        contacts=clip_contacts(tracks, threshold_m),
-                        camera_lonlat=camera.lonlat if camera else None,
+                        contacts=clip_contacts(tracks, threshold_m), camera_lonlat=lonlat,
                         size=(info.width, info.height))
     finally:
         if blurred is not None:
