@@ -36,12 +36,6 @@ class GroundFrame:
     def to_bev(self, xy) -> np.ndarray:
         return (np.asarray(xy, float).reshape(-1, 2) - self.offset) @ self.rotation
 
-    def heading_from_bev(self, heading_deg) -> np.ndarray:
-        """Compass-like headings (from +y toward +x) of BEV directions, in the survey frame."""
-        h = np.radians(np.asarray(heading_deg, float))
-        d = np.column_stack([np.sin(h), np.cos(h)]) @ self.rotation.T
-        return np.degrees(np.arctan2(d[:, 0], d[:, 1]))
-
     def view_bearing_deg(self) -> float:
         """The direction of the camera's view (BEV +y) in the survey's frame, clockwise from its +y axis (grid
         north for a national-grid survey)."""

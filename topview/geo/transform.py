@@ -29,7 +29,7 @@ def bng_to_lonlat(easting, northing) -> tuple[np.ndarray, np.ndarray]:
     return _transformer(BNG, WGS84).transform(np.asarray(easting, float), np.asarray(northing, float))
 
 
-def ground_crs(crs: str):
+def checked_crs(crs: str):
     """The pyproj CRS of a user's ground coordinates, checked: a projected CRS in metres or a geographic one
     (lon, lat); a ValueError that says which otherwise."""
     from pyproj import CRS
@@ -50,7 +50,7 @@ def ground_crs(crs: str):
 
 def crs_to_bng(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
     """Easting/northing of points given in ``crs`` (x, y in the CRS's own order: lon, lat for a geographic one)."""
-    c = ground_crs(crs)
+    c = checked_crs(crs)
     x, y = np.asarray(x, float), np.asarray(y, float)
     if c.equals(BNG):
         return x, y

@@ -80,9 +80,9 @@ class CalibrationOverride(_Strict):
         if self.ground_crs is not None:
             if self.image_points is None and self.homography is None:
                 raise ValueError("ground_crs is the CRS of ground_points or of the homography's ground: give them")
-            from topview.geo.transform import ground_crs
+            from topview.geo.transform import checked_crs
 
-            ground_crs(self.ground_crs)
+            checked_crs(self.ground_crs)
         if self.image_points is not None:
             if len(self.image_points) != len(self.ground_points):
                 raise ValueError(f"{len(self.image_points)} image_points but {len(self.ground_points)} ground_points")
