@@ -469,6 +469,8 @@ def test_camera_cli_on_a_real_still_measures_the_surveyed_distances(capsys):
     ground = np.array(out["ground"], float).reshape(-1, 2, 2)
     err = np.abs(np.linalg.norm(ground[:, 0] - ground[:, 1], axis=1) / [p["distance"] for p in pairs] - 1)
     assert err.mean() < 0.15, err
+    scale = out["scale_m_per_px"]  # centimetres a pixel near the camera, coarser up the view
+    assert 0.005 < scale["bottom_centre"] < scale["centre"] < 1.0
 
 
 def test_camera_height_weights_each_class_by_how_well_its_road_users_agree():
@@ -901,3 +903,23 @@ def test_a_real_surveyed_homography_reads_as_a_pinhole_or_is_refused():
     fit = fit_survey(*survey("seq_eth"), 640, 480)
     assert fit.rms_px < 1.0 and fit.camera.height_m > 5 and 30 < fit.camera.tilt_deg < 90
     assert fit_survey(*survey("seq_hotel"), 720, 576) is None
+
+
+def test_the_scale_a_camera_reports_is_the_ground_a_pixel_spans():
+    """``scale_m_per_px`` against the closed form of a level pinhole: a pixel u rows off the centre subtends
+    cos^2(p) / f radians (p = atan(u / f)), and at depression angle a below the horizontal that spans
+    h cos^2(p) / (f sin^2 a) metres of ground along the view; at the image centre a is the tilt."""
+    from topview.camera.visible import scale_m_per_px
+
+    cam = PinholeCamera(352, 288, 320.0, 8.0, 15.0, 0.0, 0.0)
+    scale = scale_m_per_px(Calibration(cam, "metric", 1.0, {}), cam.width, cam.height)
+
+    def span(v):  # metres per pixel at image row v on the centre column
+        p = np.arctan((v + 0.5 - cam.height / 2) / cam.focal_px)
+        a = np.radians(cam.tilt_deg) + p
+        return cam.height_m * np.cos(p) ** 2 / (cam.focal_px * np.sin(a) ** 2)
+
+    assert scale["centre"] == pytest.approx(span(cam.height / 2), rel=0.01)
+    assert scale["bottom_centre"] == pytest.approx(span(cam.height - 1.5), rel=0.01)
+    looking_up = PinholeCamera(352, 288, 320.0, 8.0, -5.0, 0.0, 0.0)  # the centre above the horizon: no ground
+    assert scale_m_per_px(Calibration(looking_up, "metric", 1.0, {}), 352, 288)["centre"] is None

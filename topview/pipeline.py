@@ -169,15 +169,16 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
                         "BEV metres only, no map coordinates")
     obs = add_map_coordinates(obs, lon, lat, heading)
-    from topview.camera.visible import visible_ground_polygon
+    from topview.camera.visible import scale_m_per_px, visible_ground_polygon
 
-    area = visible_ground_polygon(calibration, frame.shape[1], frame.shape[0]) if mode != "paper" and \
-        getattr(calibration, "mode", "") != "paper" else np.zeros((0, 2))
+    metric = mode != "paper" and getattr(calibration, "mode", "") != "paper"
+    area = visible_ground_polygon(calibration, frame.shape[1], frame.shape[0]) if metric else np.zeros((0, 2))
     # what each VP estimator said, beside what auto made of it (a user checking a camera wants both)
     evidence = {k: geometry.extra[k] for k in ("lines", "motion", "tracks", "cnn", "lines_vs_motion_deg",
                                                "track_vote_share", "lines_vs_hint_deg") if k in geometry.extra}
     record = {**calibration.as_json(), "scene": {**geometry.as_json(), "evidence": evidence}, "heading_deg": heading,
               "visible_area_bev_m": np.round(area, 3).tolist(), "speed_check": speeds,
+              "scale_m_per_px": scale_m_per_px(calibration, frame.shape[1], frame.shape[0]) if metric else None,
               # observations beyond where the ground is measured: in tracks.parquet, left out of the analytics
               "positions_beyond_precision": int((obs["ground_m_per_px"] > MAX_GROUND_M_PER_PX).sum()),
               "heading_source": heading_source,

@@ -28,6 +28,16 @@ def ground_m_per_px(to_ground, px: np.ndarray, ground: np.ndarray | None = None)
         return np.hypot(step[:, 0], step[:, 1])
 
 
+def scale_m_per_px(camera, width: int, height: int) -> dict:
+    """The BEV's metric scale where a user reads it: ground metres per image pixel (one pixel down the image,
+    :func:`ground_m_per_px`) at the bottom centre of the frame and at its centre (None above the horizon).
+    ``camera``: anything with ``to_ground`` in metres (not the paper's BEV units)."""
+    px = np.array([[width / 2, height - 1.5], [width / 2, height / 2]])
+    m = ground_m_per_px(camera.to_ground, px)
+    return {"bottom_centre": float(m[0]) if np.isfinite(m[0]) else None,
+            "centre": float(m[1]) if np.isfinite(m[1]) else None}
+
+
 def visible_ground_polygon(camera, width: int, height: int, max_range_m: float = DEFAULT_RANGE_M,
                            samples: int = 48, max_m_per_px: float = MAX_GROUND_M_PER_PX) -> np.ndarray:
     """BEV polygon (K, 2) metres, counter-clockwise, of the ground seen in the image, within ``max_range_m`` and

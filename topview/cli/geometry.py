@@ -113,6 +113,10 @@ def cmd_camera(args: argparse.Namespace) -> int:
         return 1
     out = {**calibration.as_json(), "vp": geometry.vp.tolist(), "horizon": geometry.horizon.tolist(),
            "vp_method": geometry.method, "vp_confidence": geometry.confidence}
+    if out["mode"] != "paper":  # (the paper's BEV is in bottom-line pixels: its scale is its z / x)
+        from topview.camera.visible import scale_m_per_px
+
+        out["scale_m_per_px"] = scale_m_per_px(calibration, frame.shape[1], frame.shape[0])
     stability = out.get("stability")
     if stability is not None and not stability["stable"]:
         log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
