@@ -841,6 +841,19 @@ def test_a_map_survey_no_pinhole_fits_still_maps_its_homography():
     assert contains_xy(area.buffer(0.01), e, n).all()
 
 
+def test_a_survey_clicked_on_another_frame_size_is_refused_with_the_reason():
+    """Pixels clicked on a full-resolution still do not belong to a 352x288 clip: a clear error (the pipeline
+    keeps the clip's tracks and reports it), not a camera fitted to the wrong pixels."""
+    from topview.camera.select import calibrate_clip
+    from topview.io.manifest import CalibrationOverride
+
+    ground = np.array([[-5, 10], [5, 10], [6, 40], [-6, 40], [0, 25.0], [3, 18]])
+    px, _ = CAM.project(np.column_stack([ground, np.zeros(len(ground))]))
+    override = CalibrationOverride(image_points=(px * 1920 / CAM.width).tolist(), ground_points=ground.tolist())
+    with pytest.raises(ValueError, match=r"of the survey's 6 image_points lie outside this 352x288 frame"):
+        calibrate_clip(np.zeros((CAM.height, CAM.width, 3), np.uint8), _drive(ground[:3]), override)
+
+
 @pytest.mark.parametrize("calibration, message", [
     ({"image_points": [[0, 0], [1, 0], [1, 1], [0, 1]], "ground_points": [[0, 0], [1, 0], [1, 1], [0, 1]],
       "ground_crs": "EPSG:2272"}, "US survey foot, not metres"),

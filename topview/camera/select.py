@@ -70,6 +70,11 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     from topview.geo.transform import map_pose
 
     image_points, ground_points = survey_pairs(override, width, height)
+    outside = ~((image_points >= -1.0) & (image_points <= [width + 1.0, height + 1.0])).all(axis=1)
+    if outside.any():  # clicked on another frame size (a full-resolution still, a resized copy)
+        raise ValueError(f"{int(outside.sum())} of the survey's {len(image_points)} image_points lie outside this "
+                         f"{width}x{height} frame (e.g. {np.round(image_points[outside][0], 1).tolist()}): they "
+                         "must be pixels of this camera's clips, as clicked on one of their frames")
     on_map = override.ground_crs is not None
     fit = fit_survey(image_points, ground_points, width, height, right_handed=on_map)
     if fit is None:
