@@ -186,3 +186,32 @@ def test_the_clip_background_is_the_scene_without_its_traffic(tmp_path):
     with ClipReader(path) as reader:
         first = next(reader.frames(max_frames=1)).image_bgr
     assert np.abs(first[50:80, 0:24].astype(int) - scene[50:80, 0:24].astype(int)).mean() > 50  # it was there
+
+
+def test_a_camera_surveyed_on_the_map_previews_where_its_survey_puts_it(setup, capsys):
+    """A camera whose manifest entry is a survey in lon/lat (the render's true camera: six road points of its BEV,
+    placed at its true position and heading) and no heading: `topview calibrate` shows it as the survey has it,
+    facing the survey's heading, with the map panel drawn."""
+    import yaml
+
+    from topview.camera.pinhole import PinholeCamera
+    from topview.geo import bev_to_bng, bng_to_lonlat
+
+    truth = json.loads(next((setup / "archive").glob("*.truth.json")).read_text())["camera"]
+    cam = PinholeCamera(truth["width"], truth["height"], truth["focal_px"], truth["height_m"], truth["tilt_deg"], 0.0,
+                        truth["roll_deg"])
+    px = np.array([[0.1, 0.95], [0.9, 0.95], [0.8, 0.7], [0.2, 0.7], [0.5, 0.8], [0.6, 0.9]]) * [cam.width, cam.height]
+    ground = cam.ground_from_image(px)
+    lonlat = np.column_stack(bng_to_lonlat(*bev_to_bng(ground[:, 0], ground[:, 1], POSE.lon, POSE.lat, POSE.heading_deg)))
+    manifest = yaml.safe_load(MANIFEST)
+    entry = manifest["cameras"][1]
+    entry.update(calibration={"image_points": px.tolist(), "ground_points": lonlat.tolist(), "ground_crs": "EPSG:4326"})
+    del entry["lat"], entry["lon"]
+    path = setup / "m_survey.yaml"
+    path.write_text(yaml.safe_dump(manifest))
+    out = setup / "p_survey.png"
+    assert main(["calibrate", POSE.camera_id, "--manifest", str(path), "--preview", str(out)]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["mode"] == "explicit" and record["heading_deg"] == pytest.approx(POSE.heading_deg, abs=0.1)
+    shot = _png(out)
+    assert shot.shape[1] > 1.3 * shot.shape[0]  # three panels: the frame, the BEV and the map

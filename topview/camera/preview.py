@@ -60,6 +60,10 @@ def draw_preview(frame_bgr: np.ndarray, camera, tracks: pd.DataFrame | None, tit
     import matplotlib.pyplot as plt
 
     h, w = frame_bgr.shape[:2]
+    if getattr(camera, "ground_frame", None) is not None:  # a surveyed camera: its BEV, which the heading turns
+        import dataclasses
+
+        camera = dataclasses.replace(camera, ground_frame=None)
     on_map = camera_lonlat is not None and heading_deg is not None
     fig, axes = plt.subplots(1, 3 if on_map else 2, figsize=(17 if on_map else 12, 5.2), dpi=100,
                              gridspec_kw={"width_ratios": [1.25, 1, 1] if on_map else [1.25, 1]})

@@ -211,13 +211,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     except (ManifestError, ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    heading = args.heading if args.heading is not None else (camera.heading_deg if camera is not None else None)
+    # a survey in a map CRS places the camera itself (position and view heading), as the pipeline takes it
+    pose = getattr(calibration, "evidence", {}).get("map_pose")
+    lonlat = tuple(pose[:2]) if pose else (camera.lonlat if camera else None)
+    heading = args.heading if args.heading is not None else (
+        pose[2] if pose else (camera.heading_deg if camera is not None else None))
     units = "m" if getattr(calibration, "mode", "") != "paper" else "BEV units"
     title = (f"{args.camera}  mode {calibration.mode}"
              + (f", z {override.z:g}, x {override.x:g}" if manual else "") + f"  ({Path(clip).name})")
     if args.preview:
-        draw_preview(frame, calibration, tracks, title, heading, units, out=args.preview,
-                     camera_lonlat=camera.lonlat if camera else None)
+        draw_preview(frame, calibration, tracks, title, heading, units, out=args.preview, camera_lonlat=lonlat)
     out = {"camera": args.camera, "clip": str(clip), "mode": calibration.mode, "vp": geometry.vp.tolist(),
            "z": override.z if manual else None, "x": override.x if manual else None, "heading_deg": heading,
            "preview": str(args.preview) if args.preview else None, "saved": False}
