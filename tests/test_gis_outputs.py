@@ -286,8 +286,8 @@ def test_real_jamcam_clip_surveyed_in_lon_lat_to_geopackage(tmp_path):
 
 def test_calibration_quality_of_a_camera_day():
     """The least confident clip, the clips whose focal length was unstable, those whose speeds were often
-    impossible, the median height; clips run without the geometry stage (no calibration.json) count for none of
-    them."""
+    impossible, the median height and how far the clips' heights disagree; clips run without the geometry stage
+    (no calibration.json) count for none of them."""
     from pathlib import Path
 
     from topview.daily import calibration_quality
@@ -302,7 +302,9 @@ def test_calibration_quality_of_a_camera_day():
                  "focal_source": "road VP and vertical VP", "speed_check": {"implausible_share": 0.01}}),
             run({"confidence": 0.5, "camera_height_m": 30.0}), run({})]
     assert calibration_quality(runs) == {"calibration_confidence": 0.3, "unstable_focal_clips": 1,
-                                         "prior_focal_clips": 1, "implausible_speed_clips": 1, "camera_height_m": 10.0}
+                                         "prior_focal_clips": 1, "implausible_speed_clips": 1, "camera_height_m": 10.0,
+                                         "camera_height_spread": 30.0 / 8.0}
     assert calibration_quality([run({})]) == {"calibration_confidence": None, "unstable_focal_clips": 0,
                                               "prior_focal_clips": 0, "implausible_speed_clips": 0,
-                                              "camera_height_m": None}
+                                              "camera_height_m": None, "camera_height_spread": None}
+    assert calibration_quality(runs[:1])["camera_height_spread"] is None  # one clip: nothing to disagree with

@@ -73,8 +73,9 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
     """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
     (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), how many
-    gave more than a few speeds no road user can reach (``speed_check``: a wrong scale or horizon), and the
-    median camera height (a camera whose clips disagree on it is worth a look)."""
+    gave more than a few speeds no road user can reach (``speed_check``: a wrong scale or horizon), the
+    median camera height, and how far the clips disagree on it (the largest over the smallest; one camera on one
+    pole has one height, so a spread of 1.5x or more says the calibrations are not to be trusted)."""
     records = [r.calibration for r in runs if r.calibration]
     confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
     heights = [float(c["camera_height_m"]) for c in records if c.get("camera_height_m") is not None]
@@ -83,7 +84,8 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
             "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
             "implausible_speed_clips": sum(1 for c in records if (c.get("speed_check") or {}).get(
                 "implausible_share", 0.0) > IMPLAUSIBLE_WARN_SHARE),
-            "camera_height_m": float(pd.Series(heights).median()) if heights else None}
+            "camera_height_m": float(pd.Series(heights).median()) if heights else None,
+            "camera_height_spread": max(heights) / min(heights) if len(heights) > 1 and min(heights) > 0 else None}
 
 
 def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: Path | str | None = None,

@@ -92,7 +92,7 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "calibration_confidence": cam.get("calibration_confidence"),
         "unstable_focal_clips": cam.get("unstable_focal_clips", 0), "prior_focal_clips": cam.get("prior_focal_clips", 0),
         "implausible_speed_clips": cam.get("implausible_speed_clips", 0),
-        "camera_height_m": cam.get("camera_height_m"),
+        "camera_height_m": cam.get("camera_height_m"), "camera_height_spread": cam.get("camera_height_spread"),
         "attribution": "Powered by TfL Open Data",
     }
     crs = BNG

@@ -112,7 +112,7 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "clips", "observations", "tracks",
                 "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_s",
                 "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips",
-                "implausible_speed_clips"]
+                "implausible_speed_clips", "camera_height_m", "camera_height_spread"]
     cams = cameras.reindex(columns=cam_cols)
     with np.errstate(invalid="ignore", divide="ignore"):
         cams["exposed_share"] = np.where(cams["people_observed"] > 0,
@@ -150,8 +150,9 @@ is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i>
 <p><i>unstable_focal_clips</i>: clips whose automatic focal length moved more than 20% when the view was resampled
 by half a pixel; <i>prior_focal_clips</i>: clips whose view showed nothing to measure the focal length on, which took
 a 60&deg; field of view; <i>implausible_speed_clips</i>: clips where over 5% of the measured speeds were faster than
-the road user can move, a wrong scale or horizon. Their distances, and so their contacts, are uncertain (a camera
-with four or more surveyed ground points is not).</p>
+the road user can move, a wrong scale or horizon; <i>camera_height_spread</i>: the tallest over the lowest camera
+height its clips were calibrated at, where one pole has one height (1.5 or more: the clips disagree on the camera).
+Their distances, and so their contacts, are uncertain (a camera with four or more surveyed ground points is not).</p>
 {_off_map_note(cams)}
 <h2>By hour (all cameras, UTC)</h2>{_table_html(by_hour) if len(by_hour) else '<p>no observations</p>'}
 <h2>Files</h2><ul><li><a href="contacts_hourly.csv">contacts_hourly.csv</a> (per camera per hour)</li>
