@@ -143,6 +143,35 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert obs.within(area.buffer(5)).mean() > 0.9  # the analysed area is where the road users are seen
 
 
+def test_a_camera_whose_clips_disagree_on_its_height_is_flagged(synth_clip, tmp_path):
+    """Two clips of one camera an hour apart, calibrated at h and 2h (as JamCam 07450's three clips were, 4.6 to
+    10.5 m): one pole has one height, so the cameras layer, cameras.csv and the report's problems say 2.0x."""
+    import yaml
+
+    _, clip = synth_clip
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({
+        "cameras": [{"id": POSE.camera_id, "lat": POSE.lat, "lon": POSE.lon, "heading_deg": POSE.heading_deg}],
+        "detector": {"model": "replay:auto?noise=0.02&seed=3"}, "outputs": {"root": str(tmp_path / "runs")}}))
+    assert main(["run", str(clip.video), "--manifest", str(manifest), "--no-rerun", "-q"]) == 0
+    first = next((tmp_path / "runs").glob("*/*/run.json")).parent
+    later = first.parent / first.name.replace("09-15-00", "10-15-00")
+    shutil.copytree(first, later)
+    meta = json.loads((later / "run.json").read_text())
+    (later / "run.json").write_text(json.dumps(meta | {"start_time_utc": "2026-06-01T10:15:00+00:00"}))
+    calibration = json.loads((later / "calibration.json").read_text())
+    height = calibration["camera_height_m"]
+    (later / "calibration.json").write_text(json.dumps(calibration | {"camera_height_m": 2 * height}))
+    assert main(["report", "--manifest", str(manifest), "--date", "2026-06-01", "--out", str(tmp_path / "rep")]) == 0
+    day = tmp_path / "rep" / "2026-06-01"
+    cams = pd.read_csv(day / "cameras.csv")
+    assert cams["clips"].iloc[0] == 2 and cams["camera_height_spread"].iloc[0] == pytest.approx(2.0)
+    layer = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="cameras")
+    assert layer["camera_height_spread"].iloc[0] == pytest.approx(2.0)
+    assert f"{POSE.camera_id}: its 2 clips put the camera {height:.1f}-{2 * height:.1f} m high (2.0x apart" in \
+        (day / "report.html").read_text()
+
+
 def test_report_counts_a_camera_without_a_heading(synth_clip, tmp_path):
     """TfL publishes no headings, so most cameras have none: their contacts are still counted (in BEV metres,
     the same as with the heading) and reported at the camera's position; nothing is put on the map for them."""

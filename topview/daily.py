@@ -24,6 +24,8 @@ from topview.outputs.geopackage import merge_layers, write_geopackage
 log = logging.getLogger(__name__)
 #: clips of one camera-day get track ids clip_index * this + track_id, unique within the camera-day
 TRACK_ID_STRIDE = 1_000_000
+#: a camera-day whose clips' camera heights are this far apart (tallest / lowest) is reported as a problem
+HEIGHT_SPREAD_WARN = 1.5
 
 
 @dataclass
@@ -127,6 +129,13 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
         if cam is not None:
             attrs |= {"name": cam.name or "", "view": cam.view or ""}
         attrs |= calibration_quality(camera_runs)
+        if (attrs["camera_height_spread"] or 0) >= HEIGHT_SPREAD_WARN:
+            heights = sorted(r.calibration["camera_height_m"] for r in camera_runs
+                             if (r.calibration or {}).get("camera_height_m") is not None)
+            problems.append(f"{camera_id}: its {len(heights)} clips put the camera {heights[0]:.1f}-{heights[-1]:.1f} m "
+                            f"high ({attrs['camera_height_spread']:.1f}x apart, where one pole has one height): its "
+                            "distances and contacts are uncertain; pool its clips (topview camera CLIP --pool ... "
+                            "--save) or survey it")
         result = analyse_camera(pos, camera_id, origin, attrs, area, cfg, on_map=on_map)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
                                 {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})
