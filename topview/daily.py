@@ -71,6 +71,12 @@ def camera_day_positions(runs: list[RunRecord], origin: datetime,
     return pos, area, on_map
 
 
+def clip_heights(runs: list[RunRecord]) -> list[float]:
+    """The camera heights the clips were calibrated at (clips without a calibration have none)."""
+    return [float(r.calibration["camera_height_m"]) for r in runs
+            if r.calibration and r.calibration.get("camera_height_m") is not None]
+
+
 def calibration_quality(runs: list[RunRecord]) -> dict:
     """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
@@ -80,7 +86,7 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
     pole has one height, so a spread of 1.5x or more says the calibrations are not to be trusted)."""
     records = [r.calibration for r in runs if r.calibration]
     confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
-    heights = [float(c["camera_height_m"]) for c in records if c.get("camera_height_m") is not None]
+    heights = clip_heights(runs)
     return {"calibration_confidence": min(confidence) if confidence else None,
             "unstable_focal_clips": sum(1 for c in records if (c.get("stability") or {}).get("stable") is False),
             "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
@@ -130,8 +136,7 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
             attrs |= {"name": cam.name or "", "view": cam.view or ""}
         attrs |= calibration_quality(camera_runs)
         if (attrs["camera_height_spread"] or 0) >= HEIGHT_SPREAD_WARN:
-            heights = sorted(r.calibration["camera_height_m"] for r in camera_runs
-                             if (r.calibration or {}).get("camera_height_m") is not None)
+            heights = sorted(clip_heights(camera_runs))
             problems.append(f"{camera_id}: its {len(heights)} clips put the camera {heights[0]:.1f}-{heights[-1]:.1f} m "
                             f"high ({attrs['camera_height_spread']:.1f}x apart, where one pole has one height): its "
                             "distances and contacts are uncertain; pool its clips (topview camera CLIP --pool ... "

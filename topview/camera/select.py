@@ -99,7 +99,7 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     confidence = override.confidence if override.confidence is not None else 1.0
     source = "homography from the manifest" if not override.image_points else \
         f"{len(image_points)} surveyed point pairs"
-    miss = reprojection_px(fit, image_points, ground_points)
+    miss = reprojection_px(fit.camera, fit.frame, image_points, ground_points)
     survey = {"source": source, "points": len(image_points), "reprojection_rms_px": fit.rms_px,
               "reprojection_px": np.round(miss, 2).tolist(),  # per point: the one to check first is the largest
               **({"crs": override.ground_crs, "frame": "EPSG:27700"} if on_map else {})}

@@ -102,9 +102,9 @@ def _project(camera: PinholeCamera, frame: GroundFrame, ground_points) -> np.nda
     return px
 
 
-def reprojection_px(fit: SurveyFit, image_points, ground_points) -> np.ndarray:
-    """How far (pixels) the fitted camera puts each surveyed ground point from its clicked pixel."""
-    return np.hypot(*(_project(fit.camera, fit.frame, ground_points) - np.asarray(image_points, float)).T)
+def reprojection_px(camera: PinholeCamera, frame: GroundFrame, image_points, ground_points) -> np.ndarray:
+    """How far (pixels) a camera puts each surveyed ground point from its clicked pixel."""
+    return np.hypot(*(_project(camera, frame, ground_points) - np.asarray(image_points, float)).T)
 
 
 def fit_survey(image_points, ground_points, width: int, height: int,
@@ -143,8 +143,7 @@ def fit_survey(image_points, ground_points, width: int, height: int,
         if camera.height_m <= 0:
             continue
         frame = GroundFrame(np.diag([1.0, mirror]) @ frame.rotation, (frame.offset + origin) * [1.0, mirror])
-        fit = SurveyFit(camera, frame, 0.0)
-        rms = float(np.sqrt(np.mean(reprojection_px(fit, image_points, ground_points) ** 2)))
+        rms = float(np.sqrt(np.mean(reprojection_px(camera, frame, image_points, ground_points) ** 2)))
         if best is None or rms < best.rms_px:
             best = SurveyFit(camera, frame, rms)
     if best is None or not best.rms_px <= MAX_REPROJECTION_SHARE * np.hypot(width, height):
