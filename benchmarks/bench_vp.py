@@ -22,6 +22,12 @@ ROOT = Path(__file__).resolve().parent.parent
 CLIP = ROOT.parent / "shared/data/jamcam_labelled/videos/2019-06-28_13-02-35.503167_00001.03601.mp4"
 
 
+def clip_frames(n: int) -> list[np.ndarray]:
+    """The first ``n`` frames (BGR) of the labelled JamCam clip the VP timings use."""
+    with ClipReader(CLIP) as reader:
+        return [f.image_bgr for f in reader.frames(max_frames=n)]
+
+
 def run(net, edges: np.ndarray) -> np.ndarray:
     """One forward pass of a CnnVP or of a bare onnxruntime session (an export to compare)."""
     if isinstance(net, CnnVP):
@@ -35,8 +41,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--compare-onnx", type=Path, default=None)
     args = ap.parse_args()
-    with ClipReader(CLIP) as reader:
-        frames = [f.image_bgr for f in reader.frames(max_frames=args.frames)]
+    frames = clip_frames(args.frames)
     edges = [edges_300(f) for f in frames]
     networks = {"onnx": CnnVP(threads=2, backend="onnx"), "torch": CnnVP(threads=2, backend="torch")}
     if args.compare_onnx:

@@ -15,17 +15,14 @@ from __future__ import annotations
 import argparse
 import io
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from topview.io.video import ClipReader
 from topview.nn.mobilenet_v2 import output_channels
 from topview.vp.cnn import INPUT_SIZE, edges_300, folded_network, load_model
 
-ROOT = Path(__file__).resolve().parent.parent
-CLIP = ROOT.parent / "shared/data/jamcam_labelled/videos/2019-06-28_13-02-35.503167_00001.03601.mp4"
+from bench_vp import clip_frames  # run as a script, benchmarks/ is on the path
 
 
 def cut_session(blocks: int):
@@ -53,8 +50,7 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=7)
     ap.add_argument("--frames", type=int, default=30)
     args = ap.parse_args()
-    with ClipReader(CLIP) as reader:
-        edges = [edges_300(f.image_bgr)[None] for f in reader.frames(max_frames=args.frames)]
+    edges = [edges_300(f)[None] for f in clip_frames(args.frames)]
     sessions = {n: cut_session(n) for n in args.blocks}
     for s in sessions.values():  # warm-up
         s.run(None, {"edges": edges[0]})
