@@ -264,18 +264,12 @@ def median_and_error(values: np.ndarray) -> tuple[float, float]:
 
 
 def combine_heights(estimates, errors) -> float:
-    """Independent camera-height estimates, each weighted by its precision: a class seen on many road users who
-    agree outweighs one seen on a few who do not (e.g. a van among five "cars"). On the 12 synthetic scenes of
-    ``pipelines/evaluate_geometry.py`` this took the median position error within 40 m from 0.55 m (the median of
-    the class estimates) to 0.44 m.
-
-    The errors are relative (a size prior's few percent, a road user's 10%), so they are combined as logarithms:
-    a weighted mean of the heights themselves, with errors that grow with the height, leans toward the lowest
-    estimate (one person at 4.1 m +- 10% against one vehicle at 19.2 m +- 12% gave 4.6 m; their log mean is 7.7 m,
-    the same ratio from each)."""
-    est = np.asarray(estimates, float)
-    w = (est / np.asarray(errors, float)) ** 2  # 1 / (relative error)^2
-    return float(np.exp((np.log(est) * w).sum() / w.sum()))
+    """Independent camera-height estimates, each weighted by its precision (1 / error^2): a class seen on many
+    road users who agree outweighs one seen on a few who do not (e.g. a van among five "cars"). On the 12
+    synthetic scenes of ``pipelines/evaluate_geometry.py`` this took the median position error within 40 m
+    from 0.55 m (the median of the class estimates) to 0.44 m."""
+    est, w = np.asarray(estimates, float), 1 / np.asarray(errors, float) ** 2
+    return float((est * w).sum() / w.sum())
 
 
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
