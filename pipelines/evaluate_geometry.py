@@ -152,7 +152,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
     manifest = _manifest(still_input_size)
     root = DATA / "brnocompspeed"
     published = json.loads((root / "results_camera_calibrations.json").read_text())
-    rows = []
+    rows, coverage = [], []
     for session_dir in sorted((root / "dataset").glob("session[0-3]_*")):
         session = session_dir.name
         gt = json.loads((session_dir / "gt_data.json").read_text())
@@ -220,6 +220,12 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         # length) left to err; the rest of our error is the camera height
         best_scale = float(np.median(true / ours))
         shape_only = ours * best_scale
+        # is calibration.json's scale_rel_error honest? the log of the truth-fitted scale in units of it
+        cal_dash = czech()
+        coverage.append({"session": session,
+                         "defaults": abs(np.log(best_scale)) / cal.evidence["scale_rel_error"],
+                         "Czech lane dashes": abs(np.log(np.median(true / ours_dash)))
+                         / cal_dash.evidence["scale_rel_error"]})
         for name, est in (("topview metric (auto)", ours),
                           (f"topview metric (auto), lane width {CZECH_LANE_WIDTH_M:g} m", ours_lane),
                           ("topview metric (auto), KITTI car size", ours_car),
@@ -245,8 +251,13 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
               f"Dubska {relative_errors(theirs, true).mean():.1%}; `topview camera` (no mask) "
               f"{relative_errors(ours_cli, true).mean():.1%} (with the dashes "
               f"{relative_errors(ours_cli_dash, true).mean():.1%}); the scale that fits the truth is "
-              f"{best_scale:.2f}x ours (with it {relative_errors(shape_only, true).mean():.1%}); {stability.describe()}")
+              f"{best_scale:.2f}x ours (with it {relative_errors(shape_only, true).mean():.1%}; our scale's stated "
+              f"error {cal.evidence['scale_rel_error']:.1%}); {stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
+    z = pd.DataFrame(coverage).set_index("session")
+    print("  calibration.json's scale_rel_error against the scale that fits the truth: views within 1 / 2 / 3 "
+          "stated errors (a normal error would put 68% / 95% / 99.7% there): " + "; ".join(
+              f"{c} {(z[c] < 1).sum()} / {(z[c] < 2).sum()} / {(z[c] < 3).sum()} of {len(z)}" for c in z.columns))
     ours_rows = df[df["method"].isin(["topview metric (auto)", "topview metric (auto), Czech lane dashes"])]
     by_stability = ours_rows.groupby(["method", "focal_stable"]).agg(
         views=("session", "nunique"), pairs=("rel_err", "count"), mean_rel_err=("rel_err", "mean"),

@@ -499,6 +499,28 @@ def test_camera_height_weights_each_class_by_how_well_its_road_users_agree():
     assert plain > 0.05
     assert abs(cal.camera.height_m / 8.0 - 1) < min(0.03, plain / 2), cal.evidence
     assert combine_heights([10.0, 7.0], [0.1, 1.0]) == pytest.approx(10.0 - 3.0 / 101, rel=1e-9)
+    # the stated scale error: the people's 3% floor and the vehicles' spread, widened where the two disagree
+    # by more than those errors allow
+    stated = cal.evidence["scale_rel_error"]
+    e = np.array(cal.evidence["height_errors_m"]) / cal.evidence["height_estimates_m"]
+    assert stated >= 1 / np.sqrt((1 / e ** 2).sum()) - 1e-12
+    assert abs(cal.camera.height_m / 8.0 - 1) < 2 * stated
+
+
+def test_the_stated_scale_error_widens_when_the_evidence_disagrees():
+    """Estimates that agree within their errors keep their combined precision (one alone: its own relative
+    error); estimates farther apart than their errors allow widen it by the Birge ratio, sqrt(chi^2 / (n - 1)),
+    so the error stated for a camera whose people and vehicles disagree by a third covers the gap."""
+    from topview.camera.calibrate import combine_heights, scale_rel_error
+
+    assert scale_rel_error([8.0], [0.4], 8.0) == pytest.approx(0.05)
+    agree = scale_rel_error([8.0, 8.1], [0.4, 0.405], 8.05)
+    assert agree == pytest.approx(0.05 / np.sqrt(2), rel=1e-3)
+    est, err = [6.0, 8.0], [0.3, 0.4]  # both 5%, a third apart
+    h = combine_heights(est, err)
+    wide = scale_rel_error(est, err, h)
+    assert wide > 3 * 0.05 / np.sqrt(2)
+    assert np.abs(np.log(np.array(est) / h)).max() < 1.5 * wide  # either estimate within 1.5 stated errors
 
 
 def test_a_fleets_own_car_size_sets_the_scale_the_default_gets_wrong():

@@ -132,6 +132,9 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     calibration = json.loads((good / "calibration.json").read_text())
     assert cam_layer["calibration_confidence"].iloc[0] == pytest.approx(calibration["confidence"])
     assert cam_layer["camera_height_m"].iloc[0] == pytest.approx(calibration["camera_height_m"])
+    assert 0 < calibration["scale_rel_error"] < 0.5  # its size evidence states how far its distances can be off
+    assert cam_layer["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
+    assert cams["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
     assert cam_layer["prior_focal_clips"].iloc[0] == ("prior" in calibration["focal_source"])
     assert cam_layer["implausible_speed_clips"].iloc[0] == (calibration["speed_check"]["implausible_share"] > 0.05)
@@ -314,9 +317,9 @@ def test_real_jamcam_clip_surveyed_in_lon_lat_to_geopackage(tmp_path):
 
 
 def test_calibration_quality_of_a_camera_day():
-    """The least confident clip, the clips whose focal length was unstable, those whose speeds were often
-    impossible, the median height and how far the clips' heights disagree; clips run without the geometry stage
-    (no calibration.json) count for none of them."""
+    """The least confident clip, the largest stated scale error, the clips whose focal length was unstable, those
+    whose speeds were often impossible, the median height and how far the clips' heights disagree; clips run
+    without the geometry stage (no calibration.json) count for none of them."""
     from pathlib import Path
 
     from topview.daily import calibration_quality
@@ -326,14 +329,18 @@ def test_calibration_quality_of_a_camera_day():
         return RunRecord(Path("."), "00001.03601", "clip", None, 25.0, calibration)
 
     runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True},
-                 "focal_source": "60 deg field-of-view prior", "speed_check": {"implausible_share": 0.3}}),
+                 "focal_source": "60 deg field-of-view prior", "speed_check": {"implausible_share": 0.3},
+                 "scale_rel_error": 0.05}),
             run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False},
-                 "focal_source": "road VP and vertical VP", "speed_check": {"implausible_share": 0.01}}),
-            run({"confidence": 0.5, "camera_height_m": 30.0}), run({})]
-    assert calibration_quality(runs) == {"calibration_confidence": 0.3, "unstable_focal_clips": 1,
-                                         "prior_focal_clips": 1, "implausible_speed_clips": 1, "camera_height_m": 10.0,
+                 "focal_source": "road VP and vertical VP", "speed_check": {"implausible_share": 0.01},
+                 "scale_rel_error": 0.12}),
+            run({"confidence": 0.5, "camera_height_m": 30.0, "scale_rel_error": None}), run({})]
+    assert calibration_quality(runs) == {"calibration_confidence": 0.3, "scale_rel_error": 0.12,
+                                         "unstable_focal_clips": 1, "prior_focal_clips": 1,
+                                         "implausible_speed_clips": 1, "camera_height_m": 10.0,
                                          "camera_height_spread": 30.0 / 8.0}
-    assert calibration_quality([run({})]) == {"calibration_confidence": None, "unstable_focal_clips": 0,
-                                              "prior_focal_clips": 0, "implausible_speed_clips": 0,
-                                              "camera_height_m": None, "camera_height_spread": None}
+    assert calibration_quality([run({})]) == {"calibration_confidence": None, "scale_rel_error": None,
+                                              "unstable_focal_clips": 0, "prior_focal_clips": 0,
+                                              "implausible_speed_clips": 0, "camera_height_m": None,
+                                              "camera_height_spread": None}
     assert calibration_quality(runs[:1])["camera_height_spread"] is None  # one clip: nothing to disagree with

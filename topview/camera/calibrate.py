@@ -89,7 +89,8 @@ class Calibration:
                 "confidence": self.confidence,
                 **({} if self.ground_frame is None else {"ground_frame": self.ground_frame.as_json()}),
                 **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
-                                                         "stability", "survey", "map_pose")}}
+                                                         "stability", "survey", "map_pose",
+                                                         "scale_rel_error")}}
 
 
 def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:
@@ -272,6 +273,23 @@ def combine_heights(estimates, errors) -> float:
     return float((est * w).sum() / w.sum())
 
 
+def scale_rel_error(estimates, errors, height_m: float) -> float:
+    """The relative standard error of the combined camera height, and so of every distance it scales: the
+    estimates' combined precision, widened by how much more they disagree than their errors allow (the Birge
+    ratio, sqrt(chi^2 / (n - 1)), where it exceeds 1). It leaves out the focal length's share. On BrnoCompSpeed's
+    12 stills the scale that fits the truth lies within one, two and three such errors of ours on 6, 9 and 12
+    views (a normal error: 8, 11.4, 12), with the Czech broken lines on 10, 12 and 12: a lower bound where lanes
+    and road users set it, since a country's lanes and fleet differ from the priors by more than their stated
+    biases (``pipelines/evaluate_geometry.py --only brno``)."""
+    est = np.asarray(estimates, float)
+    rel = np.asarray(errors, float) / est
+    se = 1 / np.sqrt((1 / rel ** 2).sum())
+    if len(est) > 1:
+        chi2 = (((np.log(est) - np.log(height_m)) / rel) ** 2).sum()
+        se *= max(1.0, float(np.sqrt(chi2 / (len(est) - 1))))
+    return float(se)
+
+
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
                      focal_px: float | None = None, lane_offsets_unit: np.ndarray | None = None,
                      zenith=None, lane_width_m: float | None = None,
@@ -320,8 +338,10 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
         h = combine_heights(estimates, errors)
         spread = float(np.std(estimates) / h) if len(estimates) > 1 else 0.15
         confidence = float(np.clip(1 - spread, 0.1, 1) * (0.6 if "prior" in ev["focal_source"] else 0.9))
+        ev["scale_rel_error"] = scale_rel_error(estimates, errors, h)
     else:
         h, confidence = DEFAULT_HEIGHT_M, 0.05
+        ev["scale_rel_error"] = None  # a default height: the scale is a guess
         sources.append(f"no plausible size evidence: {DEFAULT_HEIGHT_M:.0f} m default height")
     cam = PinholeCamera(width, height, cam1.focal_px, h, cam1.tilt_deg, 0.0, cam1.roll_deg)
     ev.update({"scale_source": "; ".join(sources), "height_estimates_m": [float(e) for e in estimates],
