@@ -132,7 +132,8 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     calibration = json.loads((good / "calibration.json").read_text())
     assert cam_layer["calibration_confidence"].iloc[0] == pytest.approx(calibration["confidence"])
     assert cam_layer["camera_height_m"].iloc[0] == pytest.approx(calibration["camera_height_m"])
-    assert 0 < calibration["scale_rel_error"] < 0.5  # its size evidence states how far its distances can be off
+    assert 0 < calibration["scale_rel_error"] < 0.25  # its size evidence states how far its distances can be off
+    assert "the size evidence of its clips" not in html  # ... and that is not a problem
     assert cam_layer["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
     assert cams["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
@@ -148,7 +149,8 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
 
 def test_a_camera_whose_clips_disagree_on_its_height_is_flagged(synth_clip, tmp_path):
     """Two clips of one camera an hour apart, calibrated at h and 2h (as JamCam 07450's three clips were, 4.6 to
-    10.5 m): one pole has one height, so the cameras layer, cameras.csv and the report's problems say 2.0x."""
+    10.5 m): one pole has one height, so the cameras layer, cameras.csv and the report's problems say 2.0x. The
+    later clip also states a 40% scale error (07450 states 92%), a problem of its own."""
     import yaml
 
     _, clip = synth_clip
@@ -164,15 +166,19 @@ def test_a_camera_whose_clips_disagree_on_its_height_is_flagged(synth_clip, tmp_
     (later / "run.json").write_text(json.dumps(meta | {"start_time_utc": "2026-06-01T10:15:00+00:00"}))
     calibration = json.loads((later / "calibration.json").read_text())
     height = calibration["camera_height_m"]
-    (later / "calibration.json").write_text(json.dumps(calibration | {"camera_height_m": 2 * height}))
+    (later / "calibration.json").write_text(json.dumps(calibration | {"camera_height_m": 2 * height,
+                                                                      "scale_rel_error": 0.4}))
     assert main(["report", "--manifest", str(manifest), "--date", "2026-06-01", "--out", str(tmp_path / "rep")]) == 0
     day = tmp_path / "rep" / "2026-06-01"
     cams = pd.read_csv(day / "cameras.csv")
     assert cams["clips"].iloc[0] == 2 and cams["camera_height_spread"].iloc[0] == pytest.approx(2.0)
     layer = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="cameras")
     assert layer["camera_height_spread"].iloc[0] == pytest.approx(2.0)
-    assert f"{POSE.camera_id}: its 2 clips put the camera {height:.1f}-{2 * height:.1f} m high (2.0x apart" in \
-        (day / "report.html").read_text()
+    html = (day / "report.html").read_text()
+    assert f"{POSE.camera_id}: its 2 clips put the camera {height:.1f}-{2 * height:.1f} m high (2.0x apart" in html
+    # the worse clip's stated scale error is the camera-day's, and at 25% or more a problem of its own
+    assert cams["scale_rel_error"].iloc[0] == pytest.approx(0.4)
+    assert f"{POSE.camera_id}: the size evidence of its clips (road users, lanes) disagrees, a 40% error" in html
 
 
 def test_report_counts_a_camera_without_a_heading(synth_clip, tmp_path):

@@ -26,6 +26,9 @@ log = logging.getLogger(__name__)
 TRACK_ID_STRIDE = 1_000_000
 #: a camera-day whose clips' camera heights are this far apart (tallest / lowest) is reported as a problem
 HEIGHT_SPREAD_WARN = 1.5
+#: a camera-day whose clips state a scale error this large (``calibration.json``'s ``scale_rel_error``: its road
+#: users and lanes disagree) is listed among the report's problems: at 25% a 2 m contact is 1.5-2.5 m
+SCALE_ERROR_WARN = 0.25
 
 
 @dataclass
@@ -144,6 +147,10 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                             f"high ({attrs['camera_height_spread']:.1f}x apart, where one pole has one height): its "
                             "distances and contacts are uncertain; pool its clips (topview camera CLIP --pool ... "
                             "--save) or survey it")
+        if (attrs["scale_rel_error"] or 0) >= SCALE_ERROR_WARN:
+            problems.append(f"{camera_id}: the size evidence of its clips (road users, lanes) disagrees, a "
+                            f"{attrs['scale_rel_error']:.0%} error on its scale (calibration.json's scale_rel_error): "
+                            "its distances and 2 m contacts are that uncertain; pool its clips or survey it")
         result = analyse_camera(pos, camera_id, origin, attrs, area, cfg, on_map=on_map)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
                                 {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})
