@@ -40,7 +40,8 @@ def saved_camera(override, width: int, height: int):
     confidence = override.confidence if override.confidence is not None else 1.0  # 1.0: set by hand
     cal = Calibration(cam, "metric", confidence, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
                                             "scale_source": source, "vp": vp.tolist(),
-                                            "horizon": cam.horizon().tolist()}, lens)
+                                            "horizon": cam.horizon().tolist(),
+                                            "scale_rel_error": override.scale_rel_error}, lens)
     return cal, SceneGeometry(vp, cam.horizon(), "saved camera", confidence, {})
 
 

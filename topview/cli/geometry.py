@@ -165,6 +165,7 @@ def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | No
               "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
               "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
               "confidence": float(calibration.confidence),
+              "scale_rel_error": calibration.evidence.get("scale_rel_error"),
               "lens_k": None if calibration.lens is None else float(calibration.lens.k)}
     defaults = _entry_defaults(camera)
     if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
