@@ -45,8 +45,10 @@ def test_outputs_exist_and_agree(run_dir):
     cal = json.loads((run_dir / "calibration.json").read_text())
     heading = [w for w in meta["warnings"] if "no heading_deg" in w]
     unstable = [w for w in meta["warnings"] if "focal length moves" in w]
-    assert len(heading) == 1 and len(heading) + len(unstable) == len(meta["warnings"]), meta["warnings"]
+    scale = [w for w in meta["warnings"] if "size evidence disagrees" in w]
+    assert len(heading) == 1 and len(heading) + len(unstable) + len(scale) == len(meta["warnings"]), meta["warnings"]
     assert len(unstable) == (not cal["stability"]["stable"]), (cal["stability"], meta["warnings"])
+    assert len(scale) == (cal["scale_rel_error"] >= 0.25), (cal["scale_rel_error"], meta["warnings"])
     if unstable:
         assert f"{cal['stability']['focal_ratio']:.2f}x" in unstable[0]
 
@@ -124,6 +126,22 @@ def test_unknown_camera_still_runs_with_warning(tmp_path, caplog):
     assert "99999.99999 is not in the manifest" in caplog.text
     meta = json.loads((tmp_path / "o" / "99999.99999" / clip.stem / "run.json").read_text())
     assert meta["warnings"]
+
+
+@needs_data
+def test_a_clip_whose_size_evidence_disagrees_is_warned_of(tmp_path, monkeypatch):
+    """run.json warns when the clip's stated scale error reaches ``SCALE_ERROR_WARN`` (here lowered to 0, so the
+    real clip's own error, whatever it is, counts), with that error and what fixes it."""
+    from topview.camera import calibrate
+
+    monkeypatch.setattr(calibrate, "SCALE_ERROR_WARN", 0.0)
+    code = main(["run", str(CLIP_03601), "--manifest", str(ROOT / "data_manifest.yaml"), "--detector",
+                 f"replay:{GT_03601}", "--out", str(tmp_path / "o"), "--max-frames", "25", "--no-rerun", "-q"])
+    assert code == 0
+    run = tmp_path / "o" / "00001.03601" / CLIP_03601.stem
+    error = json.loads((run / "calibration.json").read_text())["scale_rel_error"]
+    warned = [w for w in json.loads((run / "run.json").read_text())["warnings"] if "size evidence disagrees" in w]
+    assert len(warned) == 1 and f"a {error:.0%} error on this clip's scale" in warned[0] and "--pool" in warned[0]
 
 
 @needs_data

@@ -15,6 +15,7 @@ import shapely
 
 from topview.analytics.camera_day import AnalyticsConfig, CameraAnalytics, analyse_camera
 from topview.analytics.positions import from_observations, seconds_since
+from topview.camera.calibrate import SCALE_ERROR_WARN
 from topview.geo.transform import lonlat_to_bng
 from topview.geometry.observations import IMPLAUSIBLE_WARN_SHARE
 from topview.io.manifest import Manifest
@@ -26,9 +27,6 @@ log = logging.getLogger(__name__)
 TRACK_ID_STRIDE = 1_000_000
 #: a camera-day whose clips' camera heights are this far apart (tallest / lowest) is reported as a problem
 HEIGHT_SPREAD_WARN = 1.5
-#: a camera-day whose clips state a scale error this large (``calibration.json``'s ``scale_rel_error``: its road
-#: users and lanes disagree) is listed among the report's problems: at 25% a 2 m contact is 1.5-2.5 m
-SCALE_ERROR_WARN = 0.25
 
 
 @dataclass

@@ -108,6 +108,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     ``geometry.lane_dashes_m``.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
+    from topview.camera import calibrate  # (its SCALE_ERROR_WARN looked up at run time)
     from topview.camera.select import calibrate_clip
     from topview.camera.view import clip_background
     from topview.camera.visible import MAX_GROUND_M_PER_PX
@@ -132,6 +133,12 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         f"by half a pixel ({focal_copies(stability)}): the view shows too few vertical edges to "
                         "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
                         "(calibration.image_points / ground_points) fix it")
+    scale_error = getattr(calibration, "evidence", {}).get("scale_rel_error")
+    if scale_error is not None and scale_error >= calibrate.SCALE_ERROR_WARN:
+        warnings.append(f"the size evidence disagrees ({calibration.evidence.get('scale_source')}): a "
+                        f"{scale_error:.0%} error on this clip's scale (calibration.json's scale_rel_error), so on "
+                        "its distances and 2 m contacts; pooling the camera's clips (topview camera CLIP --pool ... "
+                        "--save) or four or more surveyed points fix it")
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes)
     speeds = speed_check(obs)
     if speeds["implausible_share"] > IMPLAUSIBLE_WARN_SHARE:

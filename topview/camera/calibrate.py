@@ -46,6 +46,9 @@ PRIOR_BIAS = {"people": 0.03, "vehicles": 0.08, "lanes": 0.07, "dashes": 0.02}
 #: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
 #: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleets' sizes by about a tenth
 LANES_NEAR_RATIO = 1.35
+#: a stated scale error (:func:`scale_rel_error`) this large is warned of in run.json and listed among the day
+#: report's problems: the road users and lanes disagree, and at 25% a 2 m contact is 1.5-2.5 m
+SCALE_ERROR_WARN = 0.25
 
 
 @dataclass
