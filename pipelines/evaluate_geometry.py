@@ -186,7 +186,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         ours_car = ground_distances(ours_with(class_sizes=local_cars), p1, p2)
         ours_both = ground_distances(ours_with(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         czech = partial(ours_with, dashed_lines=dashed, dash_patterns=CZECH_DASHES_M)
-        ours_dash = ground_distances(czech(), p1, p2)
+        cal_dash = czech()
+        ours_dash = ground_distances(cal_dash, p1, p2)
         ours_local = ground_distances(czech(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         # what `topview camera screen.png` gives: the pipeline's own calibration (auto VP, lens check), with the
         # still's road users but without the dataset's mask, which no camera of ours comes with
@@ -221,7 +222,6 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         best_scale = float(np.median(true / ours))
         shape_only = ours * best_scale
         # is calibration.json's scale_rel_error honest? the log of the truth-fitted scale in units of it
-        cal_dash = czech()
         coverage.append({"session": session,
                          "defaults": abs(np.log(best_scale)) / cal.evidence["scale_rel_error"],
                          "Czech lane dashes": abs(np.log(np.median(true / ours_dash)))

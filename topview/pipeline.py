@@ -122,10 +122,11 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     override = camera.calibration if camera is not None else None
     calibration, geometry = calibrate_clip(frame, tracks, override, mode, class_sizes=class_sizes, motion=motion,
                                            dash_patterns=dash_patterns)
-    camera_fit = getattr(calibration, "evidence", {}).get("camera_fit")
+    cal_evidence = getattr(calibration, "evidence", {})  # what the calibration rests on (a homography camera: none)
+    camera_fit = cal_evidence.get("camera_fit")
     if camera_fit:  # a survey no camera fits: its points need a look
         warnings.append(f"camera {camera.id}'s survey (calibration.image_points / ground_points): {camera_fit}")
-    stability = getattr(calibration, "evidence", {}).get("stability")
+    stability = cal_evidence.get("stability")
     if stability is not None and not stability["stable"]:
         from topview.camera.stability import focal_copies
 
@@ -133,7 +134,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         f"by half a pixel ({focal_copies(stability)}): the view shows too few vertical edges to "
                         "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
                         "(calibration.image_points / ground_points) fix it")
-    scale_error = getattr(calibration, "evidence", {}).get("scale_rel_error")
+    scale_error = cal_evidence.get("scale_rel_error")
     if scale_error is not None and scale_error >= calibrate.SCALE_ERROR_WARN:
         warnings.append(f"the size evidence disagrees ({calibration.evidence.get('scale_source')}): a "
                         f"{scale_error:.0%} error on this clip's scale (calibration.json's scale_rel_error), so on "
@@ -151,8 +152,8 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     lon, lat = (camera.lon, camera.lat) if camera is not None else (None, None)
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None
-    road_yaw = getattr(calibration, "evidence", {}).get("road_yaw_deg")
-    surveyed_pose = getattr(calibration, "evidence", {}).get("map_pose")
+    road_yaw = cal_evidence.get("road_yaw_deg")
+    surveyed_pose = cal_evidence.get("map_pose")
     if surveyed_pose is not None:  # a survey in a map CRS places the camera itself
         viewed = getattr(calibration, "ground_frame", None) is not None  # a fitted camera, not a bare homography
         warnings += _pose_disagreements(camera, surveyed_pose, viewed)
