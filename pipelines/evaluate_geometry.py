@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, unit_camera
+from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, state_distance_errors, unit_camera
 from topview.camera.dashes import dashed_lines, pattern_duties
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
@@ -175,6 +175,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         cal = ours_with()
         # how far the focal length moves when the still is resampled by half a pixel (the pipeline's check)
         stability = focal_stability(img, g.vp, cal.camera.focal_px, cal.camera.tilt_deg, ev["focal_source"])
+        state_distance_errors(cal, stability.ratio)  # as the pipeline states them (topview.camera.select)
         dub = published[session]["dubska_bmvc14"]
         pairs = gt["distanceMeasurement"]
         p1 = np.array([np.asarray(p["p1"], float)[:2] / p["p1"][2] for p in pairs])
@@ -187,6 +188,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         ours_both = ground_distances(ours_with(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         czech = partial(ours_with, dashed_lines=dashed, dash_patterns=CZECH_DASHES_M)
         cal_dash = czech()
+        state_distance_errors(cal_dash, stability.ratio)  # the same zenith, so the same focal length
         ours_dash = ground_distances(cal_dash, p1, p2)
         ours_local = ground_distances(czech(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         # what `topview camera screen.png` gives: the pipeline's own calibration (auto VP, lens check), with the
@@ -221,11 +223,22 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         # length) left to err; the rest of our error is the camera height
         best_scale = float(np.median(true / ours))
         shape_only = ours * best_scale
-        # is calibration.json's scale_rel_error honest? the log of the truth-fitted scale in units of it
+        # are calibration.json's stated errors honest? the log of the scale that fits the truth, in units of them:
+        # over all pairs against scale_rel_error (the size evidence alone), and over the pairs along and across
+        # the road against along_road_rel_error and across_road_rel_error (the focal length's share added)
+        def log_fit(d, pick=slice(None)):
+            return abs(np.log(np.median(true[pick] / d[pick])))
+
         coverage.append({"session": session,
-                         "defaults": abs(np.log(best_scale)) / cal.evidence["scale_rel_error"],
-                         "Czech lane dashes": abs(np.log(np.median(true / ours_dash)))
-                         / cal_dash.evidence["scale_rel_error"]})
+                         "defaults: scale_rel_error": log_fit(ours) / cal.evidence["scale_rel_error"],
+                         "defaults: along_road_rel_error": log_fit(ours, along) / cal.evidence["along_road_rel_error"],
+                         "defaults: across_road_rel_error": log_fit(ours, ~along)
+                         / cal.evidence["across_road_rel_error"],
+                         "Czech lane dashes: scale_rel_error": log_fit(ours_dash) / cal_dash.evidence["scale_rel_error"],
+                         "Czech lane dashes: along_road_rel_error": log_fit(ours_dash, along)
+                         / cal_dash.evidence["along_road_rel_error"],
+                         "Czech lane dashes: across_road_rel_error": log_fit(ours_dash, ~along)
+                         / cal_dash.evidence["across_road_rel_error"]})
         for name, est in (("topview metric (auto)", ours),
                           (f"topview metric (auto), lane width {CZECH_LANE_WIDTH_M:g} m", ours_lane),
                           ("topview metric (auto), KITTI car size", ours_car),
@@ -252,10 +265,12 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
               f"{relative_errors(ours_cli, true).mean():.1%} (with the dashes "
               f"{relative_errors(ours_cli_dash, true).mean():.1%}); the scale that fits the truth is "
               f"{best_scale:.2f}x ours (with it {relative_errors(shape_only, true).mean():.1%}; our scale's stated "
-              f"error {cal.evidence['scale_rel_error']:.1%}); {stability.describe()}")
+              f"error {cal.evidence['scale_rel_error']:.1%}, along / across the road "
+              f"{cal.evidence['along_road_rel_error']:.1%} / {cal.evidence['across_road_rel_error']:.1%}); "
+              f"{stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
     z = pd.DataFrame(coverage).set_index("session")
-    print("  calibration.json's scale_rel_error against the scale that fits the truth: views within 1 / 2 / 3 "
+    print("  calibration.json's stated errors against the scale that fits the truth: views within 1 / 2 / 3 "
           "stated errors (a normal error would put 68% / 95% / 99.7% there): " + "; ".join(
               f"{c} {(z[c] < 1).sum()} / {(z[c] < 2).sum()} / {(z[c] < 3).sum()} of {len(z)}" for c in z.columns))
     ours_rows = df[df["method"].isin(["topview metric (auto)", "topview metric (auto), Czech lane dashes"])]

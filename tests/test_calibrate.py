@@ -116,6 +116,7 @@ def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
     assert cal.focal_px == pytest.approx(truth["focal_px"], rel=0.1)
     assert (root / cal.view_signature).is_file() and cal.confidence == pytest.approx(out["confidence"], abs=1e-4)
     assert 0 < cal.scale_rel_error == pytest.approx(out["scale_rel_error"], abs=1e-4)
+    assert cal.focal_rel_error == pytest.approx(out["focal_rel_error"], abs=1e-4)
     assert "# another camera, untouched by the save" in (root / "m.yaml").read_text()
     # a later run of the camera's view uses the saved camera; a clip of another view calibrates alone, and says so
     for clip, saved in ((a, True), (other, False)):
@@ -126,6 +127,9 @@ def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
         assert ("saved in the manifest (pooled over 2 clips)" in record["scale_source"]) is saved, record
         assert (record["confidence"] == pytest.approx(cal.confidence)) is saved  # not promoted to 1
         assert (record["scale_rel_error"] == pytest.approx(cal.scale_rel_error)) is saved  # the error travels too
+        if saved:  # and the focal length's, into the along-road distances' error
+            assert record["focal_rel_error"] == pytest.approx(cal.focal_rel_error)
+            assert record["along_road_rel_error"] == pytest.approx(np.hypot(cal.scale_rel_error, cal.focal_rel_error))
         warnings = json.loads((run_dir / "run.json").read_text())["warnings"]
         assert any("the view differs" in w for w in warnings) is not saved, warnings
 

@@ -523,6 +523,86 @@ def test_the_stated_scale_error_widens_when_the_evidence_disagrees():
     assert np.abs(np.log(np.array(est) / h)).max() < 1.5 * wide  # either estimate within 1.5 stated errors
 
 
+def _people_grid(camera) -> pd.DataFrame:
+    """Twenty people of the prior's size on a 12 x 28 m grid ahead of ``camera``, one box each."""
+    xs, ys = np.meshgrid(np.linspace(-6, 6, 4), np.linspace(12, 40, 5))
+    xy = np.column_stack([xs.ravel(), ys.ravel()])
+    px = project_corners(camera.P, box_corners_world(xy, np.zeros(len(xy)), np.tile(CLASS_SIZE_M["person"],
+                                                                                      (len(xy), 1))))
+    return pd.DataFrame({"frame": np.arange(len(xy)), "track_id": np.arange(len(xy)), "class": "person",
+                         "x1": px.min(1)[:, 0], "y1": px.min(1)[:, 1], "x2": px.max(1)[:, 0], "y2": px.max(1)[:, 1]})
+
+
+@pytest.mark.parametrize("focal_factor", [1.15, 0.87])
+def test_a_wrong_focal_length_stretches_distances_along_the_road_not_across_it(focal_factor):
+    """What the stated along- and across-road errors rest on: with the true VP and horizon but a focal length
+    15% off, people's heights still give the camera height (within 1%), so 10 m across the road stays within 2%,
+    while 20 m along it comes out 0.8-0.85 x as far off (in log) as the focal length: first order, as stated."""
+    vp = CAM.vanishing_point([0.0, 1.0, 0.0])
+    cal = calibrate_metric(vp, CAM.horizon(), 352, 288, _people_grid(CAM), focal_px=CAM.focal_px * focal_factor)
+    assert cal.camera.height_m == pytest.approx(8.0, rel=0.01)
+
+    def measured(a, b):
+        img, _ = CAM.project(np.array([[*a, 0.0], [*b, 0.0]]))
+        g = cal.to_ground(img)
+        return float(np.linalg.norm(g[0] - g[1]))
+
+    across = measured((-5.0, 25.0), (5.0, 25.0)) / 10
+    along = measured((0.0, 15.0), (0.0, 35.0)) / 20
+    assert across == pytest.approx(1.0, abs=0.02)
+    assert 0.75 <= np.log(along) / np.log(focal_factor) <= 1.0, along
+
+
+def test_the_stated_focal_and_distance_errors_follow_where_the_focal_length_came_from():
+    """Given: no error; the field-of-view prior: its own; from the zenith: an unseen 1% road grade, amplified as
+    the camera looks flatter, widened by the spread over resampled copies. Lateral evidence leaves the focal
+    length's error to the along-road distances; broken lines (a length along the road) move it across."""
+    from topview.camera.calibrate import FOCAL_PRIOR_ERROR, ROAD_GRADE, distance_rel_errors, focal_rel_error
+
+    assert focal_rel_error("given", 15.0, 0.0) == 0.0
+    assert focal_rel_error("60 deg field-of-view prior", 15.0, 0.0, 3.0) == FOCAL_PRIOR_ERROR
+    flat, steep = (focal_rel_error("road VP and vertical VP", t, 0.0) for t in (7.0, 30.0))
+    assert flat == pytest.approx(ROAD_GRADE / np.sin(np.radians(14.0)), rel=1e-9) and flat > 3 * steep
+    assert focal_rel_error("road VP and vertical VP", 30.0, 0.0, 4.0) == pytest.approx(
+        np.hypot(steep, np.log(4.0) / 2))
+    assert focal_rel_error("two vanishing points", 30.0, 0.0, 1.21) == pytest.approx(np.log(1.1))
+    lateral = distance_rel_errors(0.05, 0.12)
+    assert lateral["across_road_rel_error"] == 0.05 and lateral["along_road_rel_error"] == pytest.approx(0.13)
+    dashes = distance_rel_errors(0.05, 0.12, along_road_share=1.0)
+    assert dashes["along_road_rel_error"] == 0.05 and dashes["across_road_rel_error"] == pytest.approx(0.13)
+    assert distance_rel_errors(None, 0.1) == {"along_road_rel_error": None, "across_road_rel_error": None}
+    # a calibration states them: the synthetic camera's people set its scale, the zenith-less focal is given
+    cal = calibrate_metric(CAM.vanishing_point([0.0, 1.0, 0.0]), CAM.horizon(), 352, 288, _people_grid(CAM),
+                           focal_px=CAM.focal_px)
+    assert cal.evidence["focal_rel_error"] == 0.0
+    assert cal.as_json()["along_road_rel_error"] == cal.as_json()["scale_rel_error"] > 0
+
+
+@needs_data
+@needs_models
+def test_a_stills_stated_along_road_error_covers_the_truth_where_its_scale_error_alone_does_not():
+    """BrnoCompSpeed session3_right as ``topview camera STILL`` sees it: nothing in view measures its focal
+    length, the 60-deg prior is 0.61x the truth-fitted calibration's, and its distances along the road come out
+    26% short (log 0.30). Its size evidence alone states 13.7%, which that misses by over two errors; with the
+    prior's error added, the along-road error it states covers it, and across the road its stated error covers
+    the scale that fits the truth there."""
+    import json
+
+    cal, _ = _brno_still_as_the_cli_sees_it("session3_right")
+    ev = cal.evidence
+    assert "prior" in ev["focal_source"]
+    pairs = json.loads((DATA / "brnocompspeed" / "dataset" / "session3_right" / "gt_data.json").read_text())[
+        "distanceMeasurement"]
+    p1, p2 = (np.array([np.asarray(p[k], float)[:2] / p[k][2] for p in pairs]) for k in ("p1", "p2"))
+    true = np.array([p["distance"] for p in pairs])
+    along = np.array([bool(p["toVP1"]) for p in pairs])
+    measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+    off_along, off_across = (abs(np.log(np.median(true[m] / measured[m]))) for m in (along, ~along))
+    assert off_along > 2 * ev["scale_rel_error"]
+    assert off_along < ev["along_road_rel_error"] * 1.2
+    assert off_across < ev["across_road_rel_error"] * 1.2
+
+
 def test_a_fleets_own_car_size_sets_the_scale_the_default_gets_wrong():
     """Five cars of KITTI's mean size (3.88 x 1.63 x 1.53 m, Karlsruhe's fleet) seen by an 8 m camera: under the
     default car (4.5 x 1.8 x 1.5) they look farther away than they are and the height comes out over 5% high;

@@ -136,6 +136,10 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert "the size evidence of its clips" not in html  # ... and that is not a problem
     assert cam_layer["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
     assert cams["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
+    for key in ("along_road_rel_error", "across_road_rel_error"):  # the focal length's share, by direction
+        assert calibration[key] >= calibration["scale_rel_error"]
+        assert cam_layer[key].iloc[0] == pytest.approx(calibration[key]) and cams[key].iloc[0] == cam_layer[key].iloc[0]
+        assert key in html
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
     assert cam_layer["prior_focal_clips"].iloc[0] == ("prior" in calibration["focal_source"])
     assert cam_layer["implausible_speed_clips"].iloc[0] == (calibration["speed_check"]["implausible_share"] > 0.05)
@@ -336,16 +340,18 @@ def test_calibration_quality_of_a_camera_day():
 
     runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True},
                  "focal_source": "60 deg field-of-view prior", "speed_check": {"implausible_share": 0.3},
-                 "scale_rel_error": 0.05}),
+                 "scale_rel_error": 0.05, "along_road_rel_error": 0.3, "across_road_rel_error": 0.05}),
             run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False},
                  "focal_source": "road VP and vertical VP", "speed_check": {"implausible_share": 0.01},
-                 "scale_rel_error": 0.12}),
+                 "scale_rel_error": 0.12, "along_road_rel_error": 0.2, "across_road_rel_error": 0.12}),
             run({"confidence": 0.5, "camera_height_m": 30.0, "scale_rel_error": None}), run({})]
     assert calibration_quality(runs) == {"calibration_confidence": 0.3, "scale_rel_error": 0.12,
+                                         "along_road_rel_error": 0.3, "across_road_rel_error": 0.12,
                                          "unstable_focal_clips": 1, "prior_focal_clips": 1,
                                          "implausible_speed_clips": 1, "camera_height_m": 10.0,
                                          "camera_height_spread": 30.0 / 8.0}
     assert calibration_quality([run({})]) == {"calibration_confidence": None, "scale_rel_error": None,
+                                              "along_road_rel_error": None, "across_road_rel_error": None,
                                               "unstable_focal_clips": 0, "prior_focal_clips": 0,
                                               "implausible_speed_clips": 0, "camera_height_m": None,
                                               "camera_height_spread": None}

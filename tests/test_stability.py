@@ -69,6 +69,13 @@ def test_brnocompspeed_views_say_how_far_their_focal_length_moves(session, stabl
         assert stability["focal_ratio"] > 2 * UNSTABLE_RATIO
         # the metric calibration's own confidence is at most 0.9; the instability cuts it in proportion
         assert cal.confidence <= 0.9 * UNSTABLE_RATIO / stability["focal_ratio"] + 1e-9
+    # and the spread over the copies is the focal length's stated error, so the along-road distances' (the lane
+    # markings set the scale across the road, which keeps its own)
+    record = cal.as_json()
+    assert record["focal_rel_error"] >= np.log(stability["focal_ratio"]) / 2
+    assert record["along_road_rel_error"] >= record["focal_rel_error"]
+    assert record["across_road_rel_error"] == pytest.approx(record["scale_rel_error"])
+    assert (record["along_road_rel_error"] < 0.1) is stable
 
 
 def test_an_edge_free_frame_is_stable_on_the_prior_not_a_crash():
@@ -87,10 +94,14 @@ def test_the_recordings_camera_text_reads_any_mode():
 
     metric = {"mode": "metric", "focal_px": 812.4, "focal_source": "road VP and vertical VP", "camera_height_m": 7.25,
               "scale_source": "lane width 3.5 m | 2 gaps", "tilt_deg": 12.0, "roll_deg": -1.0, "confidence": 0.3,
-              "stability": {"stable": False, "focal_ratio": 2.5, "focal_px": {"as calibrated": 812.4, "b": 2031.0}}}
+              "stability": {"stable": False, "focal_ratio": 2.5, "focal_px": {"as calibrated": 812.4, "b": 2031.0}},
+              "scale_rel_error": 0.07, "focal_rel_error": 0.46, "along_road_rel_error": 0.465,
+              "across_road_rel_error": 0.07}
     text = calibration_markdown(metric)
     assert "812 px (road VP and vertical VP)" in text and "7.25 m" in text and "**unstable**" in text
+    assert "46% along the road (and speeds), 7% across it" in text
     assert "2.50x" in text and "b 2031 px" in text
     assert all(line.count("|") == 3 for line in text.strip().splitlines())  # a "|" in a source does not split
     paper = calibration_markdown({"mode": "paper", "confidence": 0.5})
     assert "| mode | paper |" in paper and "- px" in paper and "resampling" not in paper
+    assert "stated distance error" not in paper  # paper mode states none

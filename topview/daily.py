@@ -83,15 +83,22 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
     (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), how many
     gave more than a few speeds no road user can reach (``speed_check``: a wrong scale or horizon), the
-    largest relative error a clip's size evidence states for its scale (``scale_rel_error``), the median camera
+    largest relative error a clip's size evidence states for its scale (``scale_rel_error``) and for its distances
+    along and across the road with the focal length's share (``along_road_rel_error``: speeds too; and
+    ``across_road_rel_error``), the median camera
     height, and how far the clips disagree on it (the largest over the smallest; one camera on one
     pole has one height, so a spread of 1.5x or more says the calibrations are not to be trusted)."""
     records = [r.calibration for r in runs if r.calibration]
     confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
     heights = clip_heights(runs)
-    scale_errors = [float(c["scale_rel_error"]) for c in records if c.get("scale_rel_error") is not None]
+    def worst(key):  # the largest stated error over the clips that state one
+        stated = [float(c[key]) for c in records if c.get(key) is not None]
+        return max(stated) if stated else None
+
     return {"calibration_confidence": min(confidence) if confidence else None,
-            "scale_rel_error": max(scale_errors) if scale_errors else None,
+            "scale_rel_error": worst("scale_rel_error"),
+            "along_road_rel_error": worst("along_road_rel_error"),
+            "across_road_rel_error": worst("across_road_rel_error"),
             "unstable_focal_clips": sum(1 for c in records if (c.get("stability") or {}).get("stable") is False),
             "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
             "implausible_speed_clips": sum(1 for c in records if (c.get("speed_check") or {}).get(

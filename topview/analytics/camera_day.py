@@ -90,6 +90,8 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "contact_s": len(prox.pairs) * prox.period_s, "threshold_m": cfg.threshold_m,
         "visible_area_m2": float(area.area), "area_source": area_source,
         "calibration_confidence": cam.get("calibration_confidence"), "scale_rel_error": cam.get("scale_rel_error"),
+        "along_road_rel_error": cam.get("along_road_rel_error"),
+        "across_road_rel_error": cam.get("across_road_rel_error"),
         "unstable_focal_clips": cam.get("unstable_focal_clips", 0), "prior_focal_clips": cam.get("prior_focal_clips", 0),
         "implausible_speed_clips": cam.get("implausible_speed_clips", 0),
         "camera_height_m": cam.get("camera_height_m"), "camera_height_spread": cam.get("camera_height_spread"),

@@ -46,6 +46,15 @@ PRIOR_BIAS = {"people": 0.03, "vehicles": 0.08, "lanes": 0.07, "dashes": 0.02}
 #: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
 #: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleets' sizes by about a tenth
 LANES_NEAR_RATIO = 1.35
+#: relative error (of the log) of the field-of-view prior's focal length: traffic cameras are zoomed anywhere from
+#: about 30 to 80 deg wide, and over fields of view spread evenly on 30-75 deg (35-80 deg) the 60-deg prior's rms log
+#: error is 0.35 (0.29). BrnoCompSpeed's are zoomed in further (26-57 deg: 0.5), so read it as a lower bound
+FOCAL_PRIOR_ERROR = 0.3
+#: a road's grade (rise over run) that a focal length from the road VP and the vertical VP cannot see: it takes the
+#: road's direction as horizontal, and a grade g moves its estimate by g / (2 cos(yaw) cos(tilt) sin(tilt)) in log,
+#: i.e. ~4 g for a camera tilted 7 deg down, ~1.2 g at 30 deg. Most roads' grades are within 1-2% (UK motorways'
+#: desirable maximum is 3%)
+ROAD_GRADE = 0.01
 #: a stated scale error (:func:`scale_rel_error`) this large is warned of in run.json and listed among the day
 #: report's problems: the road users and lanes disagree, and at 25% a 2 m contact is 1.5-2.5 m
 SCALE_ERROR_WARN = 0.25
@@ -93,7 +102,8 @@ class Calibration:
                 **({} if self.ground_frame is None else {"ground_frame": self.ground_frame.as_json()}),
                 **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
                                                          "stability", "survey", "map_pose",
-                                                         "scale_rel_error")}}
+                                                         "scale_rel_error", "focal_rel_error",
+                                                         "along_road_rel_error", "across_road_rel_error")}}
 
 
 def _angles(vp, horizon, f, width, height) -> tuple[float, float, float]:
@@ -279,11 +289,12 @@ def combine_heights(estimates, errors) -> float:
 def scale_rel_error(estimates, errors, height_m: float) -> float:
     """The relative standard error of the combined camera height, and so of every distance it scales: the
     estimates' combined precision, widened by how much more they disagree than their errors allow (the Birge
-    ratio, sqrt(chi^2 / (n - 1)), where it exceeds 1). It leaves out the focal length's share. On BrnoCompSpeed's
-    12 stills the scale that fits the truth lies within one, two and three such errors of ours on 6, 9 and 12
-    views (a normal error: 8, 11.4, 12), with the Czech broken lines on 10, 12 and 12: a lower bound where lanes
-    and road users set it, since a country's lanes and fleet differ from the priors by more than their stated
-    biases (``pipelines/evaluate_geometry.py --only brno``)."""
+    ratio, sqrt(chi^2 / (n - 1)), where it exceeds 1). It leaves out the focal length's share, which
+    :func:`distance_rel_errors` adds by direction. On BrnoCompSpeed's 12 stills the scale that fits the truth
+    lies within one, two and three such errors of ours on 6, 9 and 12 views (a normal error: 8, 11.4, 12), with
+    the Czech broken lines on 10, 12 and 12; the scale that fits the pairs along the road lies within one, two
+    and three along-road errors on 9, 12, 12, the one across it within the across-road errors on 9, 12, 12
+    (``pipelines/evaluate_geometry.py --only brno``)."""
     est = np.asarray(estimates, float)
     rel = np.asarray(errors, float) / est
     se = 1 / np.sqrt((1 / rel ** 2).sum())
@@ -291,6 +302,50 @@ def scale_rel_error(estimates, errors, height_m: float) -> float:
         chi2 = (((np.log(est) - np.log(height_m)) / rel) ** 2).sum()
         se *= max(1.0, float(np.sqrt(chi2 / (len(est) - 1))))
     return float(se)
+
+
+def focal_rel_error(focal_source: str, tilt_deg: float, road_yaw_deg: float, focal_ratio: float = 1.0) -> float:
+    """The relative (log) standard error of the focal length, by where it came from: none when given (set by
+    hand, saved), :data:`FOCAL_PRIOR_ERROR` for the field-of-view prior; from the road VP and the vertical VP, what
+    an unseen road grade (:data:`ROAD_GRADE`) moves it by, combined with half the log spread of the focal lengths
+    found on resampled copies of the view (``focal_ratio``, :mod:`topview.camera.stability`); from two horizontal
+    VPs, that spread alone."""
+    if "prior" in focal_source:
+        return FOCAL_PRIOR_ERROR
+    spread = np.log(max(focal_ratio, 1.0)) / 2
+    if "vertical VP" in focal_source:
+        tilt, yaw = np.radians(tilt_deg), np.radians(road_yaw_deg)
+        grade = ROAD_GRADE / max(2 * abs(np.cos(yaw)) * np.cos(tilt) * abs(np.sin(tilt)), 1e-3)
+        return float(np.hypot(grade, spread))
+    if "two vanishing points" in focal_source:
+        return float(spread)
+    return 0.0
+
+
+def distance_rel_errors(scale_rel_error: float | None, focal_rel_error: float | None,
+                        along_road_share: float = 0.0) -> dict:
+    """Relative standard errors of ground distances along and across the road. Lateral and vertical sizes (lane
+    widths, vehicles' widths, people's heights) fix the scale across the road whatever the focal length, and along
+    it distances then scale with the focal length (to first order): on BrnoCompSpeed's 12 views the scale that
+    fits the truth along the road, over the one across it, follows the true over our focal length (correlation
+    0.97 in log, median difference 3.4%). Broken lines (a length along the road) do the reverse: ``along_road_share`` is their weight in the
+    camera height. None where the scale or the focal length states no error."""
+    if scale_rel_error is None or focal_rel_error is None:
+        return {"along_road_rel_error": None, "across_road_rel_error": None}
+    share = float(np.clip(along_road_share, 0, 1))
+    return {"along_road_rel_error": float(np.hypot(scale_rel_error, (1 - share) * focal_rel_error)),
+            "across_road_rel_error": float(np.hypot(scale_rel_error, share * focal_rel_error))}
+
+
+def state_distance_errors(cal: "Calibration", focal_ratio: float = 1.0) -> None:
+    """Write the focal length's and the distances' stated errors (:func:`focal_rel_error`,
+    :func:`distance_rel_errors`) into ``cal.evidence``; again with the focal ratio once the view's stability is
+    known."""
+    ev = cal.evidence
+    ev["focal_rel_error"] = focal_rel_error(ev["focal_source"], cal.camera.tilt_deg, ev.get("road_yaw_deg") or 0.0,
+                                            focal_ratio)
+    ev.update(distance_rel_errors(ev.get("scale_rel_error"), ev["focal_rel_error"],
+                                  ev.get("along_road_share", 0.0)))
 
 
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
@@ -328,11 +383,13 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
             errors.append(PRIOR_BIAS["lanes"] * lane_h)
             sources.append(f"lane width {lane_m:g} m ({explained} of {len(lane_offsets_unit) - 1} gaps: "
                            f"{lane_h:.2f} +- {errors[-1]:.2f} m)")
+    dash_at = None  # which estimate, if any, is a length along the road
     if dashed_lines and dash_patterns:
         found = height_from_dashes(dashed_lines, dash_patterns,
                                    combine_heights(estimates, errors) if estimates else None)
         if found is not None and MIN_HEIGHT_M <= found[0] <= MAX_HEIGHT_M:
             dash_h, (line_m, gap_m), n = found
+            dash_at = len(estimates)
             estimates.append(dash_h)
             errors.append(PRIOR_BIAS["dashes"] * dash_h)
             sources.append(f"lane dashes {line_m:g} + {gap_m:g} m ({n} broken lines: {dash_h:.2f} +- "
@@ -342,6 +399,8 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
         spread = float(np.std(estimates) / h) if len(estimates) > 1 else 0.15
         confidence = float(np.clip(1 - spread, 0.1, 1) * (0.6 if "prior" in ev["focal_source"] else 0.9))
         ev["scale_rel_error"] = scale_rel_error(estimates, errors, h)
+        precision = 1 / np.asarray(errors, float) ** 2
+        ev["along_road_share"] = 0.0 if dash_at is None else float(precision[dash_at] / precision.sum())
     else:
         h, confidence = DEFAULT_HEIGHT_M, 0.05
         ev["scale_rel_error"] = None  # a default height: the scale is a guess
@@ -351,4 +410,6 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
                "height_errors_m": [float(e) for e in errors],
                "vp": [float(v) for v in vp], "horizon": [float(v) for v in horizon],
                "vp2": None if vp2 is None else [float(v) for v in vp2]})
-    return Calibration(cam, "metric", confidence, ev)
+    cal = Calibration(cam, "metric", confidence, ev)
+    state_distance_errors(cal)
+    return cal

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, pick_vp2
+from topview.camera.calibrate import calibrate_metric, distance_rel_errors, pick_vp2, state_distance_errors
 from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
 from topview.camera.lanes import lane_marking_offsets
@@ -38,10 +38,12 @@ def saved_camera(override, width: int, height: int):
     source = f"saved in the manifest (pooled over {override.pooled_clips} clips)" if override.pooled_clips \
         else "saved in the manifest"
     confidence = override.confidence if override.confidence is not None else 1.0  # 1.0: set by hand
+    # the stated errors as estimated (none for a camera set by hand); the distances' as if lateral sizes set the scale
+    errors = {"scale_rel_error": override.scale_rel_error, "focal_rel_error": override.focal_rel_error,
+              **distance_rel_errors(override.scale_rel_error, override.focal_rel_error)}
     cal = Calibration(cam, "metric", confidence, {"road_yaw_deg": override.road_yaw_deg or 0.0, "focal_source": source,
                                             "scale_source": source, "vp": vp.tolist(),
-                                            "horizon": cam.horizon().tolist(),
-                                            "scale_rel_error": override.scale_rel_error}, lens)
+                                            "horizon": cam.horizon().tolist(), **errors}, lens)
     return cal, SceneGeometry(vp, cam.horizon(), "saved camera", confidence, {})
 
 
@@ -224,6 +226,7 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     stability = focal_stability(frame_bgr, geometry.vp, cal.camera.focal_px, cal.camera.tilt_deg,
                                 cal.evidence["focal_source"], lens=lens, mask=mask)
     cal.evidence["stability"] = stability.as_json()
+    state_distance_errors(cal, stability.ratio)  # the focal length's spread over the copies widens its error
     cal.confidence *= stability.confidence_factor
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method

@@ -166,6 +166,7 @@ def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | No
               "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
               "confidence": float(calibration.confidence),
               "scale_rel_error": calibration.evidence.get("scale_rel_error"),
+              "focal_rel_error": calibration.evidence.get("focal_rel_error"),
               "lens_k": None if calibration.lens is None else float(calibration.lens.k)}
     defaults = _entry_defaults(camera)
     if Path(args.input).suffix.lower() not in STILL_SUFFIXES:

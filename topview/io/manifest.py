@@ -33,7 +33,8 @@ class _Strict(BaseModel):
 LANE_WIDTH_RANGE_M = (2.0, 5.0)  # narrow urban lanes to wide bus lanes; outside it, a wrong unit
 #: the fields of a metric camera saved by `topview camera ... --save`
 SAVED_CAMERA_FIELDS = ("focal_px", "camera_height_m", "tilt_deg", "roll_deg", "road_yaw_deg", "image_size",
-                       "pooled_clips", "confidence", "scale_rel_error", "view_signature", "lens_k")
+                       "pooled_clips", "confidence", "scale_rel_error", "focal_rel_error", "view_signature",
+                       "lens_k")
 
 
 class CalibrationOverride(_Strict):
@@ -67,6 +68,8 @@ class CalibrationOverride(_Strict):
     confidence: float | None = Field(None, ge=0, le=1, description="the saved camera's confidence when estimated")
     scale_rel_error: float | None = Field(None, ge=0, description="the saved camera's stated relative error of "
                                           "its scale when estimated (calibration.json's scale_rel_error)")
+    focal_rel_error: float | None = Field(None, ge=0, description="the saved camera's stated relative error of "
+                                          "its focal length when estimated (calibration.json's focal_rel_error)")
     view_signature: str | None = Field(None, description="the view the saved camera belongs to (.npy, relative "
                                                          "to the manifest); clips of another view calibrate alone")
     lens_k: float | None = Field(None, ge=-1.5, le=0.5, description="metric mode: the saved camera's lens "

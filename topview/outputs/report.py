@@ -78,7 +78,8 @@ def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None,
 
 #: columns whose one-decimal default would say nothing: WGS84 degrees (0.1 deg is ~10 km) and shares
 _COLUMN_FORMATS = {"lon": "{:.5f}".format, "lat": "{:.5f}".format, "exposed_share": "{:.0%}".format,
-                   "calibration_confidence": "{:.2f}".format, "scale_rel_error": "{:.1%}".format}
+                   "calibration_confidence": "{:.2f}".format, "scale_rel_error": "{:.1%}".format,
+                   "along_road_rel_error": "{:.1%}".format, "across_road_rel_error": "{:.1%}".format}
 
 
 def _table_html(df: pd.DataFrame) -> str:
@@ -112,7 +113,8 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "clips", "observations", "tracks",
                 "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_s",
                 "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips",
-                "implausible_speed_clips", "camera_height_m", "camera_height_spread", "scale_rel_error"]
+                "implausible_speed_clips", "camera_height_m", "camera_height_spread", "scale_rel_error",
+                "along_road_rel_error", "across_road_rel_error"]
     cams = cameras.reindex(columns=cam_cols)
     with np.errstate(invalid="ignore", divide="ignore"):
         cams["exposed_share"] = np.where(cams["people_observed"] > 0,
@@ -154,7 +156,10 @@ the road user can move, a wrong scale or horizon; <i>camera_height_spread</i>: t
 height its clips were calibrated at, where one pole has one height (1.5 or more: the clips disagree on the camera);
 <i>scale_rel_error</i>: the largest relative error its clips' road-user and lane evidence states for the scale, and
 so for every distance (on the BrnoCompSpeed stills the true scale lay within one such error on half the views and
-within two on three quarters: read it as a lower bound).
+within two on three quarters: read it as a lower bound); <i>along_road_rel_error</i> and
+<i>across_road_rel_error</i>: the same for distances along the road (and so speeds) and across it, with the focal
+length's share added (on those stills the true scale lay within one of them on three quarters of the views and
+within two on all).
 Their distances, and so their contacts, are uncertain (a camera with four or more surveyed ground points is not).</p>
 {_off_map_note(cams)}
 <h2>By hour (all cameras, UTC)</h2>{_table_html(by_hour) if len(by_hour) else '<p>no observations</p>'}

@@ -196,6 +196,10 @@ def calibration_markdown(calibration: dict) -> str:
             ("tilt / roll", f"{num('tilt_deg', '{:.1f}')} / {num('roll_deg', '{:.1f}')} deg"),
             ("heading", f"{num('heading_deg', '{:.1f}')} deg ({calibration.get('heading_source') or 'none: BEV only'})"),
             ("confidence", num("confidence", "{:.2f}"))]
+    if isinstance(calibration.get("along_road_rel_error"), (int, float)):
+        rows.insert(3, ("stated distance error", f"{num('along_road_rel_error', '{:.0%}')} along the road (and "
+                        f"speeds), {num('across_road_rel_error', '{:.0%}')} across it (focal length "
+                        f"{num('focal_rel_error', '{:.0%}')}, scale {num('scale_rel_error', '{:.0%}')})"))
     stability = calibration.get("stability")
     if stability:
         from topview.camera.stability import focal_copies
