@@ -117,6 +117,57 @@ def test_contact_events_shorter_than_the_minimum_are_flicker_and_not_counted():
     assert len(proximity(pos, min_event_s=0.5).events) == 0
 
 
+def test_the_counts_range_is_the_count_of_the_same_road_users_at_the_scales_the_stated_error_allows(truth):
+    """A stated distance error e turns into the counts were every distance exp(-e) or exp(+e) times the
+    measured one: exactly the counts of the positions scaled so. Two pairs 1.8 and 2.3 m apart for 0.4 s, with
+    e = 0.2 (1.64-2.44 m): none, one and two contact events."""
+    from topview.analytics.proximity import counts_within_scale_error
+
+    t = np.arange(10) / FPS
+    pos = pd.DataFrame({"t_s": np.tile(t, 4), "track_id": np.repeat([1, 2, 3, 4], 10), "class": "person",
+                        "x": np.r_[np.zeros(10), np.full(10, 1.8), np.full(10, 100.0), np.full(10, 102.3)], "y": 0.0})
+    ranged = counts_within_scale_error(pos, 0.2)
+    assert len(proximity(pos).events) == 1
+    assert (ranged["contact_events_low"], ranged["contact_events_high"]) == (0, 2)
+    assert (ranged["pair_instants_low"], ranged["pair_instants_high"]) == (0, 20)
+    assert set(counts_within_scale_error(pos, None).values()) == {None}  # a scale that states no error
+    real, _ = truth
+    e = 0.25
+    ranged = counts_within_scale_error(real, e)
+    for bound, factor in (("low", np.exp(e)), ("high", np.exp(-e))):
+        scaled = proximity(real.assign(x=real["x"] * factor, y=real["y"] * factor))
+        assert ranged[f"contact_events_{bound}"] == len(scaled.events)
+        assert ranged[f"pair_instants_{bound}"] == len(scaled.pairs)
+    nominal = proximity(real)
+    assert ranged["pair_instants_low"] < len(nominal.pairs) < ranged["pair_instants_high"]
+
+
+def test_a_cameras_layer_carries_its_counts_range_typed_whatever_it_states(truth, tmp_path):
+    """The cameras layer gives the range under the larger of the along- and across-road errors; a camera that
+    states none (surveyed) has null ranges and errors, still integer and real fields in its GeoPackage."""
+    import pyogrio
+
+    from topview.analytics.proximity import counts_within_scale_error
+    from topview.outputs.geopackage import write_geopackage
+
+    from topview.analytics.camera_day import AnalyticsConfig
+
+    pos, _ = truth
+    raw = AnalyticsConfig(clean=False)  # the positions as given, to count them alike here
+    stated = analyse_camera(pos, "90000.00021", camera={"along_road_rel_error": 0.3, "across_road_rel_error": 0.1},
+                            config=raw)
+    expected = counts_within_scale_error(pos.assign(camera_id="90000.00021"), 0.3)
+    assert {k: stated.summary[k] for k in expected} == expected
+    low, high = stated.summary["contact_events_low"], stated.summary["contact_events_high"]
+    assert low <= stated.summary["contact_events"] <= high and low < high
+    none = analyse_camera(pos, "90000.00021")
+    assert none.summary["contact_events_low"] is None and none.summary["scale_rel_error"] is None
+    path = write_geopackage(tmp_path / "c.gpkg", {"cameras": none.layers["cameras"]})
+    info = pyogrio.read_info(path, layer="cameras")
+    types = dict(zip(info["fields"], info["dtypes"]))
+    assert types["contact_events_low"] == "int64" and types["scale_rel_error"] == "float64", types
+
+
 def test_hourly_buckets_follow_utc_time():
     t = np.array([3590.0, 3595.0, 3605.0, 3610.0])  # two instants either side of 01:00
     pos = pd.DataFrame({"t_s": np.repeat(t, 2), "track_id": np.tile([1, 2], 4), "class": "person",

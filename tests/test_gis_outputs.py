@@ -140,6 +140,11 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
         assert calibration[key] >= calibration["scale_rel_error"]
         assert cam_layer[key].iloc[0] == pytest.approx(calibration[key]) and cams[key].iloc[0] == cam_layer[key].iloc[0]
         assert key in html
+    # ... and into the range of its counts, in the layer, cameras.csv and the report's totals
+    low, high = cam_layer["contact_events_low"].iloc[0], cam_layer["contact_events_high"].iloc[0]
+    assert low <= cams["contact_events"].iloc[0] <= high and cams["contact_events_high"].iloc[0] == high
+    assert f"({int(cams['contact_events_low'].sum()):,}–{int(cams['contact_events_high'].sum()):,} within the " \
+           "cameras' stated distance errors)" in html
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
     assert cam_layer["prior_focal_clips"].iloc[0] == ("prior" in calibration["focal_source"])
     assert cam_layer["implausible_speed_clips"].iloc[0] == (calibration["speed_check"]["implausible_share"] > 0.05)

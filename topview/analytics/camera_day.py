@@ -16,8 +16,14 @@ import shapely
 from topview.analytics.clean import CleaningConfig, CleaningReport, clean_trajectories
 from topview.analytics.occupancy import occupancy_grid
 from topview.analytics.positions import BNG
-from topview.analytics.proximity import EPOCH, MIN_EVENT_S, hourly_counts, proximity
+from topview.analytics.proximity import EPOCH, MIN_EVENT_S, counts_within_scale_error, hourly_counts, proximity
 from topview.analytics.tokens import event_features, observation_tokens, occupancy_features, track_tokens
+
+
+#: the cameras layer's numbers that a camera may lack (null), and its counts that may be null
+NUMERIC_FIELDS = ("lon", "lat", "heading_deg", "calibration_confidence", "scale_rel_error", "along_road_rel_error",
+                  "across_road_rel_error", "camera_height_m", "camera_height_spread")
+COUNT_RANGE_FIELDS = ("pair_instants_low", "pair_instants_high", "contact_events_low", "contact_events_high")
 
 
 @dataclass(frozen=True)
@@ -73,6 +79,11 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
     occ = occupancy_grid(pos, cfg.cell_m, {camera_id: area}) if on_map else None
     prox = proximity(pos, cfg.threshold_m, cfg.classes, cfg.event_gap_s, min_event_s=cfg.min_event_s)
     hourly = hourly_counts(pos, prox, origin_utc, cfg.classes)
+    # the counts' range under the camera's stated distance error; a pair's separation runs any way, so the larger
+    # of the errors along and across the road
+    stated = [cam.get(k) for k in ("along_road_rel_error", "across_road_rel_error") if cam.get(k) is not None]
+    ranges = counts_within_scale_error(pos, max(stated) if stated else None, cfg.threshold_m, cfg.classes,
+                                       cfg.event_gap_s, min_event_s=cfg.min_event_s)
     hourly["camera_id"] = camera_id
     e, n = cam.get("easting"), cam.get("northing")
     if e is None or n is None or not np.isfinite([e, n]).all():
@@ -85,7 +96,7 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "on_map": on_map, "clips": cam.get("clips", 0),
         "observations": len(pos), "tracks": int(pos["track_id"].nunique()) if len(pos) else 0,
         "people_observed": int(pos.loc[pos["class"] == "person", "track_id"].nunique()) if len(pos) else 0,
-        "pair_instants": len(prox.pairs), "contact_events": len(prox.events),
+        "pair_instants": len(prox.pairs), "contact_events": len(prox.events), **ranges,
         "people_exposed": int(pd.unique(np.r_[prox.pairs["track_a"].to_numpy(), prox.pairs["track_b"].to_numpy()]).size),
         "contact_s": len(prox.pairs) * prox.period_s, "threshold_m": cfg.threshold_m,
         "visible_area_m2": float(area.area), "area_source": area_source,
@@ -102,8 +113,15 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
     if not on_map:
         events = events.assign(bev_mid_x_m=events["mid_x"], bev_mid_y_m=events["mid_y"], mid_x=e, mid_y=n,
                                located_at="camera (no heading: the contact's place on the map is unknown)")
+    cameras = gpd.GeoDataFrame([summary], geometry=[point], crs=crs)
+    # typed columns whatever this camera lacks (a surveyed camera states no scale error): a GIS field is numeric
+    # in every camera's file, not text where it happens to be empty
+    for c in NUMERIC_FIELDS:
+        cameras[c] = pd.to_numeric(cameras[c], errors="coerce").astype(float)
+    for c in COUNT_RANGE_FIELDS:
+        cameras[c] = cameras[c].astype("Int64")
     layers = {
-        "cameras": gpd.GeoDataFrame([summary], geometry=[point], crs=crs),
+        "cameras": cameras,
         "proximity_events": event_features(events, origin_utc, crs),
         "camera_hourly": gpd.GeoDataFrame(hourly, geometry=[point] * len(hourly), crs=crs),
     }

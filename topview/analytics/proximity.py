@@ -120,6 +120,25 @@ def proximity(pos: pd.DataFrame, threshold_m: float = 2.0, classes: tuple[str, .
     return ProximityResult(pairs, contact_events(band, period, event_gap_s, threshold_m, min_event_s), period)
 
 
+def counts_within_scale_error(pos: pd.DataFrame, rel_error: float | None, threshold_m: float = 2.0,
+                              classes: tuple[str, ...] = ("person",), event_gap_s: float = 1.0,
+                              hysteresis_m: float = 0.5, min_event_s: float = MIN_EVENT_S) -> dict:
+    """Pair-instants and contact events as :func:`proximity` counts them, were every distance ``exp(rel_error)``
+    times shorter or longer than measured: a camera's stated scale error (a log standard error) turned into the
+    range of its counts. Measured distances d are the true ones times a scale s, so the true contacts under the
+    threshold are those measured under ``threshold x s``: the low count takes ``threshold x exp(-rel_error)``,
+    the high one ``threshold x exp(+rel_error)`` (the hysteresis scaled alike). None for a scale that states no
+    error (a survey, paper mode, a default height)."""
+    keys = ("pair_instants_low", "pair_instants_high", "contact_events_low", "contact_events_high")
+    if rel_error is None or not np.isfinite(rel_error):
+        return dict.fromkeys(keys)
+    out = {}
+    for bound, factor in (("low", np.exp(-rel_error)), ("high", np.exp(rel_error))):
+        r = proximity(pos, threshold_m * factor, classes, event_gap_s, hysteresis_m * factor, min_event_s)
+        out[f"pair_instants_{bound}"], out[f"contact_events_{bound}"] = len(r.pairs), len(r.events)
+    return {k: out[k] for k in keys}
+
+
 def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: datetime = EPOCH,
                   classes: tuple[str, ...] = ("person",)) -> pd.DataFrame:
     """Per camera and UTC hour: pair-instants, contact events (by start), distinct people exposed, and the

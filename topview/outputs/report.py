@@ -88,6 +88,14 @@ def _table_html(df: pd.DataFrame) -> str:
                       formatters=formatters)
 
 
+def _with_range(cams: pd.DataFrame, count: str) -> str:
+    """"92 (61-140 within the cameras' stated distance errors)": the day's total and its range, each camera
+    counted at its low and high bound (a camera that states no error at its own count in both)."""
+    total = int(cams[count].sum())
+    low, high = (int(cams[f"{count}_{b}"].astype(float).fillna(cams[count]).sum()) for b in ("low", "high"))
+    return f"{total:,} ({low:,}–{high:,} within the cameras' stated distance errors)"
+
+
 def _off_map_note(cams: pd.DataFrame) -> str:
     """Which cameras were counted without a heading (their contacts are measured, their road users not mapped)."""
     off = cams.loc[cams["on_map"].eq(False), "camera_id"].astype(str).tolist() if "on_map" in cams else []
@@ -111,7 +119,8 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
                    "people_observed", "person_s", "contact_s"]
     hourly = hourly[hourly_cols] if len(hourly) else pd.DataFrame(columns=hourly_cols)
     cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "clips", "observations", "tracks",
-                "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_s",
+                "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_events_low",
+                "contact_events_high", "pair_instants_low", "pair_instants_high", "contact_s",
                 "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips",
                 "implausible_speed_clips", "camera_height_m", "camera_height_spread", "scale_rel_error",
                 "along_road_rel_error", "across_road_rel_error"]
@@ -129,8 +138,8 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
                                     f"Pedestrian contacts closer than {threshold_m:g} m — {day}")
     totals = {"cameras analysed": len(cams), "people observed": int(cams["people_observed"].sum()),
               "people within {:g} m of another".format(threshold_m): int(cams["people_exposed"].sum()),
-              "contact events": int(cams["contact_events"].sum()),
-              "pair-instants": int(cams["pair_instants"].sum())}
+              "contact events": _with_range(cams, "contact_events"),
+              "pair-instants": _with_range(cams, "pair_instants")}
     by_hour = (hourly.groupby("hour_start_utc")[["contact_events", "pair_instants", "people_exposed",
                                                  "people_observed"]].sum().reset_index()
                if len(hourly) else pd.DataFrame())
@@ -146,7 +155,8 @@ text-align:right}} footer{{color:#666;font-size:12px;margin-top:3em}}</style></h
 <p>Pairs of people closer than <b>{threshold_m:g} m</b> on the ground at the same instant, from TfL JamCam clips
 through topview (detection, tracking, VP-derived metric bird's-eye view, trajectory cleaning). A <i>contact event</i>
 is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i> count every pair at every instant.</p>
-<ul>{''.join(f'<li>{html.escape(k)}: <b>{v:,}</b></li>' for k, v in totals.items())}</ul>
+<ul>{''.join(f'<li>{html.escape(k)}: <b>{v:,}</b></li>' if isinstance(v, int) else
+             f'<li>{html.escape(k)}: <b>{html.escape(v, quote=False)}</b></li>' for k, v in totals.items())}</ul>
 <h2>Map</h2><img src="map.png" alt="map of cameras sized by contact events" style="max-width:100%">
 <h2>Top cameras</h2>{_table_html(top)}
 <p><i>unstable_focal_clips</i>: clips whose automatic focal length moved more than 20% when the view was resampled
@@ -159,7 +169,9 @@ so for every distance (on the BrnoCompSpeed stills the true scale lay within one
 within two on three quarters: read it as a lower bound); <i>along_road_rel_error</i> and
 <i>across_road_rel_error</i>: the same for distances along the road (and so speeds) and across it, with the focal
 length's share added (on those stills the true scale lay within one of them on three quarters of the views and
-within two on all).
+within two on all); <i>contact_events_low / _high</i> and <i>pair_instants_low / _high</i>: the counts were every
+distance of the camera shorter or longer by the larger of those two errors (as a log: exp(&plusmn;error)), the
+range its calibration allows.
 Their distances, and so their contacts, are uncertain (a camera with four or more surveyed ground points is not).</p>
 {_off_map_note(cams)}
 <h2>By hour (all cameras, UTC)</h2>{_table_html(by_hour) if len(by_hour) else '<p>no observations</p>'}
