@@ -313,6 +313,8 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
         g = estimate_lines(img)
         vp2, zen = pick_vp2(g, w, h), g.extra.get("zenith")
         cal = calibrate_metric(g.vp, g.horizon, w, h, tracks=people, vp2=vp2, zenith=zen)
+        stability = focal_stability(img, g.vp, cal.camera.focal_px, cal.camera.tilt_deg, cal.evidence["focal_source"])
+        state_distance_errors(cal, stability.ratio)  # as the pipeline states them
         H = np.loadtxt(root / "H.txt")
         obs = np.loadtxt(root / "obsmat.txt")
         world = obs[:, [2, 4]]
@@ -352,6 +354,19 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
             rows.append({"sequence": seq, "method": name, "pairs": len(i), "pair_median_rel_err": np.median(rel),
                          "pair_mean_rel_err": rel.mean(), "position_median_m": np.median(pos_err),
                          "position_p95_m": np.percentile(pos_err, 95), "points_on_ground": f"{ok.mean():.0%}"})
+        # the stated errors against the truth, out of the sample they were set on: the scale that fits the pairs
+        # that run along the walkway's VP direction (within 30 deg, in our ground frame) and across it
+        sep = ours[j] - ours[i]
+        yaw = np.radians(cal.evidence["road_yaw_deg"])
+        cos = np.abs(sep @ [np.sin(yaw), np.cos(yaw)]) / np.maximum(np.linalg.norm(sep, axis=1), 1e-9)
+        ev = cal.evidence
+        for label, pick, key in (("along", cos > np.cos(np.radians(30)), "along_road_rel_error"),
+                                 ("across", cos < np.sin(np.radians(30)), "across_road_rel_error")):
+            fit = np.log(np.median(true_d[pick] / np.linalg.norm(sep[pick], axis=1)))
+            summary.append(f"  {seq}: {label} the VP direction ({pick.sum()} pairs) the scale that fits the truth is "
+                           f"{np.exp(fit):.2f}x ours, {abs(fit) / ev[key]:.1f} stated errors ({key} {ev[key]:.1%}; "
+                           f"focal {ev['focal_rel_error']:.1%}, scale {ev['scale_rel_error']:.1%})"
+                           if ev.get(key) else f"  {seq}: no stated {key}")
         summary.append(f"  {seq}: {len(people)} road users detected ({', '.join(sorted(set(people['class'])))}), "
                        f"f={cal.camera.focal_px:.0f}px ({cal.evidence['focal_source']}), tilt "
                        f"{cal.camera.tilt_deg:.1f} deg, h={cal.camera.height_m:.2f} m ({cal.evidence['scale_source']})"
