@@ -129,6 +129,30 @@ def test_observations_on_a_known_camera_track():
     assert set(obs["orientation"]) <= {"turning left", "turning right", "moving straight", "side view"}
 
 
+@pytest.mark.parametrize("road_deg, expected", [(0.0, "along_road_rel_error"), (90.0, "across_road_rel_error")])
+def test_each_speed_states_the_error_of_its_own_direction(road_deg, expected):
+    """The car above, with the road along its drive or across it: its speeds state the calibration's along-road
+    error (the focal length's share in full) or its across-road one (the scale's alone); none without stated
+    errors, and none where the speed is unknown."""
+    from topview.camera.calibrate import distance_rel_errors
+
+    stated = {"scale_rel_error": 0.05, "focal_rel_error": 0.2, **distance_rel_errors(0.05, 0.2)}
+    t = np.arange(50) / 25.0
+    xy = np.column_stack([np.full(50, -1.5), 15 + 10 * t])
+    px = project_corners(CAM.P, box_corners_world(xy, np.zeros(50), np.tile(CLASS_SIZE_M["car"], (50, 1))))
+    boxes = np.column_stack([px.min(1), px.max(1)])
+    tracks = pd.DataFrame({"frame": np.arange(50), "t_s": t, "track_id": 1, "class": "car", "x1": boxes[:, 0],
+                           "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]})
+    vp_x = float(CAM.vanishing_point([0, 1, 0])[0])
+    obs = build_observations(tracks, Calibration(CAM, "metric", 1.0, {"road_yaw_deg": road_deg, **stated}), 25.0, vp_x)
+    moving = obs["speed_mps"].notna()
+    assert moving.sum() > 30
+    np.testing.assert_allclose(obs.loc[moving, "speed_rel_error"], stated[expected], rtol=0.01)
+    assert obs.loc[~moving, "speed_rel_error"].isna().all()
+    plain = build_observations(tracks, Calibration(CAM, "metric", 1.0, {"road_yaw_deg": road_deg}), 25.0, vp_x)
+    assert plain["speed_rel_error"].isna().all()
+
+
 def _drive(xy: np.ndarray, frame_size: tuple[int, int] | None = None) -> pd.DataFrame:
     """One car's boxes along ground points ``xy`` (25 fps) on CAM, clipped to the frame as a detector's are."""
     n = len(xy)

@@ -72,6 +72,11 @@ def test_geometry_columns_and_calibration(run_dir):
     assert cal["mode"] == "metric" and 2 <= cal["camera_height_m"] <= 30 and 0 < cal["confidence"] <= 1
     # slow, queued traffic on Blackfriars Rd (over the whole clip cars median 2.3 m/s): nothing at motorway speed
     assert tracks["speed_mps"].median() < 8 and tracks["speed_mps"].quantile(0.95) < 30
+    # each measured speed states its error, between the calibration's across- and along-road ones
+    measured = tracks["speed_mps"].notna()
+    err = tracks.loc[measured, "speed_rel_error"]
+    assert err.notna().all() and tracks.loc[~measured, "speed_rel_error"].isna().all()
+    assert err.between(cal["across_road_rel_error"] - 1e-9, cal["along_road_rel_error"] + 1e-9).all()
     # the clip's speed check and precision count are those of its table; this view has neither problem
     implausible = int((tracks["heading_source"] == "road direction (speed implausible)").sum())
     assert cal["speed_check"] == {"measured": int(tracks["speed_mps"].notna().sum()) + implausible,

@@ -330,11 +330,24 @@ def distance_rel_errors(scale_rel_error: float | None, focal_rel_error: float | 
     fits the truth along the road, over the one across it, follows the true over our focal length (correlation
     0.97 in log, median difference 3.4%). Broken lines (a length along the road) do the reverse: ``along_road_share`` is their weight in the
     camera height. None where the scale or the focal length states no error."""
+    along, across = (direction_rel_error(scale_rel_error, focal_rel_error, a, along_road_share)
+                     for a in (0.0, np.pi / 2))
+    return {"along_road_rel_error": None if np.isnan(along) else float(along),
+            "across_road_rel_error": None if np.isnan(across) else float(across)}
+
+
+def direction_rel_error(scale_rel_error: float | None, focal_rel_error: float | None, angle_from_road_rad,
+                        along_road_share: float = 0.0):
+    """Relative standard error of a ground length (a distance, a speed) at ``angle_from_road_rad`` to the road:
+    to first order its log moves with the scale and with the focal length's share of its own direction,
+    cos^2 along the road and sin^2 across it (see :func:`distance_rel_errors`); NaN where either states none.
+    Vectorised over the angles."""
+    angle = np.asarray(angle_from_road_rad, float)
     if scale_rel_error is None or focal_rel_error is None:
-        return {"along_road_rel_error": None, "across_road_rel_error": None}
+        return np.full(angle.shape, np.nan) if angle.ndim else np.nan
     share = float(np.clip(along_road_share, 0, 1))
-    return {"along_road_rel_error": float(np.hypot(scale_rel_error, (1 - share) * focal_rel_error)),
-            "across_road_rel_error": float(np.hypot(scale_rel_error, share * focal_rel_error))}
+    c2 = np.cos(angle) ** 2
+    return np.hypot(scale_rel_error, focal_rel_error * ((1 - share) * c2 + share * (1 - c2)))
 
 
 def state_distance_errors(cal: "Calibration", focal_ratio: float = 1.0) -> None:

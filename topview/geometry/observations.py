@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 import pandas as pd
 
+from topview.camera.calibrate import direction_rel_error
 from topview.camera.visible import MAX_GROUND_M_PER_PX, ground_m_per_px
 from topview.classes import MAX_SPEED_MPS
 from topview.frame_edge import cut_sides
@@ -166,6 +167,10 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     obs["length_m"], obs["width_m"], obs["height_m"] = size[:, 0], size[:, 1], size[:, 2]
     obs["ground_m_per_px"] = m_per_px if metric else np.nan  # unknown in the paper's BEV units
     obs["speed_mps"] = speed
+    # how far the speed can be off: the calibration's stated errors in the direction of travel
+    ev = getattr(calibration, "evidence", {})
+    obs["speed_rel_error"] = np.where(np.isnan(speed), np.nan, direction_rel_error(
+        ev.get("scale_rel_error"), ev.get("focal_rel_error"), heading - road_yaw, ev.get("along_road_share", 0.0)))
     obs["stationary"] = stationary
     return obs.sort_values(["frame", "track_id"], kind="stable").reset_index(drop=True)
 
