@@ -112,15 +112,20 @@ def test_view_heading_from_a_road_bearing():
     assert view_heading_from_road(30.0, 10.0, tracks_away=False) == pytest.approx(200.0)
 
 
-def test_observations_on_a_known_camera_track():
-    """A car driving away along the road at 10 m/s: speed, heading and position come back."""
-    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+def _car_driving_away() -> tuple[pd.DataFrame, np.ndarray]:
+    """A car's boxes on CAM (25 fps, 2 s) driving away at 10 m/s 1.5 m left of the camera, and its ground points."""
     t = np.arange(50) / 25.0
     xy = np.column_stack([np.full(50, -1.5), 15 + 10 * t])
     px = project_corners(CAM.P, box_corners_world(xy, np.zeros(50), np.tile(CLASS_SIZE_M["car"], (50, 1))))
     boxes = np.column_stack([px.min(1), px.max(1)])
-    tracks = pd.DataFrame({"frame": np.arange(50), "t_s": t, "track_id": 1, "class": "car", "x1": boxes[:, 0],
-                           "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]})
+    return pd.DataFrame({"frame": np.arange(50), "t_s": t, "track_id": 1, "class": "car", "x1": boxes[:, 0],
+                         "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]}), xy
+
+
+def test_observations_on_a_known_camera_track():
+    """A car driving away along the road at 10 m/s: speed, heading and position come back."""
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    tracks, xy = _car_driving_away()
     obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
     np.testing.assert_allclose(obs[["x_m", "y_m"]].to_numpy(), xy, atol=0.05)
     assert obs["speed_mps"].iloc[15:35].median() == pytest.approx(10.0, rel=0.05)
@@ -131,18 +136,13 @@ def test_observations_on_a_known_camera_track():
 
 @pytest.mark.parametrize("road_deg, expected", [(0.0, "along_road_rel_error"), (90.0, "across_road_rel_error")])
 def test_each_speed_states_the_error_of_its_own_direction(road_deg, expected):
-    """The car above, with the road along its drive or across it: its speeds state the calibration's along-road
+    """A car driving away, with the road along its drive or across it: its speeds state the calibration's along-road
     error (the focal length's share in full) or its across-road one (the scale's alone); none without stated
     errors, and none where the speed is unknown."""
     from topview.camera.calibrate import distance_rel_errors
 
     stated = {"scale_rel_error": 0.05, "focal_rel_error": 0.2, **distance_rel_errors(0.05, 0.2)}
-    t = np.arange(50) / 25.0
-    xy = np.column_stack([np.full(50, -1.5), 15 + 10 * t])
-    px = project_corners(CAM.P, box_corners_world(xy, np.zeros(50), np.tile(CLASS_SIZE_M["car"], (50, 1))))
-    boxes = np.column_stack([px.min(1), px.max(1)])
-    tracks = pd.DataFrame({"frame": np.arange(50), "t_s": t, "track_id": 1, "class": "car", "x1": boxes[:, 0],
-                           "y1": boxes[:, 1], "x2": boxes[:, 2], "y2": boxes[:, 3]})
+    tracks, _ = _car_driving_away()
     vp_x = float(CAM.vanishing_point([0, 1, 0])[0])
     obs = build_observations(tracks, Calibration(CAM, "metric", 1.0, {"road_yaw_deg": road_deg, **stated}), 25.0, vp_x)
     moving = obs["speed_mps"].notna()
