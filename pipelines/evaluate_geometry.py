@@ -234,7 +234,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                          "defaults: along_road_rel_error": log_fit(ours, along) / cal.evidence["along_road_rel_error"],
                          "defaults: across_road_rel_error": log_fit(ours, ~along)
                          / cal.evidence["across_road_rel_error"],
-                         "Czech lane dashes: scale_rel_error": log_fit(ours_dash) / cal_dash.evidence["scale_rel_error"],
+                         "Czech lane dashes: scale_rel_error": log_fit(ours_dash)
+                         / cal_dash.evidence["scale_rel_error"],
                          "Czech lane dashes: along_road_rel_error": log_fit(ours_dash, along)
                          / cal_dash.evidence["along_road_rel_error"],
                          "Czech lane dashes: across_road_rel_error": log_fit(ours_dash, ~along)

@@ -91,6 +91,7 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
     records = [r.calibration for r in runs if r.calibration]
     confidence = [float(c["confidence"]) for c in records if c.get("confidence") is not None]
     heights = clip_heights(runs)
+
     def worst(key):  # the largest stated error over the clips that state one
         stated = [float(c[key]) for c in records if c.get(key) is not None]
         return max(stated) if stated else None

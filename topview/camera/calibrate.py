@@ -328,8 +328,9 @@ def distance_rel_errors(scale_rel_error: float | None, focal_rel_error: float | 
     widths, vehicles' widths, people's heights) fix the scale across the road whatever the focal length, and along
     it distances then scale with the focal length (to first order): on BrnoCompSpeed's 12 views the scale that
     fits the truth along the road, over the one across it, follows the true over our focal length (correlation
-    0.97 in log, median difference 3.4%). Broken lines (a length along the road) do the reverse: ``along_road_share`` is their weight in the
-    camera height. None where the scale or the focal length states no error."""
+    0.97 in log, median difference 3.4%). Broken lines (a length along the road) do the reverse:
+    ``along_road_share`` is their weight in the camera height. None where the scale or the focal length states
+    no error."""
     along, across = (direction_rel_error(scale_rel_error, focal_rel_error, a, along_road_share)
                      for a in (0.0, np.pi / 2))
     return {"along_road_rel_error": None if np.isnan(along) else float(along),
