@@ -24,7 +24,9 @@ DEMO = Path(os.environ.get("TOPVIEW_DEMO", "../demo_out"))
 day = sorted((DEMO / "report").glob("*/london.gpkg"))[0].parent
 cams = gpd.read_file(day / "london.gpkg", layer="cameras")
 hourly = pd.read_csv(day / "contacts_hourly.csv", parse_dates=["hour_start_utc"])
-cams[["camera_id", "name", "people_observed", "people_exposed", "contact_events", "pair_instants"]]
+# each camera's counts with their range under its stated distance error (the larger of along / across the road)
+cams[["camera_id", "name", "people_observed", "people_exposed", "contact_events", "contact_events_low",
+      "contact_events_high", "pair_instants", "along_road_rel_error", "across_road_rel_error"]]
 
 # %%
 cams["exposed_share"] = cams["people_exposed"] / cams["people_observed"].clip(lower=1)
@@ -41,4 +43,5 @@ ax2.set_ylabel("contact events")
 ax2.set_title("by UTC hour")
 plt.tight_layout()
 plt.show()
-cams.sort_values("contact_events", ascending=False)[["camera_id", "contact_events", "exposed_share"]]
+cams.sort_values("contact_events", ascending=False)[["camera_id", "contact_events", "contact_events_low",
+                                                     "contact_events_high", "exposed_share"]]
