@@ -442,7 +442,7 @@ def synthetic(seeds: int, frames: int = 100,
     from topview.vp.motion import trace_clip
     from topview.vp.tracks import estimate_tracks
 
-    rows, pair_rows, vp_rows = [], [], []
+    rows, pair_rows, vp_rows, speed_cover, stated_speed_errors, true_camera_speed_scale = [], [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         # each clip rendered in a fresh process: x264 through PyAV encodes the same frames to slightly different
         # bytes on later calls in one process (seen here: frames 5-7 of a clip differ by up to 67 grey levels),
@@ -507,6 +507,16 @@ def synthetic(seeds: int, frames: int = 100,
                     dashed_median = np.median(err[dist < 40])
                 # ground speed against the renderer's (the paper's BEV has no metric scale: no speed)
                 speed = obs["speed_mps"].to_numpy(float) if not name.startswith("paper") else np.nan
+                true_v = objects["speed_mps"].to_numpy(float)
+                moving = (true_v > 0.5) & np.isfinite(speed) & (dist < 40)
+                if name.startswith("metric, true camera") and moving.any():  # the speed measurement's own share
+                    true_camera_speed_scale.append(np.log(np.median(speed[moving] / true_v[moving])))
+                if cal is metric:  # is each speed's stated error honest? the scene's speed scale in units of it
+                    stated = obs["speed_rel_error"].to_numpy(float)[moving]
+                    stated_speed_errors.append(np.median(stated) if moving.any() else np.nan)
+                    speed_cover.append(abs(np.log(np.median(speed[moving] / true_v[moving])))
+                                       / np.median(stated) if moving.any() and np.isfinite(stated).all()
+                                       else np.nan)
                 rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err,
                                           "true_speed_mps": objects["speed_mps"].to_numpy(float),
                                           "speed_mps": speed}))
@@ -551,6 +561,15 @@ def synthetic(seeds: int, frames: int = 100,
                   f"{metric.evidence['scale_source']}; with the lane dashes "
                   f"{dashed_median:.2f} m, height {dashed.camera.height_m:.1f} m"
                   f"{' (no dashes found)' if 'dashes' not in dashed.evidence['scale_source'] else ''}")
+    cover = np.array(speed_cover)
+    print(f"  tracks.parquet's speed_rel_error against the scale of the measured over the true speeds (moving, "
+          f"within 40 m), metric mode: scenes within 1 / 2 / 3 stated errors {(cover < 1).sum()} / "
+          f"{(cover < 2).sum()} / {(cover < 3).sum()} of {np.isfinite(cover).sum()} (a normal error: 68% / 95% / "
+          f"99.7%); median stated {np.nanmedian(stated_speed_errors):.1%}; it states the calibration's share: "
+          f"under the true camera the speed scale is off by {np.median(np.abs(true_camera_speed_scale)):.1%} in "
+          f"the median scene (signed, median {np.median(true_camera_speed_scale):+.1%}, from "
+          f"{np.min(true_camera_speed_scale):+.1%} to {np.max(true_camera_speed_scale):+.1%}: the speed "
+          "measurement's own error)")
     if vp_rows:
         vp = pd.DataFrame(vp_rows).groupby("method", sort=False)["angle_deg"]
         print("  road VP error (deg at the bottom centre) over the clips, per estimator (motion: where it found one):")

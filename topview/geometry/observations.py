@@ -58,10 +58,14 @@ def _velocities(obs: pd.DataFrame, ground: np.ndarray, usable: np.ndarray, fps: 
     g = pd.DataFrame({"id": obs["track_id"].to_numpy(), "x": np.where(usable, ground[:, 0], np.nan),
                       "y": np.where(usable, ground[:, 1], np.nan), "t": np.where(usable, obs["t_s"], np.nan)})
     mean_v = _mean_velocity(g).reindex(g["id"]).to_numpy()  # for tracks with no full window (below)
-    for col in ("x", "y"):
+    # the times filtered alike: near a track's ends (and gaps) the centred window is one-sided, so a filtered
+    # position is some frames inward of its own; paired with its own time it shortened the chord to the next
+    # one (the synthetic scenes' speeds under the true camera came out 10% slow over a track's first and last
+    # 12 frames, 2-4% overall); paired with its window's median time it is the position at that time
+    for col in ("x", "y", "t"):
         g[col] = (g.groupby("id")[col].rolling(MEDIAN_FRAMES, center=True, min_periods=1).median()
                   .reset_index(level=0, drop=True))
-    g.loc[~usable, ["x", "y"]] = np.nan  # the median may reach into a cut box from its neighbours: not its own
+    g.loc[~usable, ["x", "y", "t"]] = np.nan  # the median may reach into a cut box from its neighbours: not its own
     grp = g.groupby("id")
     k = SMOOTH_FRAMES
     ahead, behind = grp[["x", "y", "t"]].shift(-k), grp[["x", "y", "t"]].shift(k)
