@@ -357,10 +357,10 @@ def eth(max_pairs: int = 20000, still_input_size: int | None = None) -> pd.DataF
                          "position_p95_m": np.percentile(pos_err, 95), "points_on_ground": f"{ok.mean():.0%}"})
         # the stated errors against the truth, out of the sample they were set on: the scale that fits the pairs
         # that run along the walkway's VP direction (within 30 deg, in our ground frame) and across it
-        sep = ours[j] - ours[i]
-        yaw = np.radians(cal.evidence["road_yaw_deg"])
-        cos = np.abs(sep @ [np.sin(yaw), np.cos(yaw)]) / np.maximum(np.linalg.norm(sep, axis=1), 1e-9)
         ev = cal.evidence
+        sep = ours[j] - ours[i]
+        yaw = np.radians(ev["road_yaw_deg"])
+        cos = np.abs(sep @ [np.sin(yaw), np.cos(yaw)]) / np.maximum(np.linalg.norm(sep, axis=1), 1e-9)
         for label, pick, key in (("along", cos > np.cos(np.radians(30)), "along_road_rel_error"),
                                  ("across", cos < np.sin(np.radians(30)), "across_road_rel_error")):
             fit = np.log(np.median(true_d[pick] / np.linalg.norm(sep[pick], axis=1)))
@@ -509,16 +509,17 @@ def synthetic(seeds: int, frames: int = 100,
                 speed = obs["speed_mps"].to_numpy(float) if not name.startswith("paper") else np.nan
                 true_v = objects["speed_mps"].to_numpy(float)
                 moving = (true_v > 0.5) & np.isfinite(speed) & (dist < 40)
+                # the log of the scene's speed scale (measured over true), moving road users within 40 m
+                speed_scale = np.log(np.median(speed[moving] / true_v[moving])) if moving.any() else np.nan
                 if name.startswith("metric, true camera") and moving.any():  # the speed measurement's own share
-                    true_camera_speed_scale.append(np.log(np.median(speed[moving] / true_v[moving])))
+                    true_camera_speed_scale.append(speed_scale)
                 if cal is metric:  # is each speed's stated error honest? the scene's speed scale in units of it
                     stated = obs["speed_rel_error"].to_numpy(float)[moving]
                     stated_speed_errors.append(np.median(stated) if moving.any() else np.nan)
-                    speed_cover.append(abs(np.log(np.median(speed[moving] / true_v[moving])))
-                                       / np.median(stated) if moving.any() and np.isfinite(stated).all()
-                                       else np.nan)
+                    speed_cover.append(abs(speed_scale) / np.median(stated) if moving.any()
+                                       and np.isfinite(stated).all() else np.nan)
                 rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err,
-                                          "true_speed_mps": objects["speed_mps"].to_numpy(float),
+                                          "true_speed_mps": true_v,
                                           "speed_mps": speed}))
                 # pairwise distances between objects in the same frame, both within 40 m
                 near = objects.assign(ex=est[:, 0], ey=est[:, 1])[dist < 40]

@@ -136,7 +136,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         "(calibration.image_points / ground_points) fix it")
     scale_error = cal_evidence.get("scale_rel_error")
     if scale_error is not None and scale_error >= calibrate.SCALE_ERROR_WARN:
-        warnings.append(f"the size evidence disagrees ({calibration.evidence.get('scale_source')}): a "
+        warnings.append(f"the size evidence disagrees ({cal_evidence.get('scale_source')}): a "
                         f"{scale_error:.0%} error on this clip's scale (calibration.json's scale_rel_error), so on "
                         "its distances and 2 m contacts; pooling the camera's clips (topview camera CLIP --pool ... "
                         "--save) or four or more surveyed points fix it")

@@ -172,7 +172,7 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     obs["ground_m_per_px"] = m_per_px if metric else np.nan  # unknown in the paper's BEV units
     obs["speed_mps"] = speed
     # how far the speed can be off: the calibration's stated errors in the direction of travel
-    ev = getattr(calibration, "evidence", {})
+    ev = calibration.evidence
     obs["speed_rel_error"] = np.where(np.isnan(speed), np.nan, direction_rel_error(
         ev.get("scale_rel_error"), ev.get("focal_rel_error"), heading - road_yaw, ev.get("along_road_share", 0.0)))
     obs["stationary"] = stationary
