@@ -519,8 +519,8 @@ def synthetic(seeds: int, frames: int = 100,
                     speed_cover.append(abs(speed_scale) / np.median(stated) if moving.any()
                                        and np.isfinite(stated).all() else np.nan)
                 rows.append(pd.DataFrame({"mode": name, "seed": 500 + k, "distance_m": dist, "error_m": err,
-                                          "true_speed_mps": true_v,
-                                          "speed_mps": speed}))
+                                          "true_speed_mps": true_v, "speed_mps": speed,
+                                          "stationary": obs["stationary"].to_numpy(bool)}))
                 # pairwise distances between objects in the same frame, both within 40 m
                 near = objects.assign(ex=est[:, 0], ey=est[:, 1])[dist < 40]
                 for f, grp in near.groupby("frame"):
@@ -583,7 +583,24 @@ def synthetic(seeds: int, frames: int = 100,
     pairs = pd.concat(pair_rows, ignore_index=True).groupby("mode").agg(pair_median_abs_err_m=("abs_err_m", "median"),
                                                         pair_median_rel_err=("rel_err", "median"))
     within40 = df[df["distance_m"] < 40].groupby("mode")["error_m"].median().rename("median_error_within_40m")
-    return table, pd.concat([within40, pairs], axis=1), speed_table(df)
+    return table, pd.concat([within40, pairs], axis=1), speed_table(df), stationary_table(df)
+
+
+def stationary_table(df: pd.DataFrame) -> pd.DataFrame:
+    """The ``stationary`` flag against the renderer's speed under :data:`STATIONARY_MPS` (parked, queuing and
+    standing road users), per mode (not the paper's, whose BEV has no metres), within 40 m and at every range:
+    precision, recall and F1 of "stationary"."""
+    from topview.evaluation.stationary import flag_agreement
+    from topview.geometry.observations import STATIONARY_MPS
+
+    rows = {}
+    for mode, g in df[~df["mode"].str.startswith("paper")].groupby("mode"):
+        for where, pick in (("within 40 m", g["distance_m"] < 40), ("all", slice(None))):
+            a = flag_agreement(g["true_speed_mps"][pick] < STATIONARY_MPS, g["stationary"][pick])
+            rows.setdefault(mode, {}).update({(where, k): a[k] for k in ("truth_share", "precision", "recall", "f1")})
+    out = pd.DataFrame(rows).T
+    out.columns = pd.MultiIndex.from_tuples(out.columns)
+    return out
 
 
 def speed_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -616,11 +633,13 @@ def main() -> None:
     pd.set_option("display.float_format", "{:.3f}".format)
     if "synth" in args.only:
         print("\n== Synthetic scenes: BEV position error (m) by distance from the camera, per mode ==")
-        table, summary, speeds = synthetic(args.seeds, lens_k=args.lens_k)
+        table, summary, speeds, still = synthetic(args.seeds, lens_k=args.lens_k)
         print(table.to_string())
         print(summary.to_string())
         print("  ground speed error (m/s) of the moving road users, by distance from the camera:")
         print("  " + speeds.to_string().replace("\n", "\n  "))
+        print("  the stationary flag against the renderer's speed under 0.5 m/s (parked, queuing, standing):")
+        print("  " + still.to_string().replace("\n", "\n  "))
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
         print(brno(args.still_input_size, args.brno_perturb).to_string())

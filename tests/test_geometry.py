@@ -182,6 +182,27 @@ def test_a_car_leaving_by_the_bottom_edge_keeps_moving():
     assert np.median(err[cut]) < 0.3 and np.median(err[~cut]) < 0.05  # measured 0.13 m; 6.7 m with the edge as foot
 
 
+@pytest.mark.parametrize("name, x_m, still", [("parked", np.full(100, 8.0), True),
+                                              ("edging in at 0.7 m/s", 10.5 - 0.7 * np.arange(100) / 25.0, False)])
+def test_a_car_the_frame_edge_cuts_throughout_is_stationary_when_its_box_stands_still(name, x_m, still):
+    """A car 16 m ahead and 8-10 m right, its box cut by the frame's right edge in every frame (0.5 px jitter on
+    the sides the frame does not cut): no ground point is usable, so its speed is unknown. Parked, its box
+    stands still in the image and says stationary; edging into the view at 0.7 m/s, its left side moves and it
+    is not. (On the 12 synthetic scenes this took the stationary flag's recall from 0.72 to 0.86 at a precision
+    of 0.955, ``pipelines/evaluate_geometry.py --only synth``.)"""
+    from topview.geometry.observations import STILL_IN_IMAGE
+
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    tracks = _drive(np.column_stack([x_m, np.full(100, 16.0)]), (CAM.width, CAM.height))
+    assert (tracks["x2"] == CAM.width).all() and (tracks["y2"] < CAM.height - 20).all()  # cut on the right only
+    sides = ["x1", "y1", "y2"]
+    tracks[sides] += np.random.default_rng(0).normal(0, 0.5, (len(tracks), 3))
+    obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    assert obs["speed_mps"].isna().all()
+    assert (obs["stationary"] == still).all()
+    assert (obs["heading_source"] == (STILL_IN_IMAGE if still else "road direction (speed unknown)")).all()
+
+
 def test_a_track_shorter_than_the_speed_window_gets_its_mean_speed():
     """15 frames of a car at 10 m/s: too short for the +-12-frame window, measured over what it shows instead
     of being flagged stationary with no speed; 5 frames are too few and say so (NaN, not stationary)."""

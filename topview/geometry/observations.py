@@ -23,6 +23,7 @@ STATIONARY_MPS = 0.5
 SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
 MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter by a metre at 40 m
 IMPLAUSIBLE = "road direction (speed implausible)"
+STILL_IN_IMAGE = "road direction (speed unknown, box still in the image)"
 #: a clip with more than this share of its measured speeds implausible warns that its calibration is wrong
 IMPLAUSIBLE_WARN_SHARE = 0.05
 
@@ -49,37 +50,66 @@ def _cut_sides(obs: pd.DataFrame, calibration) -> np.ndarray:
     return cut_sides(obs, w, h)
 
 
-def _velocities(obs: pd.DataFrame, ground: np.ndarray, usable: np.ndarray, fps: float) -> tuple[np.ndarray, ...]:
-    """Ground velocity (vx, vy) per observation (rows sorted by track and frame) from the ``usable`` ground
-    points, median-filtered and differenced over +-:data:`SMOOTH_FRAMES`. Near a track's ends, and where its box
-    is cut by the frame's edge, the window is short or missing: there the nearest full-window velocity of the
-    track is used; a track with no full window takes its mean velocity over what it shows (at least
-    :data:`MEDIAN_FRAMES` frames), else NaN."""
-    g = pd.DataFrame({"id": obs["track_id"].to_numpy(), "x": np.where(usable, ground[:, 0], np.nan),
-                      "y": np.where(usable, ground[:, 1], np.nan), "t": np.where(usable, obs["t_s"], np.nan)})
-    mean_v = _mean_velocity(g).reindex(g["id"]).to_numpy()  # for tracks with no full window (below)
+def _windowed_rates(track_id: np.ndarray, values: np.ndarray, usable: np.ndarray, t_s: np.ndarray,
+                    fps: float) -> np.ndarray:
+    """(N, m) rates of change (per second) of the columns of ``values`` (rows sorted by track and frame), from
+    their ``usable`` rows only: median-filtered over :data:`MEDIAN_FRAMES` and differenced over
+    +-:data:`SMOOTH_FRAMES`; NaN where a row has no full window in its track (near its ends and gaps)."""
+    cols = [f"v{i}" for i in range(values.shape[1])]
+    g = pd.DataFrame(np.where(usable[:, None], values, np.nan), columns=cols)
+    g["t"], g["id"] = np.where(usable, t_s, np.nan), track_id
     # the times filtered alike: near a track's ends (and gaps) the centred window is one-sided, so a filtered
     # position is some frames inward of its own; paired with its own time it shortened the chord to the next
     # one (the synthetic scenes' speeds under the true camera came out 10% slow over a track's first and last
     # 12 frames, 2-4% overall); paired with its window's median time it is the position at that time
-    for col in ("x", "y", "t"):
+    cols.append("t")
+    for col in cols:
         g[col] = (g.groupby("id")[col].rolling(MEDIAN_FRAMES, center=True, min_periods=1).median()
                   .reset_index(level=0, drop=True))
-    g.loc[~usable, ["x", "y", "t"]] = np.nan  # the median may reach into a cut box from its neighbours: not its own
+    g.loc[~usable, cols] = np.nan  # the median may reach into an unusable row from its neighbours: not its own
     grp = g.groupby("id")
     k = SMOOTH_FRAMES
-    ahead, behind = grp[["x", "y", "t"]].shift(-k), grp[["x", "y", "t"]].shift(k)
-    own = g[["x", "y", "t"]].to_numpy()
-    ahead, behind = ahead.to_numpy(), behind.to_numpy()
-    ahead = np.where(np.isnan(ahead[:, 2:]), own, ahead)  # a missing end: this row's own
-    behind = np.where(np.isnan(behind[:, 2:]), own, behind)
-    d = pd.DataFrame(ahead - behind, columns=["x", "y", "t"])
-    full = (d["t"] >= 2 * k / fps * 0.99).to_numpy()
-    v = np.full((len(g), 2), np.nan)
-    v[full] = d[["x", "y"]].to_numpy()[full] / d[["t"]].to_numpy()[full]
-    v = pd.DataFrame(v, columns=["vx", "vy"]).groupby(g["id"]).ffill().groupby(g["id"]).bfill().to_numpy()
+    own = g[cols].to_numpy()
+    ahead, behind = grp[cols].shift(-k).to_numpy(), grp[cols].shift(k).to_numpy()
+    ahead = np.where(np.isnan(ahead[:, -1:]), own, ahead)  # a missing end: this row's own
+    behind = np.where(np.isnan(behind[:, -1:]), own, behind)
+    d = ahead - behind
+    full = d[:, -1] >= 2 * k / fps * 0.99
+    rates = np.full((len(g), len(cols) - 1), np.nan)
+    rates[full] = d[full, :-1] / d[full, -1:]
+    return rates
+
+
+def _velocities(obs: pd.DataFrame, ground: np.ndarray, usable: np.ndarray, fps: float) -> tuple[np.ndarray, ...]:
+    """Ground velocity (vx, vy) per observation (rows sorted by track and frame) from the ``usable`` ground
+    points (:func:`_windowed_rates`). Near a track's ends, and where its box is cut by the frame's edge, the
+    window is short or missing: there the nearest full-window velocity of the track is used; a track with no full
+    window takes its mean velocity over what it shows (at least :data:`MEDIAN_FRAMES` frames), else NaN."""
+    track_id = obs["track_id"].to_numpy()
+    g = pd.DataFrame({"id": track_id, "x": np.where(usable, ground[:, 0], np.nan),
+                      "y": np.where(usable, ground[:, 1], np.nan), "t": np.where(usable, obs["t_s"], np.nan)})
+    mean_v = _mean_velocity(g).reindex(g["id"]).to_numpy()  # for tracks with no full window (below)
+    v = _windowed_rates(track_id, ground, usable, obs["t_s"].to_numpy(float), fps)
+    v = pd.DataFrame(v, columns=["vx", "vy"]).groupby(track_id).ffill().groupby(track_id).bfill().to_numpy()
     out = np.where(np.isnan(v), mean_v, v)
     return out[:, 0], out[:, 1]
+
+
+def _image_speed_bound(obs: pd.DataFrame, cut: np.ndarray, m_per_px: np.ndarray, fps: float) -> np.ndarray:
+    """How fast (m/s) each road user can be moving, from its box's own motion in the image: the fastest of the
+    box's sides the frame's edge does not cut (px/s, over the windows of the velocities; at least two sides), times
+    the ground metres a pixel down the image spans at its foot, which overstates a sideways move beyond about the
+    camera height's range. It decides where the ground speed cannot: a parked car cut by the frame's edge has no
+    usable ground point, yet its box stands still. The nearest full window of the track counts near its ends;
+    NaN where it has none."""
+    track_id = obs["track_id"].to_numpy()
+    boxes, t_s = obs[["x1", "y1", "x2", "y2"]].to_numpy(float), obs["t_s"].to_numpy(float)
+    rates = np.column_stack([_windowed_rates(track_id, boxes[:, [i]], ~cut[:, i], t_s, fps)[:, 0]
+                             for i in range(4)])
+    fastest = np.nanmax(np.where(np.isfinite(rates), np.abs(rates), -np.inf), axis=1)
+    fastest[np.isfinite(rates).sum(1) < 2] = np.nan
+    fastest = pd.Series(fastest).groupby(track_id).ffill().groupby(track_id).bfill().to_numpy()
+    return fastest * m_per_px
 
 
 def _mean_velocity(g: pd.DataFrame) -> pd.DataFrame:
@@ -139,7 +169,12 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     implausible = (speed > obs["class"].map(MAX_SPEED_MPS).fillna(np.inf).to_numpy(float)) & metric
     speed[implausible] = np.nan
     vx[implausible] = vy[implausible] = np.nan
-    stationary = speed < STATIONARY_MPS
+    # where the ground speed is unknown (a cut box, a point beyond the precision, an implausible speed), a box
+    # that stands still in the image still says stationary: on the 12 synthetic scenes (metric, automatic) the
+    # recall of their stationary road users rose from 0.72 to 0.86 at a precision of 0.955 (F1 0.82 -> 0.91)
+    bound = _image_speed_bound(obs, cut, m_per_px, fps) if metric else np.full(len(obs), np.nan)
+    still_in_image = np.isnan(speed) & (bound < STATIONARY_MPS)
+    stationary = (speed < STATIONARY_MPS) | still_in_image
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
     heading = np.where(stationary | np.isnan(speed), road_yaw, np.arctan2(vx, vy))
     # 3D boxes of class size, fitted inside the 2D boxes, with the camera's scale fixed
@@ -162,9 +197,9 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         footprint[valid] = corners[:, :4, :2]
     obs["orientation"] = _orientations(obs["track_id"].to_numpy(), boxes, vp_x, width)
     obs["heading_deg"] = np.degrees(heading)
-    obs["heading_source"] = np.select([stationary, implausible, np.isnan(speed)],
-                                      ["road direction (stationary)", IMPLAUSIBLE, "road direction (speed unknown)"],
-                                      "track")
+    obs["heading_source"] = np.select(
+        [stationary & ~still_in_image, implausible, still_in_image, np.isnan(speed)],
+        ["road direction (stationary)", IMPLAUSIBLE, STILL_IN_IMAGE, "road direction (speed unknown)"], "track")
     obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
     obs["corners_px"] = list(corners_px.reshape(-1, 16))
     obs["footprint_m"] = list(footprint.reshape(-1, 8))
