@@ -188,8 +188,8 @@ def test_a_car_the_frame_edge_cuts_throughout_is_stationary_when_its_box_stands_
     """A car 16 m ahead and 8-10 m right, its box cut by the frame's right edge in every frame (0.5 px jitter on
     the sides the frame does not cut): no ground point is usable, so its speed is unknown. Parked, its box
     stands still in the image and says stationary; edging into the view at 0.7 m/s, its left side moves and it
-    is not. (On the 12 synthetic scenes this took the stationary flag's recall from 0.72 to 0.86 at a precision
-    of 0.955, ``pipelines/evaluate_geometry.py --only synth``.)"""
+    is not. (On the 12 synthetic scenes this and the next test's rule took the stationary flag's F1 within 40 m
+    from 0.89 to 0.95, ``pipelines/evaluate_geometry.py --only synth``.)"""
     from topview.geometry.observations import STILL_IN_IMAGE
 
     cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
@@ -201,6 +201,23 @@ def test_a_car_the_frame_edge_cuts_throughout_is_stationary_when_its_box_stands_
     assert obs["speed_mps"].isna().all()
     assert (obs["stationary"] == still).all()
     assert (obs["heading_source"] == (STILL_IN_IMAGE if still else "road direction (speed unknown)")).all()
+
+
+def test_a_parked_car_does_not_take_the_speed_of_its_few_frames_a_passing_car_hid():
+    """The parked, edge-cut car above, but for 10 frames where a passing car hides its foot: the visible box
+    comes off the edge and its bottom climbs 3 px a frame. Those 10 frames are its only usable ground points, so
+    their 9 m/s used to be the whole track's speed (a synthetic scene's parked car read 11.9 m/s for 223 frames).
+    Where the box, away from them, stands still, the borrowed speed gives way: stationary, speed unknown."""
+    cal = Calibration(CAM, "metric", 1.0, {"road_yaw_deg": 0.0})
+    tracks = _drive(np.column_stack([np.full(100, 8.0), np.full(100, 16.0)]), (CAM.width, CAM.height))
+    tracks[["x1", "y1", "y2"]] += np.random.default_rng(0).normal(0, 0.5, (100, 3))
+    tracks.loc[45:54, "x2"] = CAM.width - 12.0
+    tracks.loc[45:54, "y2"] -= 3.0 * np.arange(1, 11)
+    obs = build_observations(tracks, cal, 25.0, float(CAM.vanishing_point([0, 1, 0])[0]))
+    assert obs["speed_mps"].max() > 5  # the hidden stretch still reads its (false) speed near itself
+    away = (obs["frame"] < 25) | (obs["frame"] >= 75)  # beyond the +-12-frame windows that see the climb
+    assert obs.loc[away, "stationary"].all() and obs.loc[away, "speed_mps"].isna().all()
+    assert obs["stationary"].mean() > 0.75  # measured 0.82; none before
 
 
 def test_a_track_shorter_than_the_speed_window_gets_its_mean_speed():
