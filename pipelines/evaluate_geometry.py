@@ -1,6 +1,6 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
-    python pipelines/evaluate_geometry.py [--only synth brno eth] [--seeds 12] [--still-input-size 960] [--lens-k K] [--brno-perturb shift|blur]
+    python pipelines/evaluate_geometry.py [--only synth brno eth pool] [--seeds 12] [--still-input-size 960] [--lens-k K] [--brno-perturb shift|blur]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -422,7 +422,7 @@ def detector_like_boxes(objects: pd.DataFrame, width: int, height: int, rng, jit
 
 
 def synthetic(seeds: int, frames: int = 100,
-              lens_k: float = 0.0) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+              lens_k: float = 0.0) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """BEV position, pairwise-distance and ground-speed errors on synthetic scenes, per camera mode.
 
     The ground-truth boxes (2% corner jitter) are the tracks, so the figures isolate the geometry from detection.
@@ -586,6 +586,63 @@ def synthetic(seeds: int, frames: int = 100,
     return table, pd.concat([within40, pairs], axis=1), speed_table(df), stationary_table(df)
 
 
+def pooled(seeds: int, clips: int = 3, frames: int = 250) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """What pooling a camera's clips (``topview camera CLIP --pool ...``) gains: each scene rendered for
+    ``clips`` x ``frames`` frames and cut into that many clips of one view (tracks and frame numbers apart, as
+    :func:`~topview.vp.tracks.pool_tracks` keeps them); every clip's positions under its own calibration and under
+    the one of all its camera's clips pooled, against the truth. Both from the whole render's background and
+    without the motion VP (which changes nothing on these scenes, see :func:`synthetic`), so the difference is the
+    pooled road users alone. Returns per clip and calibration the median error within 40 m, the camera height's
+    and focal length's log errors, and a summary."""
+    import tempfile
+
+    from topview.camera.select import calibrate_clip
+    from topview.camera.view import clip_background
+    from topview.geometry.observations import build_observations
+    from topview.synth import synth
+    from topview.vp.tracks import pool_tracks
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        weathers = [("day", "night", "rain")[k % 3] for k in range(seeds)]
+        with ProcessPoolExecutor(2, mp_context=get_context("spawn"), max_tasks_per_child=1) as pool:
+            renders = list(pool.map(synth, [Path(tmp) / str(k) for k in range(seeds)], [500 + k for k in range(seeds)],
+                                    [clips * frames] * seeds, [(352, 288)] * seeds, weathers))
+        for k, render in enumerate(renders):
+            truth = json.loads(render.truth_json.read_text())
+            c = truth["camera"]
+            objects = pd.read_parquet(render.objects)
+            tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
+            tracks[["x1", "y1", "x2", "y2"]] = detector_like_boxes(objects, c["width"], c["height"],
+                                                                   np.random.default_rng(k))
+            background = clip_background(render.video)
+            part = (objects["frame"] // frames).to_numpy()
+            own = [tracks[part == i].assign(frame=lambda t, i=i: t["frame"] - i * frames,
+                                            t_s=lambda t, i=i: t["t_s"] - i * frames / truth["fps"])
+                   for i in range(clips)]
+            together, together_vp = calibrate_clip(background, pool_tracks(own), mode="metric")
+            for i in range(clips):
+                alone, alone_vp = calibrate_clip(background, own[i], mode="metric")
+                seen = objects[part == i]
+                for how, cal, geometry in (("alone", alone, alone_vp), (f"{clips} clips pooled", together, together_vp)):
+                    obs = build_observations(own[i], cal, truth["fps"], float(geometry.vp[0])).set_index(
+                        ["frame", "track_id"]).loc[list(zip(seen["frame"] - i * frames, seen["object_id"]))]
+                    err = np.hypot(*(obs[["x_m", "y_m"]].to_numpy() - seen[["bev_x_m", "bev_y_m"]].to_numpy()).T)
+                    rows.append({"seed": 500 + k, "clip": i, "calibration": how,
+                                 "median_error_within_40m": np.median(err[seen["distance_m"].to_numpy() < 40]),
+                                 "height_m": cal.camera.height_m,
+                                 "height_log_error": abs(np.log(cal.camera.height_m / c["height_m"])),
+                                 "focal_log_error": abs(np.log(cal.camera.focal_px / c["focal_px"]))})
+    df = pd.DataFrame(rows)
+    summary = df.groupby("calibration").agg(
+        median_error_within_40m=("median_error_within_40m", "median"),
+        mean_error_within_40m=("median_error_within_40m", "mean"),
+        height_log_error=("height_log_error", "median"), focal_log_error=("focal_log_error", "median"))
+    summary["height_spread_over_clips"] = df.groupby(["calibration", "seed"])["height_m"].agg(
+        lambda h: h.max() / h.min()).groupby("calibration").median()
+    return df, summary
+
+
 def stationary_table(df: pd.DataFrame) -> pd.DataFrame:
     """The ``stationary`` flag against the renderer's speed under :data:`STATIONARY_MPS` (parked, queuing and
     standing road users), per mode (not the paper's, whose BEV has no metres), within 40 m and at every range:
@@ -617,7 +674,9 @@ def speed_table(df: pd.DataFrame) -> pd.DataFrame:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth"])
+    ap.add_argument("--only", nargs="+", default=["synth", "brno", "eth"], choices=["synth", "brno", "eth", "pool"],
+                    help="pool (not run by default, about 8 min): each synthetic scene's three clips calibrated "
+                         "alone and pooled")
     ap.add_argument("--seeds", type=int, default=12)
     ap.add_argument("--brno-perturb", choices=sorted(PERTURBATIONS), default=None,
                     help="brno: shift each still by half a pixel or blur it by 0.5 px first (how stable the "
@@ -640,6 +699,11 @@ def main() -> None:
         print("  " + speeds.to_string().replace("\n", "\n  "))
         print("  the stationary flag against the renderer's speed under 0.5 m/s (parked, queuing, standing):")
         print("  " + still.to_string().replace("\n", "\n  "))
+    if "pool" in args.only:
+        print("\n== Synthetic scenes, three 10 s clips of each camera: each clip calibrated alone vs the three pooled ==")
+        per_clip, summary = pooled(args.seeds)
+        print(per_clip.to_string())
+        print(summary.to_string())
     if "brno" in args.only:
         print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
         print(brno(args.still_input_size, args.brno_perturb).to_string())
