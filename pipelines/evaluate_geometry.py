@@ -1,6 +1,7 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
-    python pipelines/evaluate_geometry.py [--only synth brno eth pool] [--seeds 12] [--still-input-size 960] [--lens-k K] [--brno-perturb shift|blur]
+    python pipelines/evaluate_geometry.py [--only synth brno eth pool] [--seeds 12] [--still-input-size 960]
+        [--lens-k K] [--brno-perturb shift|blur]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -624,7 +625,8 @@ def pooled(seeds: int, clips: int = 3, frames: int = 250) -> tuple[pd.DataFrame,
             for i in range(clips):
                 alone, alone_vp = calibrate_clip(background, own[i], mode="metric")
                 seen = objects[part == i]
-                for how, cal, geometry in (("alone", alone, alone_vp), (f"{clips} clips pooled", together, together_vp)):
+                for how, cal, geometry in (("alone", alone, alone_vp),
+                                           (f"{clips} clips pooled", together, together_vp)):
                     obs = build_observations(own[i], cal, truth["fps"], float(geometry.vp[0])).set_index(
                         ["frame", "track_id"]).loc[list(zip(seen["frame"] - i * frames, seen["object_id"]))]
                     err = np.hypot(*(obs[["x_m", "y_m"]].to_numpy() - seen[["bev_x_m", "bev_y_m"]].to_numpy()).T)
@@ -700,7 +702,8 @@ def main() -> None:
         print("  the stationary flag against the renderer's speed under 0.5 m/s (parked, queuing, standing):")
         print("  " + still.to_string().replace("\n", "\n  "))
     if "pool" in args.only:
-        print("\n== Synthetic scenes, three 10 s clips of each camera: each clip calibrated alone vs the three pooled ==")
+        print("\n== Synthetic scenes, three 10 s clips of each camera: each clip calibrated alone vs the three "
+              "pooled ==")
         per_clip, summary = pooled(args.seeds)
         print(per_clip.to_string())
         print(summary.to_string())

@@ -224,6 +224,23 @@ def test_stationary_and_moving_split(truth):
     assert (occ.loc[occ["class"] == "car", "state"] == "moving").all()
 
 
+def test_a_stationary_row_without_a_speed_is_not_given_one_from_its_positions():
+    """A missing speed is filled from the positions (sources without speeds), except on a row the pipeline flagged
+    stationary (its box stood still in the image): a parked car whose edge-cut box's fitted position slides 0.1 m a
+    frame would read 2.5 m/s there, against its own flag (the real 12-clip night had 59 such rows at 0.8-4.4 m/s).
+    The moving rows' gaps are filled."""
+    from topview.analytics.kinematics import with_motion
+
+    t = np.arange(50) / 25.0
+    pos = pd.DataFrame({"t_s": t, "track_id": 1, "class": "car", "x": 0.0, "y": 0.1 * np.arange(50),
+                        "speed_mps": np.nan, "stationary": np.arange(50) < 25})
+    pos.loc[40, "speed_mps"] = 3.0
+    out = with_motion(pos)
+    assert out.loc[out["stationary"], "speed_mps"].isna().all()
+    moving = out[~out["stationary"]]
+    assert moving["speed_mps"].notna().all() and moving["speed_mps"].iloc[15] == 3.0
+
+
 def _fragmented(pos: pd.DataFrame):
     """Damage true tracks like a tracker would: cut gaps (new ids), a spike, a short spurious track."""
     cars = pos[pos["class"] == "car"]

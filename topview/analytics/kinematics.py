@@ -99,7 +99,11 @@ def with_motion(pos: pd.DataFrame) -> pd.DataFrame:
     if "speed_mps" not in out or out["speed_mps"].isna().all():
         out["speed_mps"] = smoothed_speed(out)
     elif out["speed_mps"].isna().any():
-        out["speed_mps"] = out["speed_mps"].fillna(pd.Series(smoothed_speed(out), index=out.index))
+        fill = smoothed_speed(out).copy()
+        if "stationary" in out:  # flagged stationary with no speed (its box stood still in the image): a speed
+            # from its positions would contradict the flag (the real 12-clip night: 59 such rows at 0.8-4.4 m/s)
+            fill[out["stationary"].fillna(False).to_numpy(bool)] = np.nan
+        out["speed_mps"] = out["speed_mps"].fillna(pd.Series(fill, index=out.index))
     if "stationary" not in out:
         out["stationary"] = out["speed_mps"].to_numpy() < STATIONARY_MPS
     out["stationary"] = out["stationary"].fillna(False).astype(bool)
