@@ -422,6 +422,29 @@ def detector_like_boxes(objects: pd.DataFrame, width: int, height: int, rng, jit
     return np.clip(noisy, 0, [width, height, width, height])
 
 
+def render_scenes(out_dir: Path, seeds: int, frames: int) -> tuple[list, list[str]]:
+    """The evaluation's synthetic scenes (seeds 500, 501, ...; day, night, rain in turn), each clip rendered in a
+    fresh process: x264 through PyAV encodes the same frames to slightly different bytes on later calls in one
+    process (seen here: frames 5-7 of a clip differ by up to 67 grey levels), which moved the tables by 0.1 m
+    between runs; a first encode in a process is reproducible. Returns the clips and their weathers."""
+    from topview.synth import synth
+
+    weathers = [("day", "night", "rain")[k % 3] for k in range(seeds)]
+    with ProcessPoolExecutor(2, mp_context=get_context("spawn"), max_tasks_per_child=1) as pool:
+        clips = list(pool.map(synth, [out_dir / str(k) for k in range(seeds)], [500 + k for k in range(seeds)],
+                              [frames] * seeds, [(352, 288)] * seeds, weathers))
+    return clips, weathers
+
+
+def detector_like_tracks(objects: pd.DataFrame, camera: dict, k: int) -> pd.DataFrame:
+    """A scene's truth objects as a tracker's Tracks: the true ids, boxes as a detector gives them
+    (:func:`detector_like_boxes`, seeded by the scene's index ``k``)."""
+    tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
+    tracks[["x1", "y1", "x2", "y2"]] = detector_like_boxes(objects, camera["width"], camera["height"],
+                                                           np.random.default_rng(k))
+    return tracks
+
+
 def synthetic(seeds: int, frames: int = 100,
               lens_k: float = 0.0) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """BEV position, pairwise-distance and ground-speed errors on synthetic scenes, per camera mode.
@@ -438,27 +461,18 @@ def synthetic(seeds: int, frames: int = 100,
     from topview.camera.select import calibrate_clip
     from topview.geometry.observations import build_observations
     from topview.camera.view import clip_background
-    from topview.synth import synth
     from topview.vp import estimate
     from topview.vp.motion import trace_clip
     from topview.vp.tracks import estimate_tracks
 
     rows, pair_rows, vp_rows, speed_cover, stated_speed_errors, true_camera_speed_scale = [], [], [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
-        # each clip rendered in a fresh process: x264 through PyAV encodes the same frames to slightly different
-        # bytes on later calls in one process (seen here: frames 5-7 of a clip differ by up to 67 grey levels),
-        # which moved this table by 0.1 m between runs; a first encode in a process is reproducible
-        weathers = [("day", "night", "rain")[k % 3] for k in range(seeds)]
-        with ProcessPoolExecutor(2, mp_context=get_context("spawn"), max_tasks_per_child=1) as pool:
-            clips = list(pool.map(synth, [Path(tmp) / str(k) for k in range(seeds)], [500 + k for k in range(seeds)],
-                                  [frames] * seeds, [(352, 288)] * seeds, weathers))
+        clips, weathers = render_scenes(Path(tmp), seeds, frames)
         for k, (clip, weather) in enumerate(zip(clips, weathers)):
             truth = json.loads(clip.truth_json.read_text())
             objects = pd.read_parquet(clip.objects)
-            rng = np.random.default_rng(k)
             c = truth["camera"]
-            tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
-            tracks[["x1", "y1", "x2", "y2"]] = detector_like_boxes(objects, c["width"], c["height"], rng)
+            tracks = detector_like_tracks(objects, c, k)
             frame = clip_background(clip.video)  # as the pipeline calibrates
             motion = trace_clip(clip.video, tracks=tracks)  # features seeded in the boxes, as the pipeline does
             lens, size, scale = None, (c["width"], c["height"]), 1.0
@@ -600,22 +614,16 @@ def pooled(seeds: int, clips: int = 3, frames: int = 250) -> tuple[pd.DataFrame,
     from topview.camera.select import calibrate_clip
     from topview.camera.view import clip_background
     from topview.geometry.observations import build_observations
-    from topview.synth import synth
     from topview.vp.tracks import pool_tracks
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        weathers = [("day", "night", "rain")[k % 3] for k in range(seeds)]
-        with ProcessPoolExecutor(2, mp_context=get_context("spawn"), max_tasks_per_child=1) as pool:
-            renders = list(pool.map(synth, [Path(tmp) / str(k) for k in range(seeds)], [500 + k for k in range(seeds)],
-                                    [clips * frames] * seeds, [(352, 288)] * seeds, weathers))
+        renders, _ = render_scenes(Path(tmp), seeds, clips * frames)
         for k, render in enumerate(renders):
             truth = json.loads(render.truth_json.read_text())
             c = truth["camera"]
             objects = pd.read_parquet(render.objects)
-            tracks = objects.rename(columns={"object_id": "track_id"})[["frame", "t_s", "track_id", "class"]].copy()
-            tracks[["x1", "y1", "x2", "y2"]] = detector_like_boxes(objects, c["width"], c["height"],
-                                                                   np.random.default_rng(k))
+            tracks = detector_like_tracks(objects, c, k)
             background = clip_background(render.video)
             part = (objects["frame"] // frames).to_numpy()
             own = [tracks[part == i].assign(frame=lambda t, i=i: t["frame"] - i * frames,
