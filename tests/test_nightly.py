@@ -179,16 +179,51 @@ def test_recording_size_is_the_clip_plus_the_vectors(archive, tmp_path):
     assert with_video <= 1.5 * clip.stat().st_size + vectors
 
 
+def test_a_clip_the_viewer_cannot_play_is_recorded_as_an_h264_copy(archive, tmp_path):
+    """OpenCV's default MPEG-4 Part 2 ("mp4v") is no codec Rerun's AssetVideo reads: the run warns, logs an H.264
+    copy of every frame and keeps all its other outputs (before, the recording stage raised and the clip failed)."""
+    import cv2
+    import rerun as rr
+
+    from topview.io.video import ClipReader
+    from topview.outputs.rerun_log import read_recording, unplayable_video
+
+    root, manifest = archive
+    clip = next((root / "archive" / DAY / CAMERAS[0].camera_id).glob("*.mp4"))
+    mp4v = tmp_path / clip.name
+    with ClipReader(clip) as reader:
+        writer = cv2.VideoWriter(str(mp4v), cv2.VideoWriter_fourcc(*"mp4v"), reader.info.fps,
+                                 (reader.info.width, reader.info.height))
+        for frame in reader.frames():
+            writer.write(frame.image_bgr)
+        writer.release()
+    mp4v.with_suffix(".gt.txt").write_bytes(clip.with_suffix(".gt.txt").read_bytes())  # the replay detector's boxes
+    assert unplayable_video(clip) is None
+    assert "mp4v" in unplayable_video(mp4v)
+    assert main(["run", str(mp4v), "--manifest", str(manifest), "--out", str(tmp_path / "out"), "-q"]) == 0
+    run_dir = next((tmp_path / "out").rglob("run.json")).parent
+    assert any("cannot play" in w and "mp4v" in w for w in json.loads((run_dir / "run.json").read_text())["warnings"])
+    assert not list(run_dir.glob(".h264-*")), "the copy is removed once the recording holds it"
+    df = read_recording(run_dir / "recording.rrd", index="frame")
+    blob = np.asarray(df["/camera/video:AssetVideo:blob"].dropna().iloc[0]).ravel()
+    blob = np.concatenate([np.asarray(b, dtype=np.uint8).ravel() for b in blob]).tobytes()
+    times = rr.AssetVideo(contents=blob, media_type="video/mp4").read_frame_timestamps_nanos()
+    assert len(times) == FRAMES  # every frame, in a codec the viewer plays
+    refs = df["/camera/video:VideoFrameReference:timestamp"].dropna()
+    assert len(refs) == FRAMES
+    assert len(pd.read_parquet(run_dir / "tracks.parquet")) and (run_dir / "calibration.json").exists()
+
+
 def test_blurred_copy_hides_people_and_keeps_the_rest(archive, tmp_path):
     from topview.io.video import ClipReader
-    from topview.outputs.video import write_blurred
+    from topview.outputs.video import write_h264
 
     root, _ = archive
     clip = next((root / "archive" / DAY / CAMERAS[0].camera_id).glob("*.mp4"))
     objects = pd.read_parquet(clip.with_suffix(".objects.parquet"))
     people = objects[(objects["class"] == "person") & ((objects["y2"] - objects["y1"]) > 12)]
     assert len(people), "the scene has visible people"
-    dst = write_blurred(clip, tmp_path / "blurred.mp4", people, max_frames=FRAMES)
+    dst = write_h264(clip, tmp_path / "blurred.mp4", people, max_frames=FRAMES)
     with ClipReader(clip) as a, ClipReader(dst) as b:
         src = [f.image_bgr.astype(float) for f in a.frames(max_frames=FRAMES)]
         out = [f.image_bgr.astype(float) for f in b.frames(max_frames=FRAMES)]

@@ -22,7 +22,7 @@ from topview.detect.replay import for_clip as replay_for_clip
 from topview.io.manifest import Manifest, parse_manifest
 from topview.io.video import ClipReader, batched, start_time_from_name
 from topview.outputs.atomic import atomic_path
-from topview.outputs.rerun_log import recording_id, write_recording
+from topview.outputs.rerun_log import recording_id, unplayable_video, write_recording
 from topview.outputs.tables import write_tracks_mot, write_tracks_parquet
 from topview.track import make_tracker
 from topview.types import ClipInfo, Detections
@@ -260,14 +260,22 @@ def clip_contacts(tracks: pd.DataFrame, threshold_m: float) -> pd.DataFrame:
 
 
 def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: int, log_frames: bool,
-                 blur_people: bool, calibration: dict | None, camera, threshold_m: float) -> None:
+                 blur_people: bool, calibration: dict | None, camera, threshold_m: float) -> list[str]:
+    """Write ``recording.rrd``; returns warnings. The video is the source clip itself, or an H.264 copy of it
+    with people blurred (``blur_people``) or where the viewer cannot play the source's codec."""
+    warnings = []
     video = info.path if log_frames else None
-    blurred = None
-    if video is not None and blur_people:
-        from topview.outputs.video import write_blurred
+    unplayable = unplayable_video(info.path) if video is not None and not blur_people else None
+    if unplayable:
+        warnings.append(f"{info.path.name}: the Rerun viewer cannot play this clip's video ({unplayable}); the "
+                        "recording holds an H.264 copy of it")
+        log.warning(warnings[-1])
+    copy = None
+    if video is not None and (blur_people or unplayable):
+        from topview.outputs.video import write_h264
 
-        blurred = out_dir / f".blurred-{info.path.stem}.mp4"
-        video = write_blurred(info.path, blurred, tracks, max_frames=frames)
+        copy = out_dir / f".h264-{info.path.stem}.mp4"
+        video = write_h264(info.path, copy, tracks if blur_people else None, max_frames=frames)
     # where the geometry stage placed the camera (a survey in a map CRS places it itself), else the manifest's
     placed = (calibration or {}).get("camera_lon"), (calibration or {}).get("camera_lat")
     lonlat = placed if None not in placed else (camera.lonlat if camera else None)
@@ -277,8 +285,9 @@ def _write_rerun(out_dir: Path, info: ClipInfo, tracks: pd.DataFrame, frames: in
                         contacts=clip_contacts(tracks, threshold_m), camera_lonlat=lonlat,
                         size=(info.width, info.height))
     finally:
-        if blurred is not None:
-            blurred.unlink(missing_ok=True)
+        if copy is not None:
+            copy.unlink(missing_ok=True)
+    return warnings
 
 
 def clip_output_dir(out_root: Path, info: ClipInfo, day: date | None = None) -> Path:
@@ -360,8 +369,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
             tmp.write_text(json.dumps(calibration, indent=2, default=float))
     if write_rerun if write_rerun is not None else manifest.outputs.rerun:
         frames_on = log_frames if log_frames is not None else manifest.outputs.log_frames
-        _write_rerun(out_dir, info, tracks, times.frames, frames_on, blur_people, calibration, camera,
-                     manifest.analytics.proximity_threshold_m)
+        warnings += _write_rerun(out_dir, info, tracks, times.frames, frames_on, blur_people, calibration, camera,
+                                 manifest.analytics.proximity_threshold_m)
     times.write_s = time.perf_counter() - t0
     with atomic_path(out_dir / "run.json") as tmp:  # last: its presence means the clip's outputs are complete
         tmp.write_text(json.dumps({**meta, **(run_keys or {}), "times": times.as_dict(), "warnings": warnings,

@@ -1,7 +1,8 @@
 """The clip's Rerun recording: what the pipeline saw and concluded, frame by frame, with a layout to read it.
 
 Entities (all on the ``frame`` and ``time`` timelines):
-  ``camera/video``        the source clip as an AssetVideo + frame references (not re-encoded), or a blurred copy
+  ``camera/video``        the source clip as an AssetVideo + frame references (not re-encoded), or an H.264 copy
+                          (people blurred, or a source codec the viewer cannot play)
   ``camera/boxes``        2D boxes labelled ``class #id``        ``camera/boxes3d``  3D box wireframes in the image
   ``camera/vp``, ``camera/horizon``  the road vanishing point and the horizon (static); ``camera/vp_evidence``
                           each VP estimator's own VP (lines, motion, tracks, cnn) where it found one
@@ -54,6 +55,18 @@ def read_recording(path: Path | str, index: str = "frame") -> pd.DataFrame:
         return reader.to_pandas()
 
 
+def unplayable_video(path: Path | str) -> str | None:
+    """Why Rerun's AssetVideo cannot reference ``path`` (its codec or container, e.g. MPEG-4 Part 2 "mp4v" from
+    OpenCV's writer, or MJPEG in an AVI), or None when it reads the clip's frame times."""
+    import rerun as rr
+
+    try:
+        rr.AssetVideo(path=str(path)).read_frame_timestamps_nanos()
+    except (RuntimeError, ValueError, TypeError) as err:  # unsupported codec; unknown container (no media type)
+        return str(err)
+    return None
+
+
 def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_frames: int,
                     video_path: Path | str | None = None, fps: float = 25.0, calibration: dict | None = None,
                     contacts: pd.DataFrame | None = None, camera_lonlat: tuple[float, float] | None = None,
@@ -65,7 +78,7 @@ def write_recording(path: Path | str, clip_id: str, tracks: pd.DataFrame, num_fr
         clip_id: recording id (one recording per clip).
         tracks: the Tracks table (``frame`` 0-based, ``track_id``, ``class``, ``x1..y2``).
         num_frames: frames processed; every one gets a (possibly empty) box set.
-        video_path: the source clip (or a blurred copy), logged as an AssetVideo; None logs no frames.
+        video_path: the source clip (or an H.264 copy), logged as an AssetVideo; None logs no frames.
         calibration: the ``calibration.json`` record (VP, horizon) when the geometry stage ran.
         contacts: pair-instants (``frame, track_a, track_b``) closer than the proximity threshold.
         camera_lonlat: the camera's position for the map view.

@@ -1,6 +1,6 @@
-"""A privacy copy of a clip: people blurred, re-encoded to H.264 at the source's size and rate.
-
-Only for recordings that must not show faces; the default recording references the source clip unchanged.
+"""An H.264 copy of a clip at the source's size and rate: with people blurred, for recordings that must not show
+faces, or plain, for a source whose codec the Rerun viewer cannot play (MPEG-4 Part 2, MJPEG, ...). The default
+recording references the source clip unchanged.
 """
 
 from __future__ import annotations
@@ -14,12 +14,14 @@ import pandas as pd
 from topview.io.video import ClipReader
 
 
-def write_blurred(src: Path | str, dst: Path | str, tracks: pd.DataFrame, classes=("person", "bicycle"),
-                  max_frames: int | None = None, pad: float = 0.15, crf: int = 26) -> Path:
-    """Encode ``src`` to ``dst`` with every box of ``classes`` (grown by ``pad``) blurred beyond recognition."""
+def write_h264(src: Path | str, dst: Path | str, blur: pd.DataFrame | None = None, classes=("person", "bicycle"),
+               max_frames: int | None = None, pad: float = 0.15, crf: int = 26) -> Path:
+    """Encode ``src`` to ``dst`` with every box of ``classes`` in ``blur`` (a Tracks table; None blurs nothing)
+    grown by ``pad`` and blurred beyond recognition."""
     import av
 
-    boxes = tracks[tracks["class"].isin(classes)]
+    boxes = blur[blur["class"].isin(classes)] if blur is not None else pd.DataFrame(columns=["frame", "x1", "y1",
+                                                                                              "x2", "y2"])
     by_frame = {f: g[["x1", "y1", "x2", "y2"]].to_numpy(float) for f, g in boxes.groupby("frame")}
     with ClipReader(src) as reader:
         info = reader.info
