@@ -1,7 +1,7 @@
 """Metric accuracy of the BEV: synthetic scenes, BrnoCompSpeed distance pairs, ETH/BIWI pedestrians.
 
     python pipelines/evaluate_geometry.py [--only synth brno eth pool] [--seeds 12] [--still-input-size 960]
-        [--lens-k K] [--brno-perturb shift|blur]
+        [--lens-k K] [--brno-perturb shift|blur] [--brno-width 352]
 
 (iii) ETH/BIWI (seq_eth, seq_hotel): our automatic calibration from ``reference.png`` alone (line VPs; the scale from
 the people our detector finds in it) against the metric truth: every annotated position of ``obsmat.txt`` is taken
@@ -24,6 +24,8 @@ fits the truth best, which leaves only the shape (VP, horizon, focal length) to 
 is the camera height's. Those use the session's video_mask.png;
 ``topview camera STILL (no mask)`` is what the CLI and the pipeline give on the same still (its road users, its
 own VP and lens check, no mask: none of our cameras has one), with the defaults and with the Czech dashes.
+``--brno-width 352`` resamples each still (and its pairs' points) to JamCam's width first: the same views and truth
+at the resolution our cameras have, where a pole is a few pixels long.
 """
 
 from __future__ import annotations
@@ -146,7 +148,9 @@ PERTURBATIONS = {
 }
 
 
-def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.DataFrame:
+def brno(still_input_size: int | None = None, perturb: str | None = None, width: int | None = None) -> pd.DataFrame:
+    """``width``: each still (its mask and its pairs' points) resampled to this many pixels wide first, e.g. 352 for
+    JamCam's resolution, where the zenith's segments are a few pixels long."""
     from topview.camera.select import calibrate_clip
     from topview.detect.still import road_users_in_still
 
@@ -160,8 +164,13 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         img = cv2.imread(str(session_dir / "screen.png"))
         if perturb:
             img = PERTURBATIONS[perturb](img)
-        h, w = img.shape[:2]
         mask = cv2.imread(str(session_dir / "video_mask.png"), cv2.IMREAD_GRAYSCALE)
+        scale = width / img.shape[1] if width else 1.0  # image pixels a pixel of the dataset's 1080p frame is
+        if width:
+            size = (width, round(img.shape[0] * scale))
+            img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+            mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+        h, w = img.shape[:2]
         lens_check = estimate_lens(img)  # the pipeline's lens check; these cameras are pinholes, none is corrected
         g = estimate_lines(img)
         vp2 = pick_vp2(g, w, h)
@@ -179,8 +188,9 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         state_distance_errors(cal, stability.ratio)  # as the pipeline states them (topview.camera.select)
         dub = published[session]["dubska_bmvc14"]
         pairs = gt["distanceMeasurement"]
-        p1 = np.array([np.asarray(p["p1"], float)[:2] / p["p1"][2] for p in pairs])
-        p2 = np.array([np.asarray(p["p2"], float)[:2] / p["p2"][2] for p in pairs])
+        p1_gt = np.array([np.asarray(p["p1"], float)[:2] / p["p1"][2] for p in pairs])  # in the dataset's pixels
+        p2_gt = np.array([np.asarray(p["p2"], float)[:2] / p["p2"][2] for p in pairs])
+        p1, p2 = p1_gt * scale, p2_gt * scale
         true = np.array([p["distance"] for p in pairs])
         ours = ground_distances(cal, p1, p2)
         local_cars = {"car": KITTI_CAR_M}
@@ -197,11 +207,11 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         cli, _ = calibrate_clip(img, vehicles, None, mode="metric")
         cli_dash, _ = calibrate_clip(img, vehicles, None, mode="metric", dash_patterns=CZECH_DASHES_M)
         ours_cli, ours_cli_dash = (ground_distances(c, p1, p2) for c in (cli, cli_dash))
-        theirs = published_distances(dub, p1, p2)
+        theirs = published_distances(dub, p1_gt, p2_gt)
         # the bounds the issue quotes: the calibration fitted to the ground truth (VPs and scale), and the published
         # VPs with only the scale fitted (beside our shape-only diagnostic below)
-        fitted = published_distances(published[session]["dubska_optimal_calib"], p1, p2)
-        their_shape = published_distances(published[session]["dubska_optimal_scale"], p1, p2)
+        fitted = published_distances(published[session]["dubska_optimal_calib"], p1_gt, p2_gt)
+        their_shape = published_distances(published[session]["dubska_optimal_scale"], p1_gt, p2_gt)
         along = np.array([bool(p["toVP1"]) for p in pairs])
         # the paper's manual mode has no metric scale: give it the one scale that fits the truth best (its best case)
         paper = paper_homography(g.vp, w, h)
@@ -210,7 +220,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
         # diagnostic, not a method: our VP, horizon and lane scale with the focal length of the calibration fitted
         # to the ground truth (dubska_optimal_calib), to show how much of our error is the focal length
         opt = published[session]["dubska_optimal_calib"]
-        f_opt = focal_from_vps(opt["vp1"], opt["vp2"], w, h)
+        f_opt = focal_from_vps(np.multiply(opt["vp1"], scale), np.multiply(opt["vp2"], scale), w, h)
         cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=f_opt)
         cal_f_offsets = lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask)
         cal_f = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, focal_px=f_opt,
@@ -259,7 +269,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None) -> pd.
                           ("diagnostic: ours with the scale fitted to truth (shape only)", shape_only)):
             rows.append(pd.DataFrame({"method": name, "session": session, "along_road": along,
                                       "focal_stable": stability.stable, "rel_err": relative_errors(est, true)}))
-        print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}), h={cal.camera.height_m:.2f} m "
+        print(f"  {session}: f={cal.camera.focal_px:.0f}px ({ev['focal_source']}; truth-fitted {f_opt:.0f} px), "
+              f"h={cal.camera.height_m:.2f} m "
               f"({cal.evidence['scale_source']}), lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}), "
               f"mean err ours {relative_errors(ours, true).mean():.1%} "
               f"(with the Czech lane dashes {relative_errors(ours_dash, true).mean():.1%}), "
@@ -694,6 +705,8 @@ def main() -> None:
     ap.add_argument("--lens-k", type=float, default=0.0, metavar="K",
                     help="synth: see the scenes through a division-model lens K (< 0 barrel, e.g. -0.5) and report "
                          "the pinhole calibration beside the lens-corrected one")
+    ap.add_argument("--brno-width", type=int, default=None, metavar="W",
+                    help="brno: resample each 1920x1080 still to W px wide first (352: JamCam's width)")
     ap.add_argument("--still-input-size", type=int, default=None, metavar="N",
                     help="run the detector on the stills (Brno, ETH) at an NxN input (the manifest's "
                          "detector.input_size; default: the model's own 416)")
@@ -716,8 +729,9 @@ def main() -> None:
         print(per_clip.to_string())
         print(summary.to_string())
     if "brno" in args.only:
-        print("\n== BrnoCompSpeed sessions 0-3: relative error of the distanceMeasurement pairs ==")
-        print(brno(args.still_input_size, args.brno_perturb).to_string())
+        at = f", the stills resampled to {args.brno_width} px wide" if args.brno_width else ""
+        print(f"\n== BrnoCompSpeed sessions 0-3{at}: relative error of the distanceMeasurement pairs ==")
+        print(brno(args.still_input_size, args.brno_perturb, args.brno_width).to_string())
     if "eth" in args.only:
         print("\n== ETH/BIWI: ground positions from our calibration of reference.png vs the H.txt / obsmat truth ==")
         print(eth(still_input_size=args.still_input_size).to_string())
