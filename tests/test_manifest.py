@@ -37,6 +37,34 @@ def test_errors_name_file_key_and_problem(tmp_path, data, where, what):
     assert str(path) in message and where in message and what in message, message
 
 
+def test_batch_reading_leaves_out_only_the_bad_camera_entries(tmp_path):
+    """A night over hundreds of cameras is not stopped by one entry: skip_bad_cameras leaves out each camera
+    entry that does not validate, and both entries of an id listed twice, naming them; strict reading still
+    refuses the file, and a bad setting outside the cameras refuses it either way."""
+    cameras = [GOOD_CAMERA,
+               {"id": "00001.07355", "lat": 51.5},  # half a position
+               {"id": "00001.08926", "heading_deg": 400},
+               {"id": "00001.09731", "lat": 51.6, "lon": -0.25}, {"id": "00001.09731", "lat": 51.7, "lon": -0.25},
+               {"id": "1.2"}, "not a mapping"]
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump({"cameras": cameras}))
+    with pytest.raises(ManifestError):
+        load_manifest(path)
+    m = load_manifest(path, skip_bad_cameras=True)
+    assert [c.id for c in m.cameras] == ["00001.03601"]
+    problems = dict(m.camera_problems[:3])
+    assert "cameras[1]" in problems["00001.07355"] and "lat and lon together" in problems["00001.07355"]
+    assert "cameras[2].heading_deg" in problems["00001.08926"] and "400" in problems["00001.08926"]
+    assert [p for i, p in m.camera_problems if i == "00001.09731"] == [
+        "cameras[3]: camera id 00001.09731 is listed twice (also cameras[4]); neither entry is used",
+        "cameras[4]: camera id 00001.09731 is listed twice (also cameras[3]); neither entry is used"]
+    unnamed = [p for i, p in m.camera_problems if i is None]
+    assert len(unnamed) == 2 and "cameras[5].id" in unnamed[0] and "cameras[6]" in unnamed[1]
+    path.write_text(yaml.safe_dump({"cameras": cameras, "detector": {"score_threshold": 2}}))
+    with pytest.raises(ManifestError, match="detector.score_threshold"):
+        load_manifest(path, skip_bad_cameras=True)
+
+
 def test_yaml_syntax_error_gives_line(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("cameras:\n  - id: 1\n   name: [unclosed\n")

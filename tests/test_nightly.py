@@ -298,6 +298,36 @@ def test_archive_layout_gives_camera_and_day_to_clips_whose_names_carry_neither(
     assert len(tracks) and tracks["easting"].notna().mean() > 0.5
 
 
+def test_a_bad_camera_entry_is_left_out_and_its_clips_still_run(archive, tmp_path):
+    """One camera's broken manifest entry (a heading of 400 deg) does not stop the night: the entry is left out
+    and named in the summary and each of its clips' run.json, its clips run without it (no heading, so no map
+    positions), the other cameras keep theirs, a folder the glob matches is no clip, and the exit code is 1."""
+    import shutil
+
+    root, _ = archive
+    for pose in CAMERAS:
+        shutil.copytree(root / "archive" / DAY / pose.camera_id, tmp_path / "archive" / DAY / pose.camera_id)
+    (tmp_path / "archive" / DAY / CAMERAS[0].camera_id / "not-a-clip.mp4").mkdir()
+    entries = [{"id": p.camera_id, "name": p.name, "lat": p.lat, "lon": p.lon, "heading_deg": p.heading_deg}
+               for p in CAMERAS]
+    entries[1]["heading_deg"] = 400.0
+    manifest = tmp_path / "data_manifest.yaml"
+    manifest.write_text(yaml.safe_dump({"cameras": entries, "clips": {"archive_root": "archive", "glob": "**/*.mp4"},
+                                        "detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}}))
+    out = tmp_path / "out"
+    assert nightly(manifest, out, "--workers", "1", "--no-rerun", "--max-frames", "30") == 1
+    summary = json.loads((out / f"nightly_{DAY}.json").read_text())
+    assert (summary["done"], summary["failed"]) == (3, 0)
+    assert len(summary["manifest_problems"]) == 1 and "cameras[1].heading_deg" in summary["manifest_problems"][0]
+    runs = {p.parent.parent.name: p.parent for p in (out / "runs").glob("*/*/run.json")}
+    assert sorted(runs) == sorted(p.camera_id for p in CAMERAS)
+    warnings = json.loads((runs[CAMERAS[1].camera_id] / "run.json").read_text())["warnings"]
+    assert any("entry in the manifest is left out" in w and "heading_deg" in w for w in warnings), warnings
+    on_map = {cam: pd.read_parquet(folder / "tracks.parquet")["lon"].notna().mean() for cam, folder in runs.items()}
+    assert on_map[CAMERAS[1].camera_id] == 0
+    assert on_map[CAMERAS[0].camera_id] > 0.5 and on_map[CAMERAS[2].camera_id] > 0.5
+
+
 def test_unknown_naming_field_is_a_manifest_error(tmp_path):
     from topview.io.manifest import ManifestError, load_manifest
 

@@ -115,7 +115,8 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                                     threshold_m=manifest.analytics.proximity_threshold_m,
                                     min_event_s=manifest.analytics.min_event_s)
     root = Path(runs_root) if runs_root else manifest.resolve(manifest.outputs.root)
-    problems: list[str] = []
+    problems: list[str] = [f"{manifest.source}: {problem}; that camera entry is left out"
+                           for _, problem in manifest.camera_problems]
     runs = find_runs(root, day, problems)
     origin = datetime.combine(day, time(0), tzinfo=timezone.utc)
     table = manifest.camera_table()

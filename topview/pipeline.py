@@ -323,6 +323,11 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
     with ClipReader(clip, camera_id=manifest.clip_camera_id(clip)) as reader:
         info = reader.info
         camera = manifest.camera_table().get(info.camera_id) if info.camera_id else None
+        for cam_id, problem in manifest.camera_problems:
+            if cam_id is not None and cam_id == info.camera_id:
+                warnings.append(f"{info.path.name}: camera {cam_id}'s entry in the manifest is left out ({problem}): "
+                                "this clip ran without it, on TfL's metadata alone")
+                log.warning(warnings[-1])
         if camera is None:
             msg = (f"{info.path.name}: camera {info.camera_id or '(no id in its name or archive folder)'} is not "
                    f"in the manifest; tracking runs, geographic outputs will be empty")

@@ -32,10 +32,11 @@ class NightlyResult:
     failures: list[dict] = field(default_factory=list)
     report: Path | None = None
     seconds: float = 0.0
+    manifest_problems: list[str] = field(default_factory=list)  # camera entries left out of the manifest
 
     @property
     def exit_code(self) -> int:
-        return 0 if self.failed == 0 else 1
+        return 0 if self.failed == 0 and not self.manifest_problems else 1
 
 
 def clips_for_day(manifest: Manifest, day: date) -> list[Path]:
@@ -127,7 +128,8 @@ def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "l
         if progress:
             progress(entry)
     summary = summarise(entries)
-    result = NightlyResult(day, summary["done"], summary["failed"], summary["skipped"], summary["failures"])
+    result = NightlyResult(day, summary["done"], summary["failed"], summary["skipped"], summary["failures"],
+                           manifest_problems=[problem for _, problem in manifest.camera_problems])
     if report:
         from topview.daily import report_day
 
@@ -139,6 +141,7 @@ def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "l
     with atomic_path(out / f"nightly_{day:%Y-%m-%d}.json") as tmp:
         tmp.write_text(json.dumps({"day": str(day), "engine": engine, "workers": workers, "clips": len(jobs),
                                    "done": result.done, "failed": result.failed, "skipped": result.skipped,
-                                   "failures": result.failures, "report": str(result.report or ""),
+                                   "failures": result.failures, "manifest_problems": result.manifest_problems,
+                                   "report": str(result.report or ""),
                                    "seconds": result.seconds}, indent=2))
     return result

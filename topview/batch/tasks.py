@@ -40,7 +40,7 @@ def config_sha256(manifest, camera_id: str | None, options: dict) -> str:
 def _manifest(path: str):
     from topview.io.manifest import load_manifest
 
-    return load_manifest(path)
+    return load_manifest(path, skip_bad_cameras=True)  # as the command that started the night read it
 
 
 def completed(out_dir: Path, input_key: str, config_key: str) -> bool:

@@ -88,6 +88,8 @@ def cmd_nightly(args: argparse.Namespace) -> int:
              else "; no report (no clip of a camera with a position saw a road user)"))
     for f in result.failures:
         print(f"  failed: {f['clip']} [{f['stage']}] {f['error']}", file=sys.stderr)
+    for problem in result.manifest_problems:
+        print(f"  manifest: {problem} (entry left out)", file=sys.stderr)
     return result.exit_code
 
 

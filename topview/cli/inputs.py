@@ -18,7 +18,15 @@ def load_manifest_or_default(path: Path):
     if not path.exists() and path == Path("data_manifest.yaml"):
         log.warning("no ./data_manifest.yaml; using built-in defaults (no cameras known)")
         return parse_manifest({})
-    return load_manifest(path)
+    return said_camera_problems(load_manifest(path, skip_bad_cameras=True))
+
+
+def said_camera_problems(manifest):
+    """The manifest, after logging each camera entry it left out (``camera_problems``) as an error."""
+    for _, problem in manifest.camera_problems:
+        log.error("%s: %s; that entry is left out and its camera's clips run on TfL's metadata alone",
+                  manifest.source, problem)
+    return manifest
 
 
 def manifest_or_none(path: Path):
@@ -125,7 +133,8 @@ def manifest_and_day(args: argparse.Namespace):
     from topview.io.manifest import ManifestError, load_manifest
 
     try:
-        return load_manifest(args.manifest), date.fromisoformat(args.date)
+        return (said_camera_problems(load_manifest(args.manifest, skip_bad_cameras=True)),
+                date.fromisoformat(args.date))
     except (ManifestError, ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return None, None

@@ -308,6 +308,9 @@ class Manifest(_Strict):
 
     #: where the file was read from (relative paths inside it resolve against its folder)
     source: Path | None = Field(None, exclude=True)
+    #: camera entries left out because they did not validate (``parse_manifest(..., skip_bad_cameras=True)``):
+    #: camera id (None where the id itself is unreadable) -> what was wrong, naming the entry
+    camera_problems: list[tuple[str | None, str]] = Field(default_factory=list, exclude=True)
     _camera_table: dict[str, Camera] | None = PrivateAttr(None)
 
     @model_validator(mode="after")
@@ -401,7 +404,9 @@ class Manifest(_Strict):
         paths = [self.resolve(p) for p in self.clips.files]
         if self.clips.archive_root is not None:
             root = self.resolve(self.clips.archive_root)
-            paths += [Path(p) for p in globlib.glob(str(root / self.clips.glob), recursive=True)]
+            # a folder the glob matches (``…/clip.mp4/``) is not a clip; a file that is not a video still is one
+            paths += [Path(p) for p in globlib.glob(str(root / self.clips.glob), recursive=True)
+                      if not Path(p).is_dir()]
         return sorted({p.resolve() for p in paths})
 
 
@@ -412,28 +417,65 @@ def _format_location(loc: tuple[Any, ...]) -> str:
     return out or "(top level)"
 
 
-def parse_manifest(data: Any, source: Path | str = "<manifest>") -> Manifest:
-    """Validate already-loaded YAML data; errors list every bad key."""
+def _problems(err: ValidationError, prefix: tuple = ()) -> list[str]:
+    """One line per failed check: where (``cameras[2].lat``), what, and the value given."""
+    lines = []
+    for e in err.errors():
+        given = e.get("input")
+        shown = "" if isinstance(given, (dict, list)) else f" (got {given!r})"
+        lines.append(f"{_format_location(prefix + tuple(e['loc']))}: {e['msg']}{shown}")
+    return lines
+
+
+def _usable_camera_entries(entries: list) -> tuple[list, list[tuple[str | None, str]]]:
+    """The camera entries that validate and name a camera no other entry names, and what is wrong with the rest
+    (camera id or None, message): one bad entry among hundreds leaves its camera to TfL's metadata alone, not
+    the whole night unrun."""
+    ids = [e.get("id") if isinstance(e, dict) else None for e in entries]
+    kept, problems = [], []
+    for i, (entry, cam_id) in enumerate(zip(entries, ids)):
+        shown = cam_id if isinstance(cam_id, str) and CAMERA_ID_RE.fullmatch(cam_id) else None
+        try:
+            Camera.model_validate(entry)
+        except ValidationError as err:
+            problems.append((shown, "; ".join(_problems(err, ("cameras", i)))))
+            continue
+        twins = [j for j, other in enumerate(ids) if other == cam_id and j != i]
+        if twins:
+            problems.append((shown, f"cameras[{i}]: camera id {cam_id} is listed twice (also cameras"
+                                    f"{twins}); neither entry is used"))
+            continue
+        kept.append(entry)
+    return kept, problems
+
+
+def parse_manifest(data: Any, source: Path | str = "<manifest>", skip_bad_cameras: bool = False) -> Manifest:
+    """Validate already-loaded YAML data; errors list every bad key.
+
+    ``skip_bad_cameras``: a camera entry that does not validate (or shares its id with another) is left out and
+    listed in ``camera_problems`` instead of failing the whole manifest; the batch commands run that way, so
+    its camera's clips still run on TfL's metadata and say why."""
     source = Path(source)
     if data is None:
         data = {}
     if not isinstance(data, dict):
         raise ManifestError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
+    problems: list[tuple[str | None, str]] = []
+    if skip_bad_cameras and isinstance(data.get("cameras"), list):
+        kept, problems = _usable_camera_entries(data["cameras"])
+        data = {**data, "cameras": kept}
     try:
         manifest = Manifest.model_validate(data)
     except ValidationError as err:
-        lines = []
-        for e in err.errors():
-            given = e.get("input")
-            shown = "" if isinstance(given, (dict, list)) else f" (got {given!r})"
-            lines.append(f"  {_format_location(e['loc'])}: {e['msg']}{shown}")
+        lines = [f"  {line}" for line in _problems(err)]
         raise ManifestError(f"{source}: invalid manifest, {len(lines)} problem(s):\n" + "\n".join(lines)) from None
     manifest.source = source.resolve() if source.exists() else None
+    manifest.camera_problems = problems
     return manifest
 
 
-def load_manifest(path: Path | str) -> Manifest:
-    """Read and validate a manifest file."""
+def load_manifest(path: Path | str, skip_bad_cameras: bool = False) -> Manifest:
+    """Read and validate a manifest file (``skip_bad_cameras``: see :func:`parse_manifest`)."""
     path = Path(path)
     if not path.exists():
         raise ManifestError(f"{path}: manifest file does not exist")
@@ -443,7 +485,7 @@ def load_manifest(path: Path | str) -> Manifest:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise ManifestError(f"{path}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
-    return parse_manifest(data, path)
+    return parse_manifest(data, path, skip_bad_cameras)
 
 
 __all__ = [
