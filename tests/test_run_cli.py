@@ -160,11 +160,42 @@ def test_bad_clip_among_good_is_reported_and_others_finish(tmp_path, capsys):
     assert (tmp_path / "o" / "00001.03601" / CLIP_03601.stem / "tracks.parquet").exists()
 
 
-def test_bad_manifest_is_an_error_not_a_traceback(tmp_path, capsys):
+@needs_data
+def test_a_truncated_clip_keeps_the_frames_before_the_damage(tmp_path):
+    """An archive clip cut short (an interrupted copy; its index at the front, so it still opens) runs on the
+    frames it has, and says how many of how many, rather than failing as a whole."""
+    import av
+
+    whole = tmp_path / "whole_00001.03601.mp4"
+    with av.open(str(CLIP_03601)) as src, av.open(str(whole), "w", options={"movflags": "faststart"}) as dst:
+        stream = dst.add_stream_from_template(src.streams.video[0])
+        for packet in src.demux(src.streams.video[0]):
+            if packet.dts is not None:
+                packet.stream = stream
+                dst.mux(packet)
+    cut = tmp_path / "cut_00001.03601.mp4"
+    cut.write_bytes(whole.read_bytes()[: int(whole.stat().st_size * 0.6)])
+    code = main(["run", str(cut), "--manifest", str(ROOT / "data_manifest.yaml"), "--detector", f"replay:{GT_03601}",
+                 "--out", str(tmp_path / "o"), "--no-rerun", "-q"])
+    assert code == 0
+    run = tmp_path / "o" / "00001.03601" / cut.stem
+    meta = json.loads((run / "run.json").read_text())
+    assert 0 < meta["frames"] < 242
+    assert any(f"decoded {meta['frames']} of 242 frames" in w for w in meta["warnings"]), meta["warnings"]
+    tracks = pd.read_parquet(run / "tracks.parquet")
+    assert len(tracks) and tracks["frame"].max() < meta["frames"] and "x_m" in tracks
+
+
+def test_bad_manifest_is_an_error_not_a_traceback(tmp_path, capsys, caplog):
+    """A bad setting refuses the manifest (exit 2, naming the key); a bad camera entry is only left out, named."""
     bad = tmp_path / "m.yaml"
-    bad.write_text("cameras: [{id: nope}]\n")
+    bad.write_text("detector: {score_threshold: 2}\n")
     assert main(["run", "x.mp4", "--manifest", str(bad)]) == 2
-    assert "cameras[0].id" in capsys.readouterr().err
+    assert "detector.score_threshold" in capsys.readouterr().err
+    bad.write_text("cameras: [{id: nope}]\n")
+    assert main(["run", "x.mp4", "--manifest", str(bad)]) == 1  # the manifest is read; x.mp4 does not exist
+    assert "cameras[0].id" in caplog.text and "left out" in caplog.text
+    assert "x.mp4: file does not exist" in capsys.readouterr().err
 
 
 @needs_data

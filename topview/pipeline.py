@@ -65,10 +65,12 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
     ``stride`` k: only every k-th frame is detected and tracked; the tracker's interpolation fills the frames
     between (keep its ``interpolate_gap_frames`` >= k - 1), so Tracks still have every frame.
     ``tracer``: a :class:`~topview.vp.motion.FeatureTracer` that follows features on the detected vehicles in
-    the same frames (for the motion VP); its time counts as tracking."""
+    the same frames (for the motion VP); its time counts as tracking.
+    A stream that ends early (a truncated or damaged file) yields the frames before the damage: they are kept,
+    and ``reader.ended_early`` says how many of how many."""
     times = StageTimes()
     found: list[Detections] = []
-    frames = reader.frames(max_frames=max_frames, stride=stride)
+    frames = reader.frames(max_frames=max_frames, stride=stride, strict=False)
     while True:
         t0 = time.perf_counter()
         batch = next(batched(frames, batch_size), None)
@@ -337,6 +339,11 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
         tracks, dets, times = detect_and_track(reader, det, trk, max_frames=max_frames,
                                                batch_size=getattr(det, "batch_size", 8), on_frames=on_frames,
                                                stride=stride, tracer=tracer)
+        if reader.ended_early is not None:
+            decoded, wanted = reader.ended_early
+            warnings.append(f"{info.path.name}: truncated or corrupt stream: decoded {decoded} of {wanted} frames "
+                            f"stated by the container, then the decoder stopped; the outputs cover those {decoded}")
+            log.warning(warnings[-1])
         if tracer is not None and tracer.stopped_at is not None:
             warnings.append(f"{info.path.name}: the motion VP's features were followed up to frame "
                             f"{tracer.stopped_at} only (geometry.motion_vp holds at most {tracer.max_points:,} "

@@ -115,11 +115,15 @@ class ClipReader:
             start_time_utc=start_time_from_name(self.path),
         )
         self._started = False
+        #: set by :meth:`frames` without ``strict`` when the stream ended before the frames it was asked for:
+        #: (frames decoded, frames wanted)
+        self.ended_early: tuple[int, int] | None = None
 
     def frames(self, max_frames: int | None = None, strict: bool = True, stride: int = 1) -> Iterator[Frame]:
         """Yield frames in order; with ``stride`` k only frames 0, k, 2k, ... (the others are grabbed, not
         converted to pixels). With ``strict``, a clip that ends before its stated frame count raises
-        :class:`ClipError` after the frames it did decode (so they are not lost to the caller)."""
+        :class:`ClipError` after the frames it did decode (so they are not lost to the caller); without, it stops
+        there and sets :attr:`ended_early`."""
         if self._started:
             raise RuntimeError(f"{self.path}: frames() can be iterated once per ClipReader")
         if stride < 1:
@@ -145,6 +149,8 @@ class ClipReader:
             decoded += 1
         if decoded == 0:
             raise ClipError(self.path, "no frame could be decoded")
+        if decoded < wanted:
+            self.ended_early = (decoded, wanted)
         if strict and decoded < wanted:
             raise ClipError(
                 self.path, f"truncated or corrupt stream: decoded {decoded} of {wanted} frames stated by the "
