@@ -1,9 +1,13 @@
+import hashlib
+import os
+
 import numpy as np
 import pytest
 
 from conftest import CLIP_03601, DATA, GT_03601, needs_data, needs_models
 from topview.classes import CLASS_ID, VEHICLE_CLASS_IDS
 from topview.detect import make_detector
+from topview.io.manifest import ModelFile
 from topview.io.models import ModelNotFoundError, resolve_model
 from topview.io.mot import read_mot
 from topview.io.video import ClipReader
@@ -88,6 +92,22 @@ def test_missing_model_says_where_it_looked(tmp_path, monkeypatch):
         resolve_model("yolox_nano")
     message = str(err.value)
     assert "yolox_nano_416x416.onnx" in message and str(tmp_path) in message and "TOPVIEW_MODELS" in message
+
+
+def test_a_corrupt_copy_of_a_catalogued_model_is_not_used(tmp_path, monkeypatch):
+    """A partial or corrupt copy (here the first kilobyte) fails its sha256: the next folder's good copy is
+    taken, and with none, the error names the bad copy instead of each clip failing in onnxruntime."""
+    bad, good = tmp_path / "bad", tmp_path / "good"
+    bad.mkdir(), good.mkdir()
+    payload = b"not the model" * 100
+    (bad / "FastestDet.onnx").write_bytes(payload[:1000])
+    models = {"m": ModelFile(file="FastestDet.onnx", kind="fastestdet", sha256=hashlib.sha256(payload).hexdigest())}
+    monkeypatch.setenv("TOPVIEW_MODELS", str(bad))
+    with pytest.raises(ModelNotFoundError, match=r"bad/FastestDet.onnx is not that file: its sha256 is"):
+        resolve_model("m", models=models, allow_download=False)
+    (good / "FastestDet.onnx").write_bytes(payload)
+    monkeypatch.setenv("TOPVIEW_MODELS", os.pathsep.join([str(bad), str(good)]))
+    assert resolve_model("m", models=models, allow_download=False)[0] == good / "FastestDet.onnx"
 
 
 def test_unknown_model_name_lists_known_ones():

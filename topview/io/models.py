@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from functools import lru_cache
 from pathlib import Path
 
 from topview.io.manifest import ModelFile
@@ -22,7 +23,8 @@ BUILTIN_MODELS: dict[str, ModelFile] = {
 
 
 class ModelNotFoundError(FileNotFoundError):
-    """No copy of a model file anywhere we look; says where we looked and how to get it."""
+    """No usable copy of a model file anywhere we look (none, or only copies whose sha256 is not the catalogued
+    one); says where we looked and how to get it."""
 
 
 def user_cache_dir() -> Path:
@@ -35,6 +37,23 @@ def sha256_of(path: Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+@lru_cache(maxsize=64)
+def _cached_sha256(path: str, mtime_ns: int, size: int) -> str:
+    """sha256 of a file as it was at (mtime, size): each worker hashes a model once, not once a clip."""
+    return sha256_of(Path(path))
+
+
+def _checksum_problem(path: Path, entry: ModelFile) -> str | None:
+    """Why ``path`` is not the catalogued file (a partial copy, a corrupt one, another model under its name)."""
+    if not entry.sha256:
+        return None
+    stat = path.stat()
+    got = _cached_sha256(str(path), stat.st_mtime_ns, stat.st_size)
+    if got == entry.sha256:
+        return None
+    return f"{path} is not that file: its sha256 is {got[:12]}..., not {entry.sha256[:12]}... ({stat.st_size:,} bytes)"
 
 
 def resolve_model(name_or_path: str | Path, models: dict[str, ModelFile] | None = None,
@@ -55,6 +74,7 @@ def resolve_model(name_or_path: str | Path, models: dict[str, ModelFile] | None 
             f"unknown model {str(name_or_path)!r}: not a file, and not a name in the manifest's models "
             f"(known: {', '.join(sorted(catalogue))})")
     searched: list[Path] = []
+    unusable: list[str] = []  # copies whose checksum is not the catalogued one
     dirs = [Path(models_dir)] if models_dir else []
     if os.environ.get("TOPVIEW_MODELS"):
         dirs += [Path(d) for d in os.environ["TOPVIEW_MODELS"].split(os.pathsep) if d]
@@ -63,7 +83,10 @@ def resolve_model(name_or_path: str | Path, models: dict[str, ModelFile] | None 
         path = folder.expanduser() / entry.file
         searched.append(path)
         if path.is_file():
-            return path, entry
+            problem = _checksum_problem(path, entry)
+            if problem is None:
+                return path, entry
+            unusable.append(problem)
     if entry.url and allow_download:
         import pooch  # lazy: only online users reach this
 
@@ -71,8 +94,9 @@ def resolve_model(name_or_path: str | Path, models: dict[str, ModelFile] | None 
                               fname=entry.file, path=user_cache_dir())
         return Path(path), entry
     raise ModelNotFoundError(
-        f"model {str(name_or_path)!r} ({entry.file}) not found; looked in: "
+        f"model {str(name_or_path)!r} ({entry.file}) {'has no usable copy' if unusable else 'not found'}; looked in: "
         + ", ".join(str(p) for p in searched)
+        + "".join(f"; {u}" for u in unusable)
         + ". Put the file in one of these folders, set TOPVIEW_MODELS to the folder that holds it, pass its path, "
         + ("or go online so it can be downloaded from its URL." if entry.url else
            "or give it a url and sha256 under `models:` in data_manifest.yaml so it can be downloaded."))
