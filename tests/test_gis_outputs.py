@@ -333,7 +333,8 @@ def test_real_jamcam_clip_surveyed_in_lon_lat_to_geopackage(tmp_path):
 
 def test_calibration_quality_of_a_camera_day():
     """The least confident clip, the largest stated scale error, the clips whose focal length was unstable, those
-    whose speeds were often impossible, the median height and how far the clips' heights disagree; clips run
+    whose speeds were often impossible, the median height and how far the clips' heights disagree, how fast the
+    people walk (the clips' medians weighted by their walkers, from five walkers up); clips run
     without the geometry stage (no calibration.json) count for none of them."""
     from pathlib import Path
 
@@ -344,20 +345,24 @@ def test_calibration_quality_of_a_camera_day():
         return RunRecord(Path("."), "00001.03601", "clip", None, 25.0, calibration)
 
     runs = [run({"confidence": 0.8, "camera_height_m": 8.0, "stability": {"stable": True},
-                 "focal_source": "60 deg field-of-view prior", "speed_check": {"implausible_share": 0.3},
+                 "focal_source": "60 deg field-of-view prior",
+                 "speed_check": {"implausible_share": 0.3, "walkers": 6, "walking_mps": 1.0},
                  "scale_rel_error": 0.05, "along_road_rel_error": 0.3, "across_road_rel_error": 0.05}),
             run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False},
-                 "focal_source": "road VP and vertical VP", "speed_check": {"implausible_share": 0.01},
+                 "focal_source": "road VP and vertical VP",
+                 "speed_check": {"implausible_share": 0.01, "walkers": 2, "walking_mps": 2.0},
                  "scale_rel_error": 0.12, "along_road_rel_error": 0.2, "across_road_rel_error": 0.12}),
             run({"confidence": 0.5, "camera_height_m": 30.0, "scale_rel_error": None}), run({})]
     assert calibration_quality(runs) == {"calibration_confidence": 0.3, "scale_rel_error": 0.12,
                                          "along_road_rel_error": 0.3, "across_road_rel_error": 0.12,
                                          "unstable_focal_clips": 1, "prior_focal_clips": 1,
                                          "implausible_speed_clips": 1, "camera_height_m": 10.0,
-                                         "camera_height_spread": 30.0 / 8.0}
+                                         "camera_height_spread": 30.0 / 8.0,
+                                         "walking_mps": (6 * 1.0 + 2 * 2.0) / 8}  # weighted by walkers
     assert calibration_quality([run({})]) == {"calibration_confidence": None, "scale_rel_error": None,
                                               "along_road_rel_error": None, "across_road_rel_error": None,
                                               "unstable_focal_clips": 0, "prior_focal_clips": 0,
                                               "implausible_speed_clips": 0, "camera_height_m": None,
-                                              "camera_height_spread": None}
+                                              "camera_height_spread": None, "walking_mps": None}
     assert calibration_quality(runs[:1])["camera_height_spread"] is None  # one clip: nothing to disagree with
+    assert calibration_quality(runs[1:2])["walking_mps"] is None  # two walkers say too little

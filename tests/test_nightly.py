@@ -83,6 +83,28 @@ def test_bad_clips_are_reported_and_the_rest_finish(baseline):
     assert sorted(cams["camera_id"]) == [p.camera_id for p in CAMERAS]
 
 
+def test_people_walk_at_their_rendered_speed_under_the_automatic_calibration(archive, baseline):
+    """calibration.json's speed_check.walking_mps, the check of a clip's scale along people's paths, is the
+    renderer's walking speed (the median of each walker's median) within 15% on every clip with walkers, so
+    none is warned of; the cameras layer carries the camera's."""
+    root, _ = archive
+    out, _ = baseline
+    checked = 0
+    for pose in CAMERAS:
+        clip = next((root / "archive" / DAY / pose.camera_id).glob("*.mp4"))
+        objects = pd.read_parquet(clip.with_suffix(".objects.parquet"))
+        walking = objects[(objects["class"] == "person") & (objects["speed_mps"] >= 0.5) & (objects["frame"] < FRAMES)]
+        truth = walking.groupby("object_id")["speed_mps"].median().median()
+        check = json.loads(next((out / "runs" / pose.camera_id).glob("*/calibration.json")).read_text())["speed_check"]
+        if check["walkers"] >= 3:
+            checked += 1
+            assert abs(np.log(check["walking_mps"] / truth)) < np.log(1.15), (pose.camera_id, check, truth)
+            assert not check["walking_off"]
+    assert checked >= 2
+    cams = gpd.read_file(out / "report" / DAY / "london.gpkg", layer="cameras")
+    assert cams["walking_mps"].between(0.9, 2.0).sum() >= 1
+
+
 def test_rerun_skips_everything_done(archive, baseline):
     _, manifest = archive
     out, _ = baseline

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from datetime import date, datetime, time, timezone
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import shapely
 
@@ -17,7 +18,7 @@ from topview.analytics.camera_day import AnalyticsConfig, CameraAnalytics, analy
 from topview.analytics.positions import from_observations, seconds_since
 from topview.camera.calibrate import SCALE_ERROR_WARN
 from topview.geo.transform import lonlat_to_bng
-from topview.geometry.observations import IMPLAUSIBLE_WARN_SHARE
+from topview.geometry.observations import IMPLAUSIBLE_WARN_SHARE, MIN_WALKERS, WALKING_BAND_MPS
 from topview.io.manifest import Manifest
 from topview.io.runs import RunRecord, find_runs
 from topview.outputs.geopackage import merge_layers, write_geopackage
@@ -104,8 +105,19 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
             "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
             "implausible_speed_clips": sum(1 for c in records if (c.get("speed_check") or {}).get(
                 "implausible_share", 0.0) > IMPLAUSIBLE_WARN_SHARE),
+            "walking_mps": _walking_mps(records),
             "camera_height_m": float(pd.Series(heights).median()) if heights else None,
             "camera_height_spread": max(heights) / min(heights) if len(heights) > 1 and min(heights) > 0 else None}
+
+
+def _walking_mps(records: list[dict]) -> float | None:
+    """How fast the camera-day's people walk under its calibrations: the clips' walkers' medians (``speed_check``'s
+    ``walking_mps``), weighted by how many walkers each has; None with fewer than MIN_WALKERS walkers in all."""
+    clips = [(c["speed_check"]["walking_mps"], c["speed_check"]["walkers"]) for c in records
+             if (c.get("speed_check") or {}).get("walking_mps") is not None]
+    if sum(n for _, n in clips) < MIN_WALKERS:
+        return None
+    return float(np.average([m for m, _ in clips], weights=[n for _, n in clips]))
 
 
 def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: Path | str | None = None,
@@ -154,6 +166,11 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                             f"high ({attrs['camera_height_spread']:.1f}x apart, where one pole has one height): its "
                             "distances and contacts are uncertain; pool its clips (topview camera CLIP --pool ... "
                             "--save) or survey it")
+        walking = attrs["walking_mps"]
+        if walking is not None and not WALKING_BAND_MPS[0] <= walking <= WALKING_BAND_MPS[1]:
+            problems.append(f"{camera_id}: its people walk at {walking:.2f} m/s under its calibration, where people "
+                            f"walk {WALKING_BAND_MPS[0]:g}-{WALKING_BAND_MPS[1]:g} m/s: its distances along their "
+                            "paths, and so its contacts, are likely off (the focal length or the height); survey it")
         if (attrs["scale_rel_error"] or 0) >= SCALE_ERROR_WARN:
             problems.append(f"{camera_id}: the size evidence of its clips (road users, lanes) disagrees, a "
                             f"{attrs['scale_rel_error']:.0%} error on its scale (calibration.json's scale_rel_error): "

@@ -115,8 +115,10 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     from topview.camera.view import clip_background
     from topview.camera.visible import MAX_GROUND_M_PER_PX
     from topview.classes import MAX_SPEED_MPS
-    from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, add_map_coordinates, build_observations,
-                                               speed_check, traffic_moves_away, view_heading_from_road)
+    from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, WALKING_BAND_MPS, WALKING_MPS,
+                                               add_map_coordinates,
+                                               build_observations, speed_check, traffic_moves_away,
+                                               view_heading_from_road, walking_check)
 
     warnings: list[str] = []
     # the scene without its traffic and noise: see topview.camera.view
@@ -151,6 +153,14 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         "calibration is likely wrong (focal length, height or horizon); those speeds are left "
                         "unknown, and four or more surveyed points (calibration.image_points / ground_points) "
                         "fix the camera")
+    speeds |= walking_check(obs)
+    if speeds["walking_off"]:
+        far = speeds["walking_mps"] / WALKING_MPS
+        warnings.append(f"{speeds['walkers']} people walk at a median {speeds['walking_mps']:.2f} m/s under this "
+                        f"clip's calibration, where people walk {WALKING_BAND_MPS[0]:g}-{WALKING_BAND_MPS[1]:g} m/s "
+                        f"({WALKING_MPS:g} on ETH's annotated walkers): its distances along their paths look about "
+                        f"{max(far, 1 / far):.1f}x too {'long' if far > 1 else 'short'} (the focal length or the "
+                        "height); four or more surveyed points (calibration.image_points / ground_points) fix it")
     lon, lat = (camera.lon, camera.lat) if camera is not None else (None, None)
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None

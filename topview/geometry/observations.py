@@ -26,6 +26,13 @@ IMPLAUSIBLE = "road direction (speed implausible)"
 STILL_IN_IMAGE = "road direction (speed unknown, box still in the image)"
 #: a clip with more than this share of its measured speeds implausible warns that its calibration is wrong
 IMPLAUSIBLE_WARN_SHARE = 0.05
+#: how fast people walk: the median over walkers of each one's median speed is 1.52 and 1.50 m/s on ETH's and
+#: Hotel's annotated tracks (339 and 302 walkers, Zurich; quartiles 1.35-1.69 and 1.25-1.70), and crowds and
+#: shoppers walk slower. A clip whose walkers' median lies outside this band, over at least MIN_WALKERS of them,
+#: warns that its distances along their paths are off: the focal length or the height, not the people
+WALKING_BAND_MPS = (0.9, 2.0)
+WALKING_MPS = 1.5  # the reference a warning measures how far off the clip's scale looks against
+MIN_WALKERS = 5
 
 
 def _bottom_centres(boxes: np.ndarray) -> np.ndarray:
@@ -232,6 +239,18 @@ def speed_check(obs: pd.DataFrame) -> dict:
     measured = int(obs["speed_mps"].notna().sum()) + implausible
     return {"measured": measured, "implausible": implausible,
             "implausible_share": implausible / measured if measured else 0.0}
+
+
+def walking_check(obs: pd.DataFrame) -> dict:
+    """How fast the clip's people walk under its calibration: the median over walking people (tracks of class
+    person with a measured speed while not stationary) of each one's median speed, and how many there are. An
+    independent check of the scale along their paths, where no size is known (see :data:`WALKING_BAND_MPS`)."""
+    moving = obs[(obs["class"] == "person") & obs["speed_mps"].notna() & ~obs["stationary"].astype(bool)]
+    per_person = moving.groupby("track_id")["speed_mps"].median()
+    median = float(per_person.median()) if len(per_person) else None
+    low, high = WALKING_BAND_MPS
+    return {"walkers": int(len(per_person)), "walking_mps": median,
+            "walking_off": bool(len(per_person) >= MIN_WALKERS and not low <= median <= high)}
 
 
 def add_map_coordinates(obs: pd.DataFrame, camera_lon: float | None, camera_lat: float | None,
