@@ -309,7 +309,7 @@ class Manifest(_Strict):
     #: where the file was read from (relative paths inside it resolve against its folder)
     source: Path | None = Field(None, exclude=True)
     #: camera entries left out because they did not validate (``parse_manifest(..., skip_bad_cameras=True)``):
-    #: camera id (None where the id itself is unreadable) -> what was wrong, naming the entry
+    #: (camera id, or None where the id itself is unreadable; what was wrong, naming the entry)
     camera_problems: list[tuple[str | None, str]] = Field(default_factory=list, exclude=True)
     _camera_table: dict[str, Camera] | None = PrivateAttr(None)
 
@@ -432,6 +432,10 @@ def _usable_camera_entries(entries: list) -> tuple[list, list[tuple[str | None, 
     (camera id or None, message): one bad entry among hundreds leaves its camera to TfL's metadata alone, not
     the whole night unrun."""
     ids = [e.get("id") if isinstance(e, dict) else None for e in entries]
+    where: dict = {}  # id -> the entries that name it
+    for i, cam_id in enumerate(ids):
+        if isinstance(cam_id, str):
+            where.setdefault(cam_id, []).append(i)
     kept, problems = [], []
     for i, (entry, cam_id) in enumerate(zip(entries, ids)):
         shown = cam_id if isinstance(cam_id, str) and CAMERA_ID_RE.fullmatch(cam_id) else None
@@ -440,7 +444,7 @@ def _usable_camera_entries(entries: list) -> tuple[list, list[tuple[str | None, 
         except ValidationError as err:
             problems.append((shown, "; ".join(_problems(err, ("cameras", i)))))
             continue
-        twins = [j for j, other in enumerate(ids) if other == cam_id and j != i]
+        twins = [j for j in where.get(cam_id, ()) if j != i]
         if twins:
             problems.append((shown, f"cameras[{i}]: camera id {cam_id} is listed twice (also cameras"
                                     f"{twins}); neither entry is used"))
