@@ -31,6 +31,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_vp.py
 	$(BIN)/python pipelines/evaluate_geometry.py
 	$(BIN)/python pipelines/evaluate_stationary.py
+	$(BIN)/python pipelines/evaluate_walking.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py
