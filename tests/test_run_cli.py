@@ -79,8 +79,12 @@ def test_geometry_columns_and_calibration(run_dir):
     assert err.between(cal["across_road_rel_error"] - 1e-9, cal["along_road_rel_error"] + 1e-9).all()
     # the clip's speed check and precision count are those of its table; this view has neither problem
     implausible = int((tracks["heading_source"] == "road direction (speed implausible)").sum())
+    walking = tracks[(tracks["class"] == "person") & measured & ~tracks["stationary"]]
+    per_person = walking.groupby("track_id")["speed_mps"].median()
     assert cal["speed_check"] == {"measured": int(tracks["speed_mps"].notna().sum()) + implausible,
-                                  "implausible": implausible, "implausible_share": 0.0}
+                                  "implausible": implausible, "implausible_share": 0.0,
+                                  "walkers": len(per_person), "walking_off": False,
+                                  "walking_mps": float(per_person.median()) if len(per_person) else None}
     assert cal["positions_beyond_precision"] == int((tracks["ground_m_per_px"] > 2.0).sum()) == 0
     assert tracks["ground_m_per_px"].between(0.01, 2.0).all()  # Blackfriars Rd from 12 m up: 0.1 m/px in the median
 
