@@ -1,6 +1,7 @@
 """Milliseconds per frame of each VP method on 2 cores (JamCam-sized frames; the CNN target is <= 10 ms), with
 both CNN backends measured in the same run, in interleaved rounds (the median round is printed: this machine is
-noisy). ``--compare-onnx OLD.onnx`` times another export of the network beside the shipped one, round by round.
+noisy), and the throughput of two single-threaded workers side by side, as the nightly's two workers run it.
+``--compare-onnx OLD.onnx`` times another export of the network beside the shipped one, round by round.
 
     python benchmarks/bench_vp.py [--frames 30] [--rounds 5] [--compare-onnx OLD.onnx]
 """
@@ -33,6 +34,37 @@ def run(net, edges: np.ndarray) -> np.ndarray:
     if isinstance(net, CnnVP):
         return net.predict_normalised(edges)
     return net.run(None, {"edges": edges})[0]
+
+
+def _one_thread_worker(n_frames: int, rounds: int, barrier, results) -> None:
+    """Edges + network of ``n_frames`` frames on one thread, ``rounds`` times, each round started together with
+    the other worker's (``barrier``): two such workers are the nightly's two single-threaded workers."""
+    frames = clip_frames(n_frames)
+    net = CnnVP(threads=1, backend="onnx")
+    net.predict_normalised(edges_300(frames[0])[None])  # warm-up
+    for _ in range(rounds):
+        barrier.wait()
+        t0 = time.perf_counter()
+        for f in frames:
+            net.predict_normalised(edges_300(f)[None])
+        results.put(time.perf_counter() - t0)
+
+
+def two_workers_ms(n_frames: int, rounds: int) -> float:
+    """Milliseconds a frame of two single-threaded workers side by side (the median round's slower worker's time
+    over the two workers' frames): the throughput the nightly's two workers get, one core each."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    barrier, results = ctx.Barrier(2), ctx.Queue()
+    workers = [ctx.Process(target=_one_thread_worker, args=(n_frames, rounds, barrier, results)) for _ in range(2)]
+    for w in workers:
+        w.start()
+    seconds = [results.get(timeout=600) for _ in range(2 * rounds)]
+    for w in workers:
+        w.join()
+    slower = np.maximum(seconds[0::2], seconds[1::2])  # results arrive round by round, two a round
+    return 1e3 * float(np.median(slower)) / (2 * n_frames)
 
 
 def main() -> None:
@@ -76,6 +108,8 @@ def main() -> None:
     if args.compare_onnx:
         ratios = np.array(times["onnx 1"]) / np.array(times[f"onnx {args.compare_onnx.name} 1"])
         print(f"shipped / {args.compare_onnx.name}, network at batch 1, round by round: {np.round(ratios, 2).tolist()}")
+    rows.append({"method": "cnn onnx (edges + network), two 1-thread workers side by side, a frame each",
+                 "ms_per_frame": two_workers_ms(len(frames), args.rounds)})
     t0 = time.perf_counter()
     for f in frames[:10]:
         estimate_lines(f)
