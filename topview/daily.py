@@ -18,7 +18,8 @@ from topview.analytics.camera_day import AnalyticsConfig, CameraAnalytics, analy
 from topview.analytics.positions import from_observations, seconds_since
 from topview.camera.calibrate import SCALE_ERROR_WARN
 from topview.geo.transform import lonlat_to_bng
-from topview.geometry.observations import IMPLAUSIBLE_WARN_SHARE, MIN_WALKERS, WALKING_BAND_MPS
+from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, MIN_WALKERS, WALKING_BAND_MPS,
+                                           outside_walking_band)
 from topview.io.manifest import Manifest
 from topview.io.runs import RunRecord, find_runs
 from topview.outputs.geopackage import merge_layers, write_geopackage
@@ -166,8 +167,8 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                             f"high ({attrs['camera_height_spread']:.1f}x apart, where one pole has one height): its "
                             "distances and contacts are uncertain; pool its clips (topview camera CLIP --pool ... "
                             "--save) or survey it")
-        walking = attrs["walking_mps"]
-        if walking is not None and not WALKING_BAND_MPS[0] <= walking <= WALKING_BAND_MPS[1]:
+        walking = attrs["walking_mps"]  # None below MIN_WALKERS walkers
+        if walking is not None and outside_walking_band(walking):
             problems.append(f"{camera_id}: its people walk at {walking:.2f} m/s under its calibration, where people "
                             f"walk {WALKING_BAND_MPS[0]:g}-{WALKING_BAND_MPS[1]:g} m/s: its distances along their "
                             "paths, and so its contacts, are likely off (the focal length or the height); survey it")

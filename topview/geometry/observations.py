@@ -248,9 +248,14 @@ def walking_check(obs: pd.DataFrame) -> dict:
     moving = obs[(obs["class"] == "person") & obs["speed_mps"].notna() & ~obs["stationary"].astype(bool)]
     per_person = moving.groupby("track_id")["speed_mps"].median()
     median = float(per_person.median()) if len(per_person) else None
-    low, high = WALKING_BAND_MPS
     return {"walkers": int(len(per_person)), "walking_mps": median,
-            "walking_off": bool(len(per_person) >= MIN_WALKERS and not low <= median <= high)}
+            "walking_off": bool(len(per_person) >= MIN_WALKERS and outside_walking_band(median))}
+
+
+def outside_walking_band(walking_mps: float) -> bool:
+    """Whether people walking at a median ``walking_mps`` say the scale is off (:data:`WALKING_BAND_MPS`)."""
+    low, high = WALKING_BAND_MPS
+    return not low <= walking_mps <= high
 
 
 def add_map_coordinates(obs: pd.DataFrame, camera_lon: float | None, camera_lat: float | None,
