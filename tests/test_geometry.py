@@ -1024,6 +1024,9 @@ def test_a_survey_clicked_on_another_frame_size_is_refused_with_the_reason():
     ({"image_points": [[0, 0], [1, 0], [1, 1], [0, 1]], "ground_points": [[0, 0], [1, 0], [1, 1], [0, 1]],
       "ground_crs": "EPSG:99999999"}, "unknown CRS"),
     ({"ground_crs": "EPSG:27700"}, "give them"),
+    ({"image_points": [[0, 0], [1, 0], [1, 1], [0, 1]],  # lat, lon clicked where EPSG:4326 wants lon, lat
+      "ground_points": [[51.5, -0.1], [51.5001, -0.1], [51.5001, -0.0999], [51.5, -0.0999]],
+      "ground_crs": "EPSG:4326"}, "ground_points[0] in EPSG:4326: lat -0.1, lon 51.5 lies outside"),
 ])
 def test_a_bad_ground_crs_is_a_manifest_error_naming_the_camera(calibration, message):
     from topview.io.manifest import ManifestError, parse_manifest

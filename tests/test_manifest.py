@@ -5,6 +5,7 @@ import yaml
 from conftest import DATA, ROOT, needs_data
 from topview.io.manifest import ManifestError, load_manifest, parse_manifest
 from topview.io.tfl_cameras import load_tfl_cameras
+from topview.io.video import camera_id_from_name
 
 GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
 
@@ -15,6 +16,10 @@ GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
     ({"cameras": [GOOD_CAMERA, {**GOOD_CAMERA, "lon": 0}]}, "cameras", "listed twice"),
     ({"cameras": [{"id": "00001.03601", "name": "half a position", "lat": 51.5}]}, "cameras[0]",
      "give lat and lon together"),
+    ({"cameras": [{**GOOD_CAMERA, "lat": -0.1, "lon": 51.5}]}, "cameras[0]", "lat and lon look swapped"),
+    ({"cameras": [{**GOOD_CAMERA, "lat": 0, "lon": 0}]}, "cameras[0]", "missing position's usual placeholder"),
+    ({"cameras": [{**GOOD_CAMERA, "lat": 40.71, "lon": -74.0}]}, "cameras[0]",
+     "outside the British National Grid's area"),
     ({"detector": {"score_threshold": 2}}, "detector.score_threshold", "less than or equal to 1"),
     ({"tracker": {"name": "sort"}}, "tracker.name", "'bytetrack' or 'deepsort'"),
     ({"models": {"m": {"file": "a.onnx", "sha256": "xyz"}}}, "models.m.sha256", "should match pattern"),
@@ -174,3 +179,47 @@ def test_corrupt_tfl_metadata_is_a_warning_and_the_other_file_still_counts(tmp_p
     table = load_manifest(path).camera_table()
     assert f"{bad}: not readable TfL camera metadata" in caplog.text
     assert "00001.99999" in table and table["00001.03601"].has_position and len(table) > 100
+
+
+@needs_data
+def test_a_tfl_position_off_the_grid_is_dropped_not_mapped(tmp_path, caplog):
+    """TfL rows whose position cannot be on the national grid (lat and lon swapped, the (0, 0) placeholder) would
+    put a camera's road users thousands of km away in every GeoPackage. They keep their name and view, lose the
+    position, and the row is named; another file's good position for the camera stands."""
+    import csv
+
+    src = DATA / "tfl_cameras" / "tfl_place_type_jamcam_2020.csv"
+    with src.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    good = load_tfl_cameras(csv_path=src)
+    swapped, nulled = rows[0], rows[1]
+    swapped["lat"], swapped["lon"] = swapped["lon"], swapped["lat"]
+    nulled["lat"] = nulled["lon"] = "0"
+    bad = tmp_path / "tfl.csv"
+    with bad.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    table = load_tfl_cameras(csv_path=bad)
+    ids = [camera_id_from_name(r["id"]) for r in (swapped, nulled)]
+    for cam_id in ids:
+        assert not table[cam_id].has_position and table[cam_id].name == good[cam_id].name
+    assert f"{bad} line 2 (camera {ids[0]})" in caplog.text and "look swapped" in caplog.text
+    assert f"{bad} line 3 (camera {ids[1]})" in caplog.text and "placeholder" in caplog.text
+    assert len(table) == len(good) and sum(c.has_position for c in table.values()) == len(good) - 2
+
+    geojson = DATA / "tfl_cameras" / "jamcams.geojson"
+    both = load_tfl_cameras(csv_path=bad, geojson_path=geojson)  # the GeoJSON's positions are good
+    assert all(both[i].lonlat == load_tfl_cameras(geojson_path=geojson)[i].lonlat for i in ids)
+
+    import json
+
+    swapped_feature = {"type": "Feature", "geometry": {"type": "Point", "coordinates": [51.5, -0.1]},
+                       "properties": {"id": swapped["id"], "commonName": "newer name", "view": "North"}}
+    bad_geojson = tmp_path / "jamcams.geojson"
+    bad_geojson.write_text(json.dumps({"type": "FeatureCollection", "features": [swapped_feature]}))
+    newer = load_tfl_cameras(csv_path=src, geojson_path=bad_geojson)[ids[0]]  # the CSV's position stands
+    assert newer.lonlat == good[ids[0]].lonlat and (newer.name, newer.view) == ("newer name", "North")
+
+    merged = parse_manifest({"cameras": [{"id": ids[0], "lat": 51.5, "lon": -0.1}]})  # an entry can give it
+    assert merged.cameras[0].lonlat == (-0.1, 51.5)

@@ -21,6 +21,37 @@ def _transformer(src: str, dst: str):
     return Transformer.from_crs(src, dst, always_xy=True)
 
 
+@lru_cache(maxsize=1)
+def bng_area_lonlat() -> tuple[float, float, float, float]:
+    """(west, south, east, north) in degrees: where EPSG:27700 is defined (pyproj's area of use), so where every
+    map output of topview (GeoPackage layers, eastings and northings) means anything."""
+    from pyproj import CRS
+
+    return tuple(CRS.from_user_input(BNG).area_of_use.bounds)
+
+
+def off_the_grid(lon: float, lat: float) -> str | None:
+    """Why a camera at (lon, lat) cannot be put on the British National Grid, or None where it can. Off the grid
+    the transform still returns numbers (a camera with lat and lon swapped lands 7,000 km east), so a position is
+    checked where it enters, with the likely mistake named: lat and lon swapped, or (0, 0) standing in for none."""
+    if not (np.isfinite(lon) and np.isfinite(lat)):
+        return f"lat {lat}, lon {lon} is not a position"
+    west, south, east, north = bng_area_lonlat()
+
+    def inside(x, y):
+        return west <= x <= east and south <= y <= north
+
+    if inside(lon, lat):
+        return None
+    where = (f"lat {lat:g}, lon {lon:g} lies outside the British National Grid's area "
+             f"(lat {south:g} to {north:g}, lon {west:g} to {east:g}), where all of topview's map outputs are")
+    if lat == 0 and lon == 0:
+        return f"{where}; (0, 0) is a missing position's usual placeholder: leave lat and lon out instead"
+    if inside(lat, lon):
+        return f"{where}; lat and lon look swapped (lat {lon:g}, lon {lat:g} would be on it)"
+    return where
+
+
 def lonlat_to_bng(lon, lat) -> tuple[np.ndarray, np.ndarray]:
     return _transformer(WGS84, BNG).transform(np.asarray(lon, float), np.asarray(lat, float))
 
@@ -55,6 +86,15 @@ def crs_to_bng(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
     if c.equals(BNG):
         return x, y
     return _transformer(c.to_wkt(), BNG).transform(x, y)
+
+
+def crs_to_lonlat(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
+    """WGS84 lon, lat of points given in ``crs`` (x, y in the CRS's own order)."""
+    c = checked_crs(crs)
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if c.is_geographic:
+        return x, y
+    return _transformer(c.to_wkt(), WGS84).transform(x, y)
 
 
 def bev_to_bng(x_m, y_m, camera_lon: float, camera_lat: float, heading_deg: float) -> tuple[np.ndarray, np.ndarray]:

@@ -85,9 +85,15 @@ class CalibrationOverride(_Strict):
         if self.ground_crs is not None:
             if self.image_points is None and self.homography is None:
                 raise ValueError("ground_crs is the CRS of ground_points or of the homography's ground: give them")
-            from topview.geo.transform import checked_crs
+            from topview.geo.transform import checked_crs, crs_to_lonlat, off_the_grid
 
             checked_crs(self.ground_crs)
+            if self.ground_points is not None:
+                lon, lat = crs_to_lonlat([p[0] for p in self.ground_points], [p[1] for p in self.ground_points],
+                                         self.ground_crs)
+                for i, (x, y) in enumerate(zip(lon, lat)):  # a survey's handful of points
+                    if problem := off_the_grid(float(x), float(y)):
+                        raise ValueError(f"ground_points[{i}] in {self.ground_crs}: {problem}")
         if self.image_points is not None:
             if len(self.image_points) != len(self.ground_points):
                 raise ValueError(f"{len(self.image_points)} image_points but {len(self.ground_points)} ground_points")
@@ -125,6 +131,12 @@ class Camera(_Strict):
     def _both_coordinates(self) -> "Camera":
         if (self.lat is None) != (self.lon is None):
             raise ValueError("give lat and lon together (or neither, to take TfL's)")
+        if self.has_position:
+            from topview.geo.transform import off_the_grid
+
+            problem = off_the_grid(self.lon, self.lat)
+            if problem:
+                raise ValueError(problem)
         return self
 
     @property

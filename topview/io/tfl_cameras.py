@@ -8,10 +8,22 @@ import json
 import logging
 from pathlib import Path
 
+from topview.geo.transform import off_the_grid
 from topview.io.manifest import Camera
 from topview.io.video import camera_id_from_name
 
 log = logging.getLogger(__name__)
+
+
+def _camera(where: str, cam_id: str, name: str, lat: float, lon: float, view: str) -> Camera:
+    """A TfL camera; one whose position cannot be on the national grid (swapped, (0, 0), abroad) is kept, with
+    its name and view, but without the position, and the row is named."""
+    problem = off_the_grid(lon, lat)
+    if problem:
+        log.warning("%s (camera %s): %s; kept without a position (BEV metres, no map positions)", where, cam_id,
+                    problem)
+        lat = lon = None
+    return Camera(id=cam_id, name=name, lat=lat, lon=lon, view=view)
 
 
 def _from_csv(path: Path) -> dict[str, Camera]:
@@ -24,8 +36,8 @@ def _from_csv(path: Path) -> dict[str, Camera]:
                 continue
             try:
                 props = {p["key"]: p["value"] for p in ast.literal_eval(row.get("additionalProperties") or "[]")}
-                cameras[cam_id] = Camera(id=cam_id, name=row.get("commonName", ""), lat=float(row["lat"]),
-                                         lon=float(row["lon"]), view=props.get("view", ""))
+                cameras[cam_id] = _camera(f"{path} line {row_no}", cam_id, row.get("commonName", ""),
+                                          float(row["lat"]), float(row["lon"]), props.get("view", ""))
             except (ValueError, SyntaxError, KeyError, TypeError) as err:
                 log.warning("%s line %d (camera %s): unusable row, skipped: %s", path, row_no, cam_id, err)
     return cameras
@@ -45,8 +57,8 @@ def _from_geojson(path: Path) -> dict[str, Camera]:
             log.warning("%s feature %d: no camera id or no coordinates, skipped", path, i)
             continue
         try:
-            cameras[cam_id] = Camera(id=cam_id, name=props.get("commonName", ""), lat=float(coords[1]),
-                                     lon=float(coords[0]), view=str(props.get("view", "")).replace("\\/", "/"))
+            cameras[cam_id] = _camera(f"{path} feature {i}", cam_id, props.get("commonName", ""), float(coords[1]),
+                                      float(coords[0]), str(props.get("view", "")).replace("\\/", "/"))
         except (ValueError, TypeError) as err:
             log.warning("%s feature %d (camera %s): unusable, skipped: %s", path, i, cam_id, err)
     return cameras
@@ -70,5 +82,8 @@ def load_tfl_cameras(csv_path: Path | None = None, geojson_path: Path | None = N
     if geojson_path is not None:
         for cam_id, cam in _read(_from_geojson, Path(geojson_path)).items():
             old = table.get(cam_id)
-            table[cam_id] = cam.model_copy(update={"name": cam.name or (old.name if old else "")})
+            update = {"name": cam.name or (old.name if old else "")}
+            if old is not None and old.has_position and not cam.has_position:  # the CSV's position stands
+                update |= {"lat": old.lat, "lon": old.lon}
+            table[cam_id] = cam.model_copy(update=update)
     return table
