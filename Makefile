@@ -32,6 +32,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_geometry.py
 	$(BIN)/python pipelines/evaluate_stationary.py
 	$(BIN)/python pipelines/evaluate_walking.py
+	$(BIN)/python pipelines/evaluate_still_counts.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py

@@ -1,6 +1,7 @@
 import hashlib
 import os
 
+import cv2
 import numpy as np
 import pytest
 
@@ -46,6 +47,21 @@ def test_detector_finds_annotated_vehicles(model, big_recall, all_recall, top_pr
         confident = vehicles[vehicles.score >= 0.5]
         assert len(confident) >= 2
         assert (iou_matrix(confident.xyxy_px, boxes).max(1) >= 0.5).mean() >= top_precision, (model, f)
+
+
+@needs_data
+@needs_models
+def test_the_hand_counted_still_gets_its_cars_and_bus():
+    """TfL's one hand-counted still (about 11 cars, 1 bus, 10 people): the default detector at the tracker's high
+    score, which starts tracks and sets a still's calibration, counts its cars within 4 and finds the bus. People
+    are not asserted: it finds 2 of about 10 there (pipelines/evaluate_still_counts.py)."""
+    from topview.classes import ROAD_USER_CLASSES
+    from topview.io.manifest import parse_manifest
+
+    image = cv2.imread(str(DATA / "stills" / "test_detector_data" / "TfL_20200315_1300_00001.01251.jpg"))
+    found = make_detector("yolox_nano").detect([image], [0])
+    classes = np.asarray(ROAD_USER_CLASSES)[found.class_id[found.score >= parse_manifest({}).tracker.high_score]]
+    assert abs((classes == "car").sum() - 11) <= 4 and (classes == "bus").sum() >= 1, classes
 
 
 @needs_data

@@ -27,7 +27,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             with ClipReader(clip) as reader:
                 total = reader.info.frame_count if args.max_frames is None else min(args.max_frames,
                                                                                     reader.info.frame_count)
-            with tqdm(total=total, desc=Path(clip).name[-30:], unit="frame", disable=args.quiet) as bar:
+            # no bar where stderr is no terminal (a cron job's log would get a line of carriage returns per clip)
+            bar_off = True if args.quiet else None
+            with tqdm(total=total, desc=Path(clip).name[-30:], unit="frame", disable=bar_off) as bar:
                 result = run_clip(clip, manifest, out_root=out_root, detector=args.detector, tracker=args.tracker,
                                   max_frames=args.max_frames, write_rerun=not args.no_rerun,
                                   log_frames=False if args.no_frames else None, on_frames=bar.update,
