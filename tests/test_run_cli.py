@@ -202,6 +202,20 @@ def test_bad_manifest_is_an_error_not_a_traceback(tmp_path, capsys, caplog):
     assert "x.mp4: file does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", [["run", "x.mp4"], ["nightly", "--date", "2019-06-28"],
+                                     ["report", "--date", "2019-06-28"]])
+def test_an_output_folder_that_cannot_be_written_is_one_clear_error(tmp_path, capsys, command):
+    """--out under a file (or on a read-only disk) is refused before any work, naming the folder: before, `run`
+    raised NotADirectoryError's traceback once the first clip had been detected and tracked."""
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text("{}\n")
+    (tmp_path / "a_file").write_text("")
+    out = tmp_path / "a_file" / "out"
+    assert main([*command, "--manifest", str(manifest), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"cannot write outputs under {out}: Not a directory" in err and "Traceback" not in err
+
+
 @needs_data
 def test_default_output_root_is_the_manifests_so_the_day_report_finds_the_run(tmp_path, monkeypatch):
     """Without --out, ``topview run`` writes under the manifest's ``outputs.root`` (relative to the manifest),

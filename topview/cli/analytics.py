@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from topview.cli.inputs import load_manifest_or_default, manifest_and_day
+from topview.cli.inputs import load_manifest_or_default, manifest_and_day, unwritable
 
 
 def _analytics_config(args, manifest):
@@ -60,6 +60,9 @@ def cmd_analytics(args: argparse.Namespace) -> int:
     except (PositionsError, ManifestError, ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if problem := unwritable(args.out):
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     result = analyse_camera(pos, args.camera, origin, attrs, area, _analytics_config(args, manifest))
     out = Path(args.out)
     path = write_geopackage(out / f"{args.camera}.gpkg", result.layers,
@@ -70,13 +73,14 @@ def cmd_analytics(args: argparse.Namespace) -> int:
     return 0
 
 
-
-
 def cmd_report(args: argparse.Namespace) -> int:
     from topview.daily import report_day
 
     manifest, day = manifest_and_day(args)
     if manifest is None:
+        return 2
+    if problem := unwritable(args.out):
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     result, files = report_day(manifest, day, args.out, runs_root=args.runs,
                                config=_analytics_config(args, manifest))

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from topview.cli.inputs import manifest_and_day, manifest_or_none
+from topview.cli.inputs import manifest_and_day, manifest_or_none, unwritable
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -21,6 +21,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         return 2
     # the same root the day report reads by default
     out_root = args.out if args.out is not None else manifest.resolve(manifest.outputs.root)
+    if problem := unwritable(out_root):
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     status = 0
     for clip in args.clips:
         try:
@@ -34,7 +37,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   max_frames=args.max_frames, write_rerun=not args.no_rerun,
                                   log_frames=False if args.no_frames else None, on_frames=bar.update,
                                   blur_people=args.blur_people)
-        except (ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
+        except (ClipError, ModelNotFoundError, ValueError, OSError) as err:  # OSError: e.g. the disk filled up
             print(f"error: {err}", file=sys.stderr)
             status = 1
             continue
@@ -65,7 +68,7 @@ def cmd_nightly(args: argparse.Namespace) -> int:
     manifest, day = manifest_and_day(args)
     if manifest is None:
         return 2
-    problem = archive_problem(manifest) or models_problem(manifest)
+    problem = unwritable(args.out) or archive_problem(manifest) or models_problem(manifest)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -105,6 +108,9 @@ def cmd_archive(args: argparse.Namespace) -> int:
         return 2
     if not args.cameras and not args.all:
         print("error: name cameras with --cameras ID ... or fetch every camera with --all", file=sys.stderr)
+        return 2
+    if problem := unwritable(args.out):
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     result = ingest(manifest.tfl, None if args.all else args.cameras, args.out)
     for r in result.fetched:

@@ -29,6 +29,20 @@ def said_camera_problems(manifest):
     return manifest
 
 
+def unwritable(folder: Path) -> str | None:
+    """Why outputs cannot be written under ``folder`` (a file in the way, a read-only disk, no permission), or
+    None: asked once before any work, so a wrong --out is one clear error, not a traceback after the first clip."""
+    import tempfile
+
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        return f"cannot write outputs under {folder}: {err.strerror or err}"
+    return None
+
+
 def manifest_or_none(path: Path):
     """:func:`load_manifest_or_default`, or None after printing why the manifest is unusable."""
     from topview.io.manifest import ManifestError
