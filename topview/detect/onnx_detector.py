@@ -70,6 +70,15 @@ def _with_input_size(path: Path, size: tuple[int, int]) -> bytes:
     return model.SerializeToString()
 
 
+def _fitted_hw(export_hw: tuple[int, int], frame_hw: tuple[int, int]) -> tuple[int, int]:
+    """The (height, width) input that holds a frame at the scale ``export_hw`` gives it, rounded up to YOLOX's
+    stride of 32: the rows or columns of letterbox padding beyond are cut. The same scale, so the same boxes, on
+    fewer pixels (a 352x288 JamCam frame fills 340 of the 416x416 export's rows: 416x352 runs it 12% faster)."""
+    (in_h, in_w), (h, w) = export_hw, frame_hw
+    scale = min(in_w / w, in_h / h)
+    return (min(in_h, -(-round(h * scale) // 32) * 32), min(in_w, -(-round(w * scale) // 32) * 32))
+
+
 class OnnxDetector:
     """A COCO detector run by onnxruntime, reporting the six road-user classes only.
 
@@ -81,7 +90,9 @@ class OnnxDetector:
         batch_size: frames per call to :meth:`detect` from the pipeline.
         threads: onnxruntime intra-op threads (default: all cores).
         input_size: (width, height) to run a fully convolutional model at instead of its exported size, e.g.
-            a larger input for JamCam's small far vehicles; multiples of 32.
+            a larger input for 1080p frames; multiples of 32. A YOLOX model runs on only the part of it a batch's
+            frames fill (:func:`_fitted_hw`): the size sets the scale, the frames' shape the pixels
+            (``fit_input=False``: the whole square, as exported).
         merge_vehicle_classes: suppress overlapping car / bus / truck / motorcycle boxes against each other (one
             van is often scored both "car" and "truck"); people and bicycles stay separate, so a cyclist keeps
             both boxes.
@@ -89,7 +100,8 @@ class OnnxDetector:
 
     def __init__(self, model_path: Path | str, kind: str = "yolox", score_threshold: float = 0.1,
                  nms_iou: float = 0.45, batch_size: int = 8, threads: int | None = None,
-                 input_size: tuple[int, int] | None = None, merge_vehicle_classes: bool = True):
+                 input_size: tuple[int, int] | None = None, merge_vehicle_classes: bool = True,
+                 fit_input: bool = True):
         import onnxruntime as ort  # lazy: heavy import
 
         if kind not in ("yolox", "ultralytics", "fastestdet"):
@@ -110,6 +122,7 @@ class OnnxDetector:
         # TOPVIEW_THREADS: set by the batch engines so N workers share the cores instead of each taking all
         options.intra_op_num_threads = threads or int(os.environ.get("TOPVIEW_THREADS") or 0) or os.cpu_count() or 1
         options.inter_op_num_threads = 1
+        self._options, self.fit_input = options, fit_input
         model = str(self.model_path) if input_size is None else _with_input_size(self.model_path, input_size)
         try:
             self.session = ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
@@ -118,10 +131,29 @@ class OnnxDetector:
         inp = self.session.get_inputs()[0]
         self._input_name = inp.name
         shape = inp.shape
-        self.input_hw = (int(shape[2]), int(shape[3]))
+        #: the input size that sets the scale; ``input_hw`` is the one the current session runs at
+        self.export_hw = self.input_hw = (int(shape[2]), int(shape[3]))
         self._fixed_batch = isinstance(shape[0], int)
+        self._sessions = {self.input_hw: self.session}
         if kind == "yolox":
             self._grid, self._strides = _yolox_grid(self.input_hw[1], self.input_hw[0])
+
+    def _fit_to(self, images: Sequence[np.ndarray]) -> None:
+        """Run YOLOX at the smallest input that holds every frame of the batch at the export's scale (one
+        session per input size, made once: about 40 ms)."""
+        if self.kind != "yolox" or not self.fit_input:
+            return
+        fits = [_fitted_hw(self.export_hw, im.shape[:2]) for im in images]
+        hw = (max(f[0] for f in fits), max(f[1] for f in fits))
+        if hw == self.input_hw:
+            return
+        if hw not in self._sessions:
+            import onnxruntime as ort
+
+            self._sessions[hw] = ort.InferenceSession(_with_input_size(self.model_path, hw[::-1]), self._options,
+                                                      providers=["CPUExecutionProvider"])
+        self.session, self.input_hw = self._sessions[hw], hw
+        self._grid, self._strides = _yolox_grid(hw[1], hw[0])
 
     # -- pre-processing -------------------------------------------------------------------------------------
     def _prepare(self, image: np.ndarray) -> tuple[np.ndarray, _Letterbox]:
@@ -173,6 +205,7 @@ class OnnxDetector:
             raise ValueError(f"{len(images_bgr)} images but {len(frame_indices)} frame indices")
         if not len(images_bgr):
             return Detections.empty()
+        self._fit_to(images_bgr)
         prepared = [self._prepare(im) for im in images_bgr]
         raw = self._run(np.stack([p[0] for p in prepared]))
         parts = []
