@@ -174,6 +174,37 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
     assert abs(-(a * w / 2 + c) / b - (-(ta * w / 2 + tc) / tb)) < 0.05 * h
 
 
+def test_auto_trusting_the_traffic_over_the_lines_keeps_their_horizon_for_a_far_vp(monkeypatch):
+    """Where the trajectories disagree with the lines and win, a far trajectory VP (traffic across the view) gives
+    the road's direction on the lines' horizon; a near one takes the horizon through it. Before, the far one moved
+    the horizon through itself: JamCam 07450's night clip got a horizon 2,400 px above the frame, a tilt of 83 deg."""
+    import topview.vp.auto as auto
+    from topview.vp.types import SceneGeometry
+
+    w, h = 352, 288
+    horizon = np.array([-0.0037, 0.99999, -109.45])  # the lines' (07450's night clip)
+    horizon = horizon / np.hypot(*horizon[:2])
+    lines = SceneGeometry(np.array([190.2, 110.2]), horizon, "lines", 0.12, {"vps": []})
+    monkeypatch.setattr(auto, "estimate_lines", lambda *a, **k: lines)
+    monkeypatch.setattr(auto, "ground_candidates", lambda g: [])
+    monkeypatch.setattr(auto, "_track_vote", lambda *a, **k: (None, 0.0))  # no line VP is the traffic's
+    for traffic_vp, far in (([-53831.8, -2562.6], True), ([20.0, 95.0], False)):
+        tracks = SceneGeometry(np.array(traffic_vp), np.array([0, 1.0, -traffic_vp[1]]), "tracks", 0.33, {})
+        monkeypatch.setattr(auto, "estimate_tracks", lambda *a, _t=tracks, **k: _t)
+        g = auto.estimate_auto(np.zeros((h, w, 3), np.uint8), tracks=pd.DataFrame({"track_id": [1]}))
+        assert g.extra["lines_vs_hint_deg"] > auto.AGREE_DEG
+        assert g.confidence == pytest.approx(0.33 * 0.8)
+        assert abs(g.horizon @ [*g.vp, 1]) < 1e-6 * np.hypot(*g.vp)  # the VP lies on the horizon
+        if far:
+            np.testing.assert_allclose(g.horizon, horizon)
+            d_vp = (g.vp - [w / 2, h / 2]) / np.linalg.norm(g.vp - [w / 2, h / 2])
+            d_traffic = (np.array(traffic_vp) - [w / 2, h / 2]) / np.linalg.norm(np.array(traffic_vp) - [w / 2, h / 2])
+            assert d_vp @ d_traffic > np.cos(np.radians(3))  # the traffic's direction, seen from the centre
+        else:
+            np.testing.assert_allclose(g.vp, traffic_vp)
+            assert abs(g.horizon[:2] @ horizon[:2]) == pytest.approx(1)  # the lines' tilt, moved through the VP
+
+
 @pytest.mark.skipif(not WEIGHTS.exists(), reason="VP CNN weights not trained yet")
 def test_the_exported_networks_folded_stem_computes_the_normalised_network_up_to_the_frames_border():
     """The export folds the input normalisation into the stem; the frame's border, where the stem's zero padding

@@ -28,6 +28,19 @@ def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
     return normalise_line([a, b, -(a * point[0] + b * point[1])])
 
 
+def _on_horizon(vp: np.ndarray, horizon: np.ndarray, w: int, h: int) -> tuple[np.ndarray, np.ndarray]:
+    """The road VP ``vp`` (from other evidence) with the lines' ``horizon``: the horizon moved through a near VP;
+    a far VP (traffic across the view) fixes a direction, not a height, so it is put on the horizon instead.
+    Moving the horizon through a far VP swings it by the VP's small angular error times its distance: seen, a
+    50-frame clip whose turning car chose a VP 47,000 px away put the horizon below the image, and JamCam 07450's
+    night clip, whose trajectories put the VP 54,000 px to the left, a horizon 2,400 px above it (a tilt of 83
+    deg, where the lines' horizon gives 8)."""
+    if not is_far_vp(vp, w, h):
+        return vp, _through(horizon, vp)
+    a, b, c = horizon
+    return vp - (a * vp[0] + b * vp[1] + c) * np.array([a, b]), horizon
+
+
 def _track_vote(candidates, tracks: pd.DataFrame, frame_size: tuple[int, int],
                 threshold_deg: float = 5.0) -> tuple[int | None, float]:
     """The line VP the vehicle trajectories agree with most: (index, share of the trajectories supporting it).
@@ -124,17 +137,9 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
         best, share = _track_vote(candidates, tracks, (w, h))
         evidence["track_vote_share"] = share
         if best is not None and share >= 0.4:
-            vp = np.asarray(candidates[best], float)
             conf = float(np.clip(0.5 * from_lines.confidence + 0.5 * share, 0, 1))
-            if is_far_vp(vp, w, h):
-                # a far VP (traffic across the view) fixes a direction, not a height: moving the horizon through
-                # it would swing the horizon by the candidate's small angular error times its distance (seen: a
-                # 50-frame clip whose turning car chose a VP 47,000 px away and put the horizon below the image);
-                # keep the lines' horizon and put the VP on it
-                a, b, c = from_lines.horizon
-                d = a * vp[0] + b * vp[1] + c
-                return SceneGeometry(vp - d * np.array([a, b]), from_lines.horizon, "auto", conf, evidence)
-            return SceneGeometry(vp, _through(from_lines.horizon, vp), "auto", conf, evidence)
+            vp, horizon = _on_horizon(np.asarray(candidates[best], float), from_lines.horizon, w, h)
+            return SceneGeometry(vp, horizon, "auto", conf, evidence)
     if hint is not None and from_lines.confidence > 0:
         gap = ray_angle_deg(from_lines.vp, hint, w, h)
         evidence["lines_vs_hint_deg"] = gap
@@ -150,8 +155,8 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
             return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", float(np.clip(conf, 0, 1)), evidence)
         if from_tracks is not None and hint is from_tracks.vp:
             # lines disagree with the traffic: trust the traffic, keep the lines' horizon tilt
-            return SceneGeometry(from_tracks.vp, _through(from_lines.horizon, from_tracks.vp), "auto",
-                                 from_tracks.confidence * 0.8, evidence)
+            vp, horizon = _on_horizon(np.asarray(from_tracks.vp, float), from_lines.horizon, w, h)
+            return SceneGeometry(vp, horizon, "auto", from_tracks.confidence * 0.8, evidence)
     if from_lines.confidence > 0:
         return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", from_lines.confidence * 0.7, evidence)
     if from_cnn is not None:
