@@ -1,6 +1,7 @@
-"""Milliseconds a frame of YOLOX on the whole square input it was exported at against only the rows a frame fills
-(``OnnxDetector(fit_input=...)``), in interleaved rounds on the same frames (the median round is printed: this
-machine is noisy), and how far the boxes moved.
+"""Milliseconds a frame of YOLOX on the whole square input it was exported at, against only the rows a frame fills
+at that scale (``OnnxDetector(fit_input=...)``, the default), and against ``input_size`` 352, which leaves JamCam's
+352x288 at its own scale, in interleaved rounds on the same frames (the median round is
+printed: this machine is noisy), with how far the boxes moved from the square's.
 
     python benchmarks/bench_detector_input.py [--frames 64] [--rounds 5]
 """
@@ -52,23 +53,29 @@ def main() -> None:
     with ClipReader(CLIP) as reader:
         jamcam = [f.image_bgr for f in reader.frames(max_frames=args.frames)]
     still = cv2.imread(str(STILL))
-    cases = [("JamCam 352x288, 416 export, batch 8", jamcam, {}, 8),
-             ("BrnoCompSpeed 1920x1080, input_size 960, batch 1", [still] * 4, {"input_size": (960, 960)}, 1)]
+    square = {"fit_input": False}
+    cases = [("JamCam 352x288, batch 8", jamcam, 8,
+              {"416 export, whole square": square, "416 export, rows the frame fills": {"input_size": (416, 416)},
+               "input_size 352 (own scale)": {"input_size": (352, 352)}}),
+             ("BrnoCompSpeed 1920x1080, batch 1", [still] * 4, 1,
+              {"960, whole square": square | {"input_size": (960, 960)}, "960, rows the frame fills":
+               {"input_size": (960, 960)}})]
     rows = []
-    for name, frames, size, batch in cases:
-        dets = {fit: make_detector("yolox_nano", score_threshold=0.1, fit_input=fit, **size) for fit in (False, True)}
+    for name, frames, batch, configs in cases:
+        dets = {label: make_detector("yolox_nano", score_threshold=0.1, **kw) for label, kw in configs.items()}
         for d in dets.values():
-            d.detect(frames[:1], [0])  # warm-up, and the fitted session is made
-        seconds, boxes = {False: [], True: []}, {}
+            d.detect(frames[:1], [0])  # warm-up, and a fitted session is made
+        seconds, boxes = {k: [] for k in dets}, {}
         for _ in range(args.rounds):
-            for fit, d in dets.items():
-                s, boxes[fit] = detect_all(d, frames, batch)
-                seconds[fit].append(s)
-        ms = {fit: 1e3 * np.median(v) / len(frames) for fit, v in seconds.items()}
-        rows.append({"frames": name, "square input": "x".join(map(str, dets[False].input_hw[::-1])),
-                     "fitted input": "x".join(map(str, dets[True].input_hw[::-1])),
-                     "square ms/frame": ms[False], "fitted ms/frame": ms[True], "ratio": ms[True] / ms[False],
-                     "median IoU of confident boxes": agreement(boxes[False], boxes[True])})
+            for label, d in dets.items():
+                s, boxes[label] = detect_all(d, frames, batch)
+                seconds[label].append(s)
+        first = next(iter(dets))
+        for label, d in dets.items():
+            ms = 1e3 * np.median(seconds[label]) / len(frames)
+            rows.append({"frames": name, "detector": label, "input": "x".join(map(str, d.input_hw[::-1])),
+                         "ms/frame": ms, "ratio": ms / (1e3 * np.median(seconds[first]) / len(frames)),
+                         "median IoU with the square's confident boxes": agreement(boxes[first], boxes[label])})
     with pd.option_context("display.width", 200, "display.float_format", "{:.3f}".format):
         print(pd.DataFrame(rows).to_string(index=False))
 

@@ -92,7 +92,10 @@ class OnnxDetector:
         input_size: (width, height) to run a fully convolutional model at instead of its exported size, e.g.
             a larger input for 1080p frames; multiples of 32. A YOLOX model runs on only the part of it a batch's
             frames fill (:func:`_fitted_hw`): the size sets the scale, the frames' shape the pixels
-            (``fit_input=False``: the whole square, as exported).
+            (``fit_input=False``: the whole square, as exported). The export's 416 enlarges JamCam's 352x288
+            1.18x; ``(352, 352)`` keeps its own scale, which tracks vehicles better (MOTA 0.489 against 0.455
+            on the labelled clips) in 0.6-0.7x the time but loses small people (24% fewer person observations
+            on the real 12-clip night: 6,346 against 8,371), so it is not the default.
         merge_vehicle_classes: suppress overlapping car / bus / truck / motorcycle boxes against each other (one
             van is often scored both "car" and "truck"); people and bicycles stay separate, so a cyclist keeps
             both boxes.
