@@ -1,7 +1,8 @@
-"""Milliseconds a frame of YOLOX on the whole square input it was exported at, against only the rows a frame fills
-at that scale (``OnnxDetector(fit_input=...)``, the default), and against ``input_size`` 352, which leaves JamCam's
-352x288 at its own scale, in interleaved rounds on the same frames (the median round is
-printed: this machine is noisy), with how far the boxes moved from the square's.
+"""Milliseconds a frame of YOLOX on the whole square input (the export's, or an ``input_size``) against only the rows
+a frame fills at that scale plus a margin of letterbox grey (``detector.fit_input``: a 1080p frame; JamCam's
+352x288 keeps the whole square), and JamCam at ``input_size`` 352, its own scale, in interleaved
+rounds on the same frames (the median round is printed: this machine is noisy), with how far the boxes moved from
+the square's.
 
     python benchmarks/bench_detector_input.py [--frames 64] [--rounds 5]
 """
@@ -53,13 +54,12 @@ def main() -> None:
     with ClipReader(CLIP) as reader:
         jamcam = [f.image_bgr for f in reader.frames(max_frames=args.frames)]
     still = cv2.imread(str(STILL))
-    square = {"fit_input": False}
+    fit = {"fit_input": True}
     cases = [("JamCam 352x288, batch 8", jamcam, 8,
-              {"416 export, whole square": square, "416 export, rows the frame fills": {"input_size": (416, 416)},
-               "input_size 352 (own scale)": {"input_size": (352, 352)}}),
+              {"416 export, whole square (default)": {}, "input_size 352 (own scale)": {"input_size": (352, 352)}}),
              ("BrnoCompSpeed 1920x1080, batch 1", [still] * 4, 1,
-              {"960, whole square": square | {"input_size": (960, 960)}, "960, rows the frame fills":
-               {"input_size": (960, 960)}})]
+              {"416 export, whole square (default)": {}, "416 export, fit_input": fit,
+               "960, whole square": {"input_size": (960, 960)}, "960, fit_input": fit | {"input_size": (960, 960)}})]
     rows = []
     for name, frames, batch, configs in cases:
         dets = {label: make_detector("yolox_nano", score_threshold=0.1, **kw) for label, kw in configs.items()}
@@ -70,12 +70,13 @@ def main() -> None:
             for label, d in dets.items():
                 s, boxes[label] = detect_all(d, frames, batch)
                 seconds[label].append(s)
-        first = next(iter(dets))
         for label, d in dets.items():
+            base = label if "square" in label else next(k for k in dets if "square" in k and
+                                                         ("960" in k) == ("960" in label))
             ms = 1e3 * np.median(seconds[label]) / len(frames)
             rows.append({"frames": name, "detector": label, "input": "x".join(map(str, d.input_hw[::-1])),
-                         "ms/frame": ms, "ratio": ms / (1e3 * np.median(seconds[first]) / len(frames)),
-                         "median IoU with the square's confident boxes": agreement(boxes[first], boxes[label])})
+                         "ms/frame": ms, "ratio": ms / (1e3 * np.median(seconds[base]) / len(frames)),
+                         "median IoU with the square's confident boxes": agreement(boxes[base], boxes[label])})
     with pd.option_context("display.width", 200, "display.float_format", "{:.3f}".format):
         print(pd.DataFrame(rows).to_string(index=False))
 

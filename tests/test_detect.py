@@ -94,7 +94,7 @@ def test_manifest_input_size_runs_yolox_at_that_size():
         det = make_detector("yolox_nano", parse_manifest({"detector": {"input_size": size}} if size else {}))
         assert det.export_hw == ((size, size) if size else (416, 416))
         dets = det.detect([image], [0])
-        assert det.input_hw == ((544, 960) if size else (256, 416))  # 1920x1080 at that scale, rows cut
+        assert det.input_hw == det.export_hw  # the whole square unless detector.fit_input
         vehicles = dets[(dets.score >= 0.3) & np.isin(dets.class_id, VEHICLE_CLASS_IDS)]
         assert (vehicles.xyxy_px[:, [0, 2]] <= 1920).all() and (vehicles.xyxy_px[:, [1, 3]] <= 1080).all()
         found[size] = len(vehicles)
@@ -105,18 +105,30 @@ def test_manifest_input_size_runs_yolox_at_that_size():
 
 @needs_data
 @needs_models
-def test_yolox_runs_on_the_rows_a_frame_fills_with_the_same_boxes():
-    """A 352x288 frame fills 416x340 of the 416x416 export: run at 416x352, the boxes are those of the whole
-    square, up to the padding's few pixels of receptive field (measured: vehicle AP50 on the labelled clips 0.641
-    against 0.637, 12% less time)."""
+def test_fit_input_runs_yolox_on_the_rows_a_frame_fills_with_the_same_boxes():
+    """``detector.fit_input``: two JamCam frames side by side (704x288) fill 416x170 of the 416 export; run at
+    416x256 (the frame and 64 rows of letterbox grey), their boxes are the whole square's and their scores about
+    1.5% apart (measured 1.5% higher in the median). JamCam's own 352x288 keeps the whole square."""
+    from topview.io.manifest import parse_manifest
+
     frames = first_frames(8)
-    fitted, square = (make_detector("yolox_nano", score_threshold=0.2, fit_input=f) for f in (True, False))
-    a, b = fitted.detect(frames, list(range(8))), square.detect(frames, list(range(8)))
-    assert fitted.input_hw == (352, 416) and square.input_hw == (416, 416)
-    b = b[b.score >= 0.3]  # the square's confident boxes, against all the fitted one finds (a score may shift)
-    assert len(b) > 50
-    best = np.concatenate([iou_matrix(b.for_frame(f).xyxy_px, a.for_frame(f).xyxy_px).max(1) for f in range(8)])
-    assert (best >= 0.8).mean() >= 0.95 and np.median(best) >= 0.98, np.sort(best)[:10]
+    wide = [np.hstack([frames[i], frames[i + 1]]) for i in range(0, 8, 2)]
+    fitted = make_detector("yolox_nano", parse_manifest({"detector": {"fit_input": True, "score_threshold": 0.1}}))
+    square = make_detector("yolox_nano", score_threshold=0.1)
+    a, b = fitted.detect(wide, list(range(4))), square.detect(wide, list(range(4)))
+    assert fitted.input_hw == (256, 416) and square.input_hw == (416, 416)
+    b = b[b.score >= 0.2]  # the square's confident boxes, against all the fitted one finds (a score may shift)
+    assert len(b) > 30
+    ious, ratios = [], []
+    for f in range(4):
+        m = iou_matrix(b.for_frame(f).xyxy_px, a.for_frame(f).xyxy_px)
+        ious.append(m.max(1))
+        ratios.append(a.for_frame(f).score[m.argmax(1)] / b.for_frame(f).score)
+    ious, ratios = np.concatenate(ious), np.concatenate(ratios)
+    assert (ious >= 0.9).mean() >= 0.95 and np.median(ious) >= 0.98, np.sort(ious)[:10]
+    assert abs(np.median(ratios) - 1) < 0.03, ratios
+    fitted.detect(frames[:1], [0])
+    assert fitted.input_hw == (416, 416)
 
 
 def test_missing_model_says_where_it_looked(tmp_path, monkeypatch):

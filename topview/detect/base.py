@@ -50,7 +50,7 @@ def make_detector(spec: str, manifest=None, **overrides) -> Detector:
     kwargs = {}
     if settings is not None:
         kwargs = dict(score_threshold=settings.score_threshold, nms_iou=settings.nms_iou,
-                      batch_size=settings.batch_size)
+                      batch_size=settings.batch_size, fit_input=settings.fit_input)
         if settings.input_size is not None:
             kwargs["input_size"] = (settings.input_size, settings.input_size)
     kwargs.update(overrides)

@@ -70,13 +70,29 @@ def _with_input_size(path: Path, size: tuple[int, int]) -> bytes:
     return model.SerializeToString()
 
 
+#: rows (columns) of letterbox grey kept beyond a frame that does not fill its input's side (``fit_input``), for the
+#: context the network was exported with. None is enough to leave its scores alone: two JamCam frames side by side
+#: (704x288) at 416x256 score 1.5% higher in the median than on the whole square, with the same boxes (IoU 0.99),
+#: and on JamCam's 352x288 12 rows (416x352) lowered people's scores 1.6% and moved vehicle MOTA on the labelled
+#: clips from 0.446 to 0.455, 44 rows (416x384) to 0.437, where a grey level of 110 or 118 instead of 114 gives
+#: 0.446 / 0.445. So fitting is not the default; at 64 JamCam keeps the whole square and a 1080p frame at 960
+#: runs at 960x608 in 0.65x the time
+FIT_MARGIN_PX = 64
+
+
 def _fitted_hw(export_hw: tuple[int, int], frame_hw: tuple[int, int]) -> tuple[int, int]:
-    """The (height, width) input that holds a frame at the scale ``export_hw`` gives it, rounded up to YOLOX's
-    stride of 32: the rows or columns of letterbox padding beyond are cut. The same scale, so the same boxes, on
-    fewer pixels (a 352x288 JamCam frame fills 340 of the 416x416 export's rows: 416x352 runs it 12% faster)."""
+    """The (height, width) input that holds a frame at the scale ``export_hw`` gives it and a margin of letterbox
+    grey (:data:`FIT_MARGIN_PX`), rounded up to YOLOX's stride of 32: the rest of the padding is cut. The same
+    scale, so the same boxes (their scores about 1.5% apart), on fewer pixels (a 1920x1080 frame at 960 runs at
+    960x608, 0.65x the time)."""
     (in_h, in_w), (h, w) = export_hw, frame_hw
     scale = min(in_w / w, in_h / h)
-    return (min(in_h, -(-round(h * scale) // 32) * 32), min(in_w, -(-round(w * scale) // 32) * 32))
+
+    def side(frame_px, input_px):
+        filled = round(frame_px * scale)
+        return input_px if filled >= input_px else min(input_px, -(-(filled + FIT_MARGIN_PX) // 32) * 32)
+
+    return side(h, in_h), side(w, in_w)
 
 
 class OnnxDetector:
@@ -90,12 +106,13 @@ class OnnxDetector:
         batch_size: frames per call to :meth:`detect` from the pipeline.
         threads: onnxruntime intra-op threads (default: all cores).
         input_size: (width, height) to run a fully convolutional model at instead of its exported size, e.g.
-            a larger input for 1080p frames; multiples of 32. A YOLOX model runs on only the part of it a batch's
-            frames fill (:func:`_fitted_hw`): the size sets the scale, the frames' shape the pixels
-            (``fit_input=False``: the whole square, as exported). The export's 416 enlarges JamCam's 352x288
-            1.18x; ``(352, 352)`` keeps its own scale, which tracks vehicles better (MOTA 0.489 against 0.455
-            on the labelled clips) in 0.6-0.7x the time but loses small people (24% fewer person observations
-            on the real 12-clip night: 6,346 against 8,371), so it is not the default.
+            a larger input for 1080p frames; multiples of 32. The export's 416 enlarges JamCam's 352x288 1.18x;
+            ``(352, 352)`` keeps its own scale, which tracks vehicles better (MOTA 0.480 against 0.446 on the
+            labelled clips) in 0.6-0.7x the time but loses small people (1,001 person boxes over 0.3 against
+            1,220 on the 12 real clips), so it is not the default.
+        fit_input: run a YOLOX model on only the part of its input a batch's frames fill and a margin
+            (:func:`_fitted_hw`): the size sets the scale, the frames' shape the pixels; scores move about 1.5%
+            (:data:`FIT_MARGIN_PX`), so off by default.
         merge_vehicle_classes: suppress overlapping car / bus / truck / motorcycle boxes against each other (one
             van is often scored both "car" and "truck"); people and bicycles stay separate, so a cyclist keeps
             both boxes.
@@ -104,7 +121,7 @@ class OnnxDetector:
     def __init__(self, model_path: Path | str, kind: str = "yolox", score_threshold: float = 0.1,
                  nms_iou: float = 0.45, batch_size: int = 8, threads: int | None = None,
                  input_size: tuple[int, int] | None = None, merge_vehicle_classes: bool = True,
-                 fit_input: bool = True):
+                 fit_input: bool = False):
         import onnxruntime as ort  # lazy: heavy import
 
         if kind not in ("yolox", "ultralytics", "fastestdet"):
