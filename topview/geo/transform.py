@@ -32,8 +32,9 @@ def bng_area_lonlat() -> tuple[float, float, float, float]:
 
 def off_the_grid(lon: float, lat: float) -> str | None:
     """Why a camera at (lon, lat) cannot be put on the British National Grid, or None where it can. Off the grid
-    the transform still returns numbers (a camera with lat and lon swapped lands 7,000 km east), so a position is
-    checked where it enters, with the likely mistake named: lat and lon swapped, or (0, 0) standing in for none."""
+    the transform still returns numbers (a London camera with lat and lon swapped lands about 9,000 km away), so
+    a position is checked where it enters, with the likely mistake named: lat and lon swapped, or (0, 0) standing
+    in for none."""
     if not (np.isfinite(lon) and np.isfinite(lat)):
         return f"lat {lat}, lon {lon} is not a position"
     west, south, east, north = bng_area_lonlat()
