@@ -177,7 +177,8 @@ def test_auto_keeps_the_horizon_when_the_traffic_votes_for_a_far_vp(tmp_path):
 def test_auto_trusting_the_traffic_over_the_lines_keeps_their_horizon_for_a_far_vp(monkeypatch):
     """Where the trajectories disagree with the lines and win, a far trajectory VP (traffic across the view) gives
     the road's direction on the lines' horizon; a near one takes the horizon through it. Before, the far one moved
-    the horizon through itself: JamCam 07450's night clip got a horizon 2,400 px above the frame, a tilt of 83 deg."""
+    the horizon through itself: JamCam 07450's night clip, with YOLOX on a 416x352 input, got a horizon 2,400 px
+    above the frame, a tilt of 83 deg."""
     import topview.vp.auto as auto
     from topview.vp.types import SceneGeometry
 

@@ -33,8 +33,8 @@ def _on_horizon(vp: np.ndarray, horizon: np.ndarray, w: int, h: int) -> tuple[np
     a far VP (traffic across the view) fixes a direction, not a height, so it is put on the horizon instead.
     Moving the horizon through a far VP swings it by the VP's small angular error times its distance: seen, a
     50-frame clip whose turning car chose a VP 47,000 px away put the horizon below the image, and JamCam 07450's
-    night clip, whose trajectories put the VP 54,000 px to the left, a horizon 2,400 px above it (a tilt of 83
-    deg, where the lines' horizon gives 8)."""
+    night clip, whose trajectories (YOLOX on a 416x352 input) put the VP 54,000 px to the left, a horizon 2,400
+    px above it (a tilt of 83 deg, where the lines' horizon gives 6)."""
     if not is_far_vp(vp, w, h):
         return vp, _through(horizon, vp)
     a, b, c = horizon
