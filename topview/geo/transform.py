@@ -80,22 +80,23 @@ def checked_crs(crs: str):
     return c
 
 
-def crs_to_bng(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
-    """Easting/northing of points given in ``crs`` (x, y in the CRS's own order: lon, lat for a geographic one)."""
+def _crs_to(x, y, crs: str, dst: str) -> tuple[np.ndarray, np.ndarray]:
+    """Points given in ``crs`` (x, y in the CRS's own order: lon, lat for a geographic one) in ``dst``."""
     c = checked_crs(crs)
     x, y = np.asarray(x, float), np.asarray(y, float)
-    if c.equals(BNG):
+    if c.equals(dst):
         return x, y
-    return _transformer(c.to_wkt(), BNG).transform(x, y)
+    return _transformer(c.to_wkt(), dst).transform(x, y)
+
+
+def crs_to_bng(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
+    """Easting/northing of points given in ``crs``."""
+    return _crs_to(x, y, crs, BNG)
 
 
 def crs_to_lonlat(x, y, crs: str) -> tuple[np.ndarray, np.ndarray]:
-    """WGS84 lon, lat of points given in ``crs`` (x, y in the CRS's own order)."""
-    c = checked_crs(crs)
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if c.is_geographic:
-        return x, y
-    return _transformer(c.to_wkt(), WGS84).transform(x, y)
+    """WGS84 lon, lat of points given in ``crs``."""
+    return _crs_to(x, y, crs, WGS84)
 
 
 def bev_to_bng(x_m, y_m, camera_lon: float, camera_lat: float, heading_deg: float) -> tuple[np.ndarray, np.ndarray]:
