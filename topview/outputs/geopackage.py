@@ -1,7 +1,7 @@
 """GeoPackage writer: one file per camera-day and one for the city, every layer in EPSG:27700.
 
 Written through pyogrio (GDAL), to a temporary name first, so a killed run never leaves half a file behind.
-Layer and field meanings are in the README ("GeoPackage layers"); the attribution is stored in the dataset's
+Layer and field meanings are in docs/outputs.md ("The day's GeoPackages"); the attribution is stored in the dataset's
 metadata (``gpkg_metadata``), in each layer's description and in the ``cameras`` layer's ``attribution`` field.
 """
 

@@ -2,7 +2,7 @@
 
 Files written for ``<stem>.mp4``:
   ``<stem>.truth.json``      camera (K, R, centre, height, tilt, roll, yaw), road VP, cross VP, horizon, geo pose
-  ``<stem>.objects.parquet`` one row per frame and visible object (see README, "Synthetic ground truth")
+  ``<stem>.objects.parquet`` one row per frame and visible object (columns in docs/outputs.md)
   ``<stem>.gt.txt`` / ``<stem>.gt_attrs.csv``   visible boxes in MOT format, and their classes (for replay)
 """
 
