@@ -384,3 +384,101 @@ def test_a_missing_model_is_one_error_before_the_night_not_one_failure_per_clip(
     err = capsys.readouterr().err
     assert "model 'yolox_nano' (yolox_nano_416x416.onnx) not found" in err and str(tmp_path / "no_models_here") in err
     assert not (tmp_path / "o" / "ledger").exists()  # nothing ran, nothing recorded as failed
+
+
+def _tree(folder: Path) -> dict[str, float]:
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*")} if folder.exists() else {}
+
+
+def test_dry_run_says_what_the_night_would_do_and_runs_nothing(archive, baseline, tmp_path, capsys):
+    """Against the baseline night's outputs: its three clips are done (the resume check the night makes), the
+    corrupt one would run again (only decoding tells it is corrupt), the empty one would fail; the three cameras
+    with a heading are on the map, the two unknown ones not. Nothing under OUT changes, and a fresh OUT is not
+    even created. With another option (--no-frames, part of each clip's configuration) everything would run."""
+    _, manifest = archive
+    out, _ = baseline
+    before = _tree(out)
+    assert nightly(manifest, out, "--dry-run", "--json") == 1  # the empty clip would fail
+    plan = json.loads(capsys.readouterr().out)
+    assert _tree(out) == before
+    actions = {Path(c["clip"]).name.split("_")[-1]: c["action"] for c in plan["clips"]}
+    assert actions == {f"{p.camera_id}.mp4": "done" for p in CAMERAS} | {"90000.00104.mp4": "run",
+                                                                        "90000.00105.mp4": "empty file"}
+    cameras = {c["camera_id"]: c for c in plan["cameras"]}
+    for pose in CAMERAS:
+        assert cameras[pose.camera_id]["placement"] == f"heading_deg {pose.heading_deg:g}"
+        assert cameras[pose.camera_id]["calibration"] == "automatic metric"
+        assert (cameras[pose.camera_id]["clips"], cameras[pose.camera_id]["done"]) == (1, 1)
+    assert cameras["90000.00104"]["placement"].startswith("off the map") and "not in the manifest" in \
+        cameras["90000.00104"]["placement"]
+    # the night's own outcome agrees: what was done is what the plan calls done
+    done = {Path(e["clip"]).name.split("_")[-1] for e in ledger(out) if e["status"] == "done"}
+    assert done == {name for name, action in actions.items() if action == "done"}
+
+    fresh = tmp_path / "fresh"
+    assert nightly(manifest, fresh, "--dry-run") == 1
+    text = capsys.readouterr().out
+    assert not fresh.exists()
+    assert f"{DAY}: 5 clips of 5 cameras: 4 would run, 0 done already (skipped); 3 of 5 cameras on the map" in text
+    assert nightly(manifest, out, "--dry-run", "--no-frames", "--json") == 1
+    assert {c["action"] for c in json.loads(capsys.readouterr().out)["clips"]} == {"run", "empty file"}
+
+
+def test_plan_names_each_way_a_camera_is_placed_and_calibrated():
+    """The plan's placement follows the pipeline's order: a survey in a map CRS before a heading before a road
+    bearing; no position or no heading leaves the camera off the map. The camera model: a survey, the paper's
+    z / x, a saved metric camera or the automatic one."""
+    from topview.batch.plan import calibration_source, map_placement
+    from topview.io.manifest import Camera
+
+    pos = {"id": "00001.03601", "lat": 51.5072, "lon": -0.1044}
+    survey = {"image_points": [[0, 0], [10, 0], [10, 10], [0, 10]],
+              "ground_points": [[-0.1044, 51.5072], [-0.1043, 51.5072], [-0.1043, 51.5073], [-0.1044, 51.5073]]}
+    cases = [
+        ({**pos, "heading_deg": 90.0, "calibration": {**survey, "ground_crs": "EPSG:4326"}}, "survey in EPSG:4326",
+         "survey, 4 points"),
+        ({**pos, "heading_deg": 90.0, "calibration": {"road_bearing_deg": 10.0}}, "heading_deg 90", "automatic metric"),
+        ({**pos, "calibration": {"road_bearing_deg": 10.0}}, "road bearing 10 + each clip's traffic",
+         "automatic metric"),
+        ({**pos, "calibration": {"road_bearing_deg": 10.0, "mode": "paper", "z": 1.4, "x": -20}},
+         "off the map: counted in its own BEV metres (a road bearing needs a metric or surveyed camera, not paper "
+         "mode)", "paper (z 1.4, x -20)"),
+        ({"id": "00001.03601", "heading_deg": 90.0}, "off the map: counted in its own BEV metres (no lat/lon)",
+         "automatic metric"),
+        ({**pos, "calibration": {"focal_px": 400, "camera_height_m": 8, "tilt_deg": 10, "roll_deg": 0,
+                                 "image_size": [352, 288], "pooled_clips": 3}},
+         "off the map: counted in its own BEV metres (no heading)", "saved metric camera (3 clips pooled; other views alone)"),
+    ]
+    for entry, placement, calibration in cases:
+        camera = Camera.model_validate(entry)
+        assert (map_placement(camera), calibration_source(camera)) == (placement, calibration), entry
+    assert map_placement(None).endswith("(camera not in the manifest or TfL's metadata)")
+
+
+def test_plan_placement_agrees_with_what_the_night_then_maps(archive, tmp_path, capsys):
+    """Three cameras without a heading: one with a road bearing (the night turns it by each clip's measured road
+    direction), one with a road bearing in paper mode (whose trapezoid measures no road direction), one with
+    neither. The plan calls only the first on the map, and the night's tracks have map coordinates for it alone."""
+    import shutil
+
+    root, _ = archive
+    for pose in CAMERAS:
+        shutil.copytree(root / "archive" / DAY / pose.camera_id, tmp_path / "archive" / DAY / pose.camera_id)
+    entries = [{"id": p.camera_id, "name": p.name, "lat": p.lat, "lon": p.lon} for p in CAMERAS]
+    entries[0]["calibration"] = {"road_bearing_deg": 30.0}
+    entries[1]["calibration"] = {"road_bearing_deg": 30.0, "mode": "paper", "z": 1.2, "x": 0}
+    manifest = tmp_path / "data_manifest.yaml"
+    manifest.write_text(yaml.safe_dump({"cameras": entries, "clips": {"archive_root": "archive", "glob": "**/*.mp4"},
+                                        "detector": {"model": "replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1"}}))
+    out = tmp_path / "out"
+    args = ("--workers", "1", "--no-rerun", "--max-frames", "30")
+    assert nightly(manifest, out, *args, "--dry-run", "--json") == 0
+    plan = {c["camera_id"]: c["placement"] for c in json.loads(capsys.readouterr().out)["cameras"]}
+    planned_on_map = {cam for cam, placement in plan.items() if not placement.startswith("off the map")}
+    assert planned_on_map == {CAMERAS[0].camera_id}
+    assert nightly(manifest, out, *args) == 0
+    mapped = {p.parent.parent.name for p in (out / "runs").glob("*/*/tracks.parquet")
+              if pd.read_parquet(p)["lon"].notna().any()}
+    assert mapped == planned_on_map
+    assert nightly(manifest, out, *args, "--dry-run") == 0
+    assert f"{DAY}: 3 clips of 3 cameras: 0 would run, 3 done already" in capsys.readouterr().out

@@ -216,6 +216,21 @@ def test_an_output_folder_that_cannot_be_written_is_one_clear_error(tmp_path, ca
     assert f"cannot write outputs under {out}: Not a directory" in err and "Traceback" not in err
 
 
+def test_a_dry_run_refuses_an_unwritable_output_folder_as_the_night_would_and_creates_nothing(tmp_path, capsys):
+    manifest = tmp_path / "m.yaml"
+    (tmp_path / "archive").mkdir()
+    manifest.write_text("clips: {archive_root: archive, glob: '**/*.mp4'}\ndetector: {model: 'replay:auto'}\n")
+    (tmp_path / "a_file").write_text("")
+    night = ["nightly", "--date", "2019-06-28", "--manifest", str(manifest), "--dry-run", "--out"]
+    assert main([*night, str(tmp_path / "a_file" / "out")]) == 2
+    assert f"cannot write outputs under {tmp_path / 'a_file' / 'out'}: {tmp_path / 'a_file'} is not a folder" in \
+        capsys.readouterr().err
+    assert main([*night, str(tmp_path / "new" / "out")]) == 0  # a quiet night, a folder the night would create
+    captured = capsys.readouterr()
+    assert "2019-06-28: 0 clips of 0 cameras" in captured.out and "no file matches" in captured.err
+    assert not (tmp_path / "new").exists()
+
+
 @needs_data
 def test_default_output_root_is_the_manifests_so_the_day_report_finds_the_run(tmp_path, monkeypatch):
     """Without --out, ``topview run`` writes under the manifest's ``outputs.root`` (relative to the manifest),

@@ -92,6 +92,12 @@ def why_no_clips(manifest: Manifest, day: date) -> str:
             + (f"; {undated} with no date in their name or folder" if undated else "") + ")")
 
 
+def night_options(manifest: Manifest, options: dict | None = None) -> dict:
+    """The options every clip of the night runs with: the manifest's output settings under the command's own.
+    They are part of each clip's configuration key, so a plan of the night must use the same."""
+    return {"rerun": manifest.outputs.rerun, "log_frames": manifest.outputs.log_frames, **(options or {})}
+
+
 def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "local", workers: int = 2,
                 ray_address: str | None = None, options: dict | None = None, report: bool = True,
                 progress=None, clips: list[Path] | None = None) -> NightlyResult:
@@ -103,7 +109,7 @@ def run_nightly(manifest: Manifest, day: date, out: Path | str, engine: str = "l
     t0 = time.perf_counter()
     out = Path(out)
     runs = out / "runs"
-    options = {"rerun": manifest.outputs.rerun, "log_frames": manifest.outputs.log_frames, **(options or {})}
+    options = night_options(manifest, options)
     clips = clips_for_day(manifest, day) if clips is None else clips
     ledger = Ledger(out / "ledger" / f"{day:%Y-%m-%d}.jsonl")
     jobs = [(str(c), str(manifest.source), str(runs), options) for c in clips]

@@ -10,11 +10,14 @@ import json
 import os
 import time
 import traceback
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 from topview import __version__
 
+#: why a clip was not run again
+SKIPPED_REASON = "outputs present for the same input and configuration"
 #: manifest sections that change a clip's outputs (cameras: only the clip's own entry)
 CONFIG_SECTIONS = ("detector", "tracker", "models", "outputs", "analytics", "geometry")
 
@@ -52,6 +55,29 @@ def completed(out_dir: Path, input_key: str, config_key: str) -> bool:
     return meta.get("input_sha256") == input_key and meta.get("config_sha256") == config_key
 
 
+@dataclass(frozen=True)
+class ClipKeys:
+    """What decides whether a clip is done: its camera, input and configuration keys, and its output folder."""
+
+    camera_id: str | None
+    input_sha256: str
+    config_sha256: str
+    out_dir: Path
+
+    @property
+    def done(self) -> bool:
+        return completed(self.out_dir, self.input_sha256, self.config_sha256)
+
+
+def clip_keys(manifest, clip: str | Path, out_root: str | Path, options: dict) -> ClipKeys:
+    from topview.pipeline import clip_output_dir
+    from topview.types import ClipInfo
+
+    camera_id = manifest.clip_camera_id(clip)
+    out_dir = clip_output_dir(Path(out_root), ClipInfo(Path(clip), camera_id, 0, 0, 0, 0), manifest.clip_day(clip))
+    return ClipKeys(camera_id, file_sha256(clip), config_sha256(manifest, camera_id, options), out_dir)
+
+
 def _stage_of(err: BaseException) -> str:
     from topview.io.models import ModelNotFoundError
     from topview.io.video import ClipError
@@ -71,21 +97,18 @@ def _stage_of(err: BaseException) -> str:
 
 def process_clip(clip: str, manifest_path: str, out_root: str, options: dict) -> dict:
     """Run one clip unless its outputs are already there for the same input and configuration."""
-    from topview.pipeline import clip_output_dir, run_clip
-    from topview.types import ClipInfo
+    from topview.pipeline import run_clip
 
     t0 = time.perf_counter()
     entry = {"clip": clip, "pid": os.getpid()}
     try:
         manifest = _manifest(manifest_path)
-        camera_id = manifest.clip_camera_id(clip)
-        input_key = file_sha256(clip)
-        config_key = config_sha256(manifest, camera_id, options)
-        out_dir = clip_output_dir(Path(out_root), ClipInfo(Path(clip), camera_id, 0, 0, 0, 0), manifest.clip_day(clip))
-        entry |= {"camera_id": camera_id, "input_sha256": input_key, "config_sha256": config_key,
+        keys = clip_keys(manifest, clip, out_root, options)
+        input_key, config_key, out_dir = keys.input_sha256, keys.config_sha256, keys.out_dir
+        entry |= {"camera_id": keys.camera_id, "input_sha256": input_key, "config_sha256": config_key,
                   "out_dir": str(out_dir)}
-        if completed(out_dir, input_key, config_key):
-            return entry | {"status": "skipped", "reason": "outputs present for the same input and configuration"}
+        if keys.done:
+            return entry | {"status": "skipped", "reason": SKIPPED_REASON}
         (out_dir / "run.json").unlink(missing_ok=True)  # invalidate first: a kill now leaves it "not done"
         for stale in ("calibration.json", "recording.rrd"):
             (out_dir / stale).unlink(missing_ok=True)

@@ -114,6 +114,15 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     return Calibration(cam, "explicit", confidence, evidence, None, fit.frame)
 
 
+def camera_mode(override=None, mode: str | None = None) -> str:
+    """The mode a clip is calibrated in: ``mode`` when forced, else the manifest's ``calibration.mode``, else
+    explicit where a survey (homography or point pairs) is given, else metric."""
+    mode = mode or (override.mode if override is not None and override.mode else None)
+    if mode is None and override is not None and (override.homography or override.image_points):
+        mode = "explicit"
+    return mode or "metric"
+
+
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
                    vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto",
                    motion: pd.DataFrame | None = None, dash_patterns: DashPatterns | None = None):
@@ -126,10 +135,7 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     ``dash_patterns``: the manifest's ``geometry.lane_dashes_m`` (the road's broken-line standards).
     """
     h, w = frame_bgr.shape[:2]
-    mode = mode or (override.mode if override is not None and override.mode else None)
-    if mode is None and override is not None and (override.homography or override.image_points):
-        mode = "explicit"
-    mode = mode or "metric"
+    mode = camera_mode(override, mode)
     if mode == "metric" and override is not None and override.has_metric_camera:
         return saved_camera(override, w, h)
     if mode == "metric" and lens != "off":

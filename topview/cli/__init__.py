@@ -149,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
     nig.add_argument("--no-frames", action="store_true", help="recordings without the video")
     nig.add_argument("--blur-people", action="store_true", help="blur people in the recordings' video")
     nig.add_argument("-q", "--quiet", action="store_true")
+    nig.add_argument("--dry-run", action="store_true",
+                     help="run nothing: per camera, the day's clips that would run or are done already, how its "
+                          "road users would be placed on the map and which camera model its clips get")
+    nig.add_argument("--json", action="store_true", help="with --dry-run: the plan as JSON")
     nig.set_defaults(func=cmd_nightly)
 
     arc = sub.add_parser("archive", help="fetch each camera's current JamCam clip and TfL's metadata into the "

@@ -68,7 +68,7 @@ def cmd_nightly(args: argparse.Namespace) -> int:
     manifest, day = manifest_and_day(args)
     if manifest is None:
         return 2
-    problem = unwritable(args.out) or archive_problem(manifest) or models_problem(manifest)
+    problem = unwritable(args.out, create=not args.dry_run) or archive_problem(manifest) or models_problem(manifest)
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
@@ -80,6 +80,8 @@ def cmd_nightly(args: argparse.Namespace) -> int:
         options["log_frames"] = False
     if args.no_rerun:
         options["rerun"] = False
+    if args.dry_run:
+        return _print_plan(manifest, clips, day, args, options)
 
     def progress(entry):
         if not args.quiet:
@@ -96,6 +98,37 @@ def cmd_nightly(args: argparse.Namespace) -> int:
     for problem in result.manifest_problems:
         print(f"  manifest: {problem} (entry left out)", file=sys.stderr)
     return result.exit_code
+
+
+def _print_plan(manifest, clips, day, args, options) -> int:
+    """``nightly --dry-run``: per camera, the clips that would run or are done and how they would be mapped."""
+    import json
+
+    import pandas as pd
+
+    from topview.batch.nightly import night_options
+    from topview.batch.plan import plan_night
+
+    plan = plan_night(manifest, clips, day, args.out, night_options(manifest, options))
+    cameras = plan.cameras()
+    if args.json:
+        print(json.dumps({"day": str(day), "cameras": cameras.to_dict("records"),
+                          "clips": plan.clips.astype(object).where(plan.clips.notna(), None).to_dict("records"),
+                          "manifest_problems": plan.problems}, indent=2))
+        return plan.exit_code
+    if len(cameras):
+        with pd.option_context("display.max_rows", None, "display.width", 200, "display.max_colwidth", 60):
+            print(cameras.to_string(index=False))
+    counts = plan.clips["action"].value_counts() if len(plan.clips) else pd.Series(dtype=int)
+    on_map = int((~cameras["placement"].str.startswith("off the map")).sum()) if len(cameras) else 0
+    print(f"{day}: {len(plan.clips)} clips of {len(cameras)} cameras: {int(counts.get('run', 0))} would run, "
+          f"{int(counts.get('done', 0))} done already (skipped); {on_map} of {len(cameras)} cameras on the map")
+    for row in plan.clips[plan.clips["action"].isin(["empty file", "unreadable"])].itertuples():
+        print(f"  would fail: {row.clip} ({row.action}{': ' + row.error if isinstance(row.error, str) else ''})",
+              file=sys.stderr)
+    for problem in plan.problems:
+        print(f"  manifest: {problem} (entry left out)", file=sys.stderr)
+    return plan.exit_code
 
 
 def cmd_archive(args: argparse.Namespace) -> int:

@@ -29,11 +29,20 @@ def said_camera_problems(manifest):
     return manifest
 
 
-def unwritable(folder: Path) -> str | None:
+def unwritable(folder: Path, create: bool = True) -> str | None:
     """Why outputs cannot be written under ``folder`` (a file in the way, a read-only disk, no permission), or
-    None: asked once before any work, so a wrong --out is one clear error, not a traceback after the first clip."""
+    None: asked once before any work, so a wrong --out is one clear error, not a traceback after the first clip.
+    ``create=False`` (a dry run) creates nothing: it asks the nearest folder that exists."""
+    import os
     import tempfile
 
+    if not create:
+        existing = next(p for p in (Path(folder), *Path(folder).parents) if p.exists() or p == p.parent)
+        if not existing.is_dir():
+            return f"cannot write outputs under {folder}: {existing} is not a folder"
+        if not os.access(existing, os.W_OK | os.X_OK):
+            return f"cannot write outputs under {folder}: {existing} is not writable"
+        return None
     try:
         Path(folder).mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=folder):
