@@ -33,6 +33,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_stationary.py
 	$(BIN)/python pipelines/evaluate_walking.py
 	$(BIN)/python pipelines/evaluate_still_counts.py
+	$(BIN)/python pipelines/evaluate_people.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py

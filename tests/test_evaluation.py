@@ -2,6 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import needs_data
 from topview.evaluation.detection import average_precision
 from topview.evaluation.tracking import combine, mot_metrics
 
@@ -70,3 +71,41 @@ def test_threshold_sweep_and_leave_one_clip_out():
     # b alone scores 1.0 at 0.5 and 1.0 (the first best, 0.5, is picked), which fails a's crawlers
     assert loo.loc["a", "threshold_mps"] == 0.5 and loo.loc["a", "f1_held_out"] == 0.0
     assert loo.loc["b", "threshold_mps"] == 1.0 and loo.loc["b", "f1_held_out"] == 1.0
+
+
+def test_people_scoring_matches_one_to_one_and_bounds_precision_with_the_unknown_boxes():
+    """Two judged people, one non-person and one unsure candidate; our boxes find one person twice (the second
+    box can only take one candidate), the non-person, and one box on nothing judged."""
+    from conftest import pipeline_module
+
+    ep = pipeline_module("evaluate_people")
+    judged = pd.DataFrame({"x1": [0, 50, 100, 150], "y1": [0, 0, 0, 0], "x2": [10, 60, 110, 160],
+                           "y2": [30, 30, 30, 30], "label": ["person", "person", "not_person", "unsure"]})
+    ours = pd.DataFrame({"x1": [0, 1, 100, 300], "y1": [0, 2, 0, 0], "x2": [10, 10, 110, 310], "y2": [30, 28, 30, 30]})
+    row = ep.score_frame(ours, judged)
+    assert row == {"people": 2, "found": 1, "unsure": 1, "unsure_found": 0, "not_people_found": 1,
+                   "unjudged_boxes": 2, "overlapping": 2}
+    s = ep.summary(pd.DataFrame([row | {"without_a_box": 2}])).iloc[0]
+    assert s["recall of the judged"] == 0.5 and s["recall with the unboxed"] == 0.25
+    # 4 boxes: 1 on a person, 1 on a non-person, 2 on nothing judged
+    assert s["precision (unknown boxes wrong)"] == 0.25 and s["precision (unknown boxes right)"] == 0.75
+
+
+@needs_data
+def test_the_judged_people_lie_on_frames_of_their_clips():
+    """The committed judgements name clips of ../shared/data, frames those clips have, and boxes inside them."""
+    import cv2
+
+    from conftest import DATA, pipeline_module
+
+    ep = pipeline_module("evaluate_people")
+    judged, frames = pd.read_csv(ep.JUDGED), pd.read_csv(ep.FRAMES)
+    assert set(judged["label"]) == {"person", "not_person", "unsure", "second_box"}
+    assert set(map(tuple, judged[["clip", "frame"]].drop_duplicates().to_numpy())) == \
+        set(map(tuple, frames[["clip", "frame"]].to_numpy()))
+    for clip, boxes in judged.groupby("clip"):
+        cap = cv2.VideoCapture(str(DATA / clip))
+        w, h, n = (cap.get(p) for p in (cv2.CAP_PROP_FRAME_WIDTH, cv2.CAP_PROP_FRAME_HEIGHT, cv2.CAP_PROP_FRAME_COUNT))
+        assert (boxes["frame"] < n).all(), clip
+        assert ((boxes["x1"] >= -1) & (boxes["x2"] <= w + 1) & (boxes["y1"] >= -1) & (boxes["y2"] <= h + 1)).all()
+        assert ((boxes["x2"] > boxes["x1"]) & (boxes["y2"] > boxes["y1"])).all()

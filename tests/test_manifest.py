@@ -32,6 +32,8 @@ GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
     ({"detector": {"input_size": 600}}, "detector.input_size", "multiple of 32"),
     ({"geometry": {"class_sizes_m": {"car": [450, 180, 150]}}}, "geometry.class_sizes_m", "not feet or centimetres"),
     ({"geometry": {"class_sizes_m": {"van": [5, 2, 2]}}}, "geometry.class_sizes_m", "'person', 'bicycle'"),
+    ({"tracker": {"class_score_scale": {"pedestrian": 0.5}}}, "tracker.class_score_scale", "unknown class 'pedestrian'"),
+    ({"tracker": {"class_score_scale": {"person": 2}}}, "tracker.class_score_scale", "not a factor in (0, 1]"),
 ])
 def test_errors_name_file_key_and_problem(tmp_path, data, where, what):
     path = tmp_path / "m.yaml"

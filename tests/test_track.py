@@ -93,3 +93,23 @@ def test_interpolation_is_linear_and_bounded():
 def test_unknown_tracker_lists_choices():
     with pytest.raises(ValueError, match="bytetrack, deepsort"):
         make_tracker("sort")
+
+
+def test_a_class_score_scale_lets_low_scoring_people_start_tracks_and_leaves_other_classes_alone():
+    """People score lower than vehicles at JamCam's size: a person seen at 0.25 for 20 frames (under the 0.4 a
+    new track needs and the 0.3 of the first stage) makes no track by default; with {person: 0.5} it counts as a
+    0.5 box and is tracked, while a car at 0.25 still is not."""
+    frames = np.arange(20)
+    person = np.array([[100, 100, 110, 130]], float) + frames[:, None, None] * [1, 0, 1, 0]
+    car = np.array([[200, 100, 240, 130]], float) + frames[:, None, None] * [2, 0, 2, 0]
+    dets = Detections(np.repeat(frames, 2), np.concatenate([person, car], axis=1).reshape(-1, 4),
+                      np.full(40, 0.25), np.tile([CLASS_ID["person"], CLASS_ID["car"]], 20))
+
+    def tracked(**settings):
+        return run(make_tracker("bytetrack", **settings), dets, [None] * len(frames))
+
+    assert tracked().empty
+    scaled = tracked(class_score_scale={"person": 0.5})
+    assert set(scaled["class"]) == {"person"} and scaled["track_id"].nunique() == 1 and len(scaled) >= 18
+    with pytest.raises(ValueError, match="pedestrian"):
+        make_tracker("bytetrack", class_score_scale={"pedestrian": 0.5})

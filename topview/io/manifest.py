@@ -231,6 +231,21 @@ class TrackerSettings(_Strict):
     max_age_frames: int = Field(60, ge=1)
     interpolate_gap_frames: int = Field(40, ge=0)
     min_hits: int | None = Field(None, ge=1, description="matches to confirm a track (tracker default if unset)")
+    class_score_scale: dict[str, float] | None = Field(
+        None, description="ByteTrack: class -> factor its boxes' scores are divided by before the thresholds, "
+                          "e.g. {person: 0.5}")
+
+    @field_validator("class_score_scale")
+    @classmethod
+    def _known_classes(cls, value):
+        from topview.classes import ROAD_USER_CLASSES
+
+        for name, factor in (value or {}).items():
+            if name not in ROAD_USER_CLASSES:
+                raise ValueError(f"unknown class {name!r}; the classes are {', '.join(ROAD_USER_CLASSES)}")
+            if not 0 < factor <= 1:
+                raise ValueError(f"{name}: {factor} is not a factor in (0, 1]")
+        return value
 
 
 class Outputs(_Strict):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from topview.classes import ROAD_USER_CLASSES
 from topview.track.base import CONFIRMED, LOST, TENTATIVE, TrackStore
 from topview.track.matching import assign, iou_matrix
 from topview.types import Detections
@@ -24,27 +25,38 @@ class ByteTracker:
         max_age_frames: a lost track is kept this many frames for re-association.
         min_hits: matches before a new track is confirmed (its earlier boxes are then kept too).
         interpolate_gap_frames: fill gaps of up to this many frames in a track by interpolation (0: off).
+        class_score_scale: class name -> factor a box's score is divided by before the thresholds above, e.g.
+            ``{"person": 0.5}``: a person box at 0.2 counts as a 0.4 box would (people score lower than vehicles
+            at JamCam's size); unnamed classes 1.
     """
 
     name = "bytetrack"
 
     def __init__(self, high_score: float = 0.3, low_score: float = 0.05, new_track_score: float = 0.4,
                  match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 60,
-                 min_hits: int = 2, interpolate_gap_frames: int = 40, **_unused):
+                 min_hits: int = 2, interpolate_gap_frames: int = 40, class_score_scale: dict | None = None,
+                 **_unused):
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         self.high_score, self.low_score, self.new_track_score = high_score, low_score, new_track_score
         self.match_iou, self.second_match_iou = match_iou, second_match_iou
         self.max_age_frames, self.min_hits = max_age_frames, min_hits
         self.interpolate_gap_frames = interpolate_gap_frames
+        self._scale = np.ones(len(ROAD_USER_CLASSES))
+        for name, factor in (class_score_scale or {}).items():
+            if name not in ROAD_USER_CLASSES or not 0 < factor <= 1:
+                raise ValueError(f"class_score_scale: {name!r}: {factor} (a class of {ROAD_USER_CLASSES}, 0 < factor "
+                                 "<= 1)")
+            self._scale[ROAD_USER_CLASSES.index(name)] = factor
         self.tracks = TrackStore()
         self._frames_seen = 0
 
     def update(self, detections: Detections, frame: int, image_bgr: np.ndarray | None = None) -> None:
         t = self.tracks
         t.predict()
-        high = np.flatnonzero(detections.score >= self.high_score)
-        low = np.flatnonzero((detections.score >= self.low_score) & (detections.score < self.high_score))
+        score = detections.score / self._scale[detections.class_id]  # what the thresholds compare
+        high = np.flatnonzero(score >= self.high_score)
+        low = np.flatnonzero((score >= self.low_score) & (score < self.high_score))
 
         # Stage 1: confirmed and lost tracks against high-score boxes.
         pool = np.flatnonzero(t.state != TENTATIVE)
@@ -73,7 +85,7 @@ class ByteTracker:
         t.remove(drop)
 
         seeds = left_high[un_new]
-        seeds = seeds[detections.score[seeds] >= self.new_track_score]
+        seeds = seeds[score[seeds] >= self.new_track_score]
         # Tracks born on the first frame are confirmed at once (nothing earlier could have confirmed them).
         t.spawn(detections, seeds, frame, confirmed=self._frames_seen == 0)
         t.promote(self.min_hits)
