@@ -225,6 +225,8 @@ def test_a_dry_run_refuses_an_unwritable_output_folder_as_the_night_would_and_cr
     assert main([*night, str(tmp_path / "a_file" / "out")]) == 2
     assert f"cannot write outputs under {tmp_path / 'a_file' / 'out'}: {tmp_path / 'a_file'} is not a folder" in \
         capsys.readouterr().err
+    assert main([*night[:-2], "--json", "--out", str(tmp_path / "new" / "out")]) == 2  # --json without --dry-run
+    assert "--json prints the plan of --dry-run" in capsys.readouterr().err
     assert main([*night, str(tmp_path / "new" / "out")]) == 0  # a quiet night, a folder the night would create
     captured = capsys.readouterr()
     assert "2019-06-28: 0 clips of 0 cameras" in captured.out and "no file matches" in captured.err

@@ -65,6 +65,10 @@ def cmd_synth(args: argparse.Namespace) -> int:
 def cmd_nightly(args: argparse.Namespace) -> int:
     from topview.batch.nightly import archive_problem, clips_for_day, models_problem, run_nightly, why_no_clips
 
+    if args.json and not args.dry_run:
+        print("error: --json prints the plan of --dry-run; a night's summary is OUT/nightly_<date>.json",
+              file=sys.stderr)
+        return 2
     manifest, day = manifest_and_day(args)
     if manifest is None:
         return 2
