@@ -117,6 +117,7 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     day = tmp_path / "rep" / "2026-06-01"
     html = (day / "report.html").read_text()
     assert 'src="map.png"' in html and "Powered by TfL Open Data" in html and "90000.00099" in html
+    assert "Read the counts as a floor." in html and "4 in 10 of the people" in html  # the measured people recall
     assert f"{POSE.lon:.5f}" in html and f"{POSE.lat:.5f}" in html  # degrees to ~1 m, not 0.1 deg (~10 km)
     img = mpimg.imread(day / "map.png")
     assert img.shape[0] > 400 and img.shape[1] > 400

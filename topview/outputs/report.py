@@ -17,6 +17,11 @@ from topview.outputs.geopackage import ATTRIBUTION
 
 TOP_N = 15
 
+#: what a reader of the counts must know about the people behind them (measured: ``pipelines/evaluate_people.py``)
+PEOPLE_RECALL_NOTE = ("At JamCam's 352 x 288 the detector and tracker find about 4 in 10 of the people a frame "
+                      "shows (on 12 real frames whose people were judged by eye, 2026-12-24), and a pair counts only "
+                      "when both of its people are found; a few pairs are one person boxed twice.")
+
 
 def _nice_length(span_m: float) -> float:
     """A round scale-bar length about a fifth of the map's width."""
@@ -155,6 +160,7 @@ text-align:right}} footer{{color:#666;font-size:12px;margin-top:3em}}</style></h
 <p>Pairs of people closer than <b>{threshold_m:g} m</b> on the ground at the same instant, from TfL JamCam clips
 through topview (detection, tracking, VP-derived metric bird's-eye view, trajectory cleaning). A <i>contact event</i>
 is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i> count every pair at every instant.</p>
+<p><b>Read the counts as a floor.</b> {html.escape(PEOPLE_RECALL_NOTE)}</p>
 <ul>{''.join(f'<li>{html.escape(k)}: <b>{v:,}</b></li>' if isinstance(v, int) else
              f'<li>{html.escape(k)}: <b>{html.escape(v, quote=False)}</b></li>' for k, v in totals.items())}</ul>
 <h2>Map</h2><img src="map.png" alt="map of cameras sized by contact events" style="max-width:100%">
