@@ -34,3 +34,16 @@ def coco_to_road_user(num_coco_classes: int = 80) -> np.ndarray:
 def class_names(ids: np.ndarray) -> np.ndarray:
     """Vectorised id -> name (object array)."""
     return np.asarray(ROAD_USER_CLASSES, dtype=object)[np.asarray(ids, dtype=np.int64)]
+
+
+def class_factors(factors: dict[str, float] | None) -> np.ndarray:
+    """A per-class factor in (0, 1] by class name (e.g. ByteTrack's ``class_score_scale``) as an array indexed
+    by class id, 1 for the classes not named; ValueError naming an unknown class or a factor out of range."""
+    out = np.ones(len(ROAD_USER_CLASSES))
+    for name, factor in (factors or {}).items():
+        if name not in CLASS_ID:
+            raise ValueError(f"unknown class {name!r}; the classes are {', '.join(ROAD_USER_CLASSES)}")
+        if not 0 < factor <= 1:
+            raise ValueError(f"{name}: {factor} is not a factor in (0, 1]")
+        out[CLASS_ID[name]] = factor
+    return out

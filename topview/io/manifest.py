@@ -238,13 +238,9 @@ class TrackerSettings(_Strict):
     @field_validator("class_score_scale")
     @classmethod
     def _known_classes(cls, value):
-        from topview.classes import ROAD_USER_CLASSES
+        from topview.classes import class_factors
 
-        for name, factor in (value or {}).items():
-            if name not in ROAD_USER_CLASSES:
-                raise ValueError(f"unknown class {name!r}; the classes are {', '.join(ROAD_USER_CLASSES)}")
-            if not 0 < factor <= 1:
-                raise ValueError(f"{name}: {factor} is not a factor in (0, 1]")
+        class_factors(value)  # raises naming the class
         return value
 
 

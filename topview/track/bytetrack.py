@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.classes import ROAD_USER_CLASSES
+from topview.classes import class_factors
 from topview.track.base import CONFIRMED, LOST, TENTATIVE, TrackStore
 from topview.track.matching import assign, iou_matrix
 from topview.types import Detections
@@ -42,12 +42,7 @@ class ByteTracker:
         self.match_iou, self.second_match_iou = match_iou, second_match_iou
         self.max_age_frames, self.min_hits = max_age_frames, min_hits
         self.interpolate_gap_frames = interpolate_gap_frames
-        self._scale = np.ones(len(ROAD_USER_CLASSES))
-        for name, factor in (class_score_scale or {}).items():
-            if name not in ROAD_USER_CLASSES or not 0 < factor <= 1:
-                raise ValueError(f"class_score_scale: {name!r}: {factor} (a class of {ROAD_USER_CLASSES}, 0 < factor "
-                                 "<= 1)")
-            self._scale[ROAD_USER_CLASSES.index(name)] = factor
+        self._scale = class_factors(class_score_scale)
         self.tracks = TrackStore()
         self._frames_seen = 0
 
