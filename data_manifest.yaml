@@ -62,6 +62,8 @@ tracker:
   match_iou: 0.2
   max_age_frames: 60
   interpolate_gap_frames: 40
+  # seed_inside_max: {person: 0.6}   # the default: a person box 60% inside a tracked person starts no track
+  # class_score_scale: {person: 0.5} # people's scores count double: more people, and more doubled ones
 
 outputs:
   root: out

@@ -19,6 +19,7 @@ truth and pipeline alike.
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 from pathlib import Path
 
@@ -83,7 +84,9 @@ def eth_table(root: Path, seeds: int = 5, min_event_s: float = MIN_EVENT_S) -> p
     return pd.DataFrame(rows)
 
 
-def synthetic_table(n: int, out: Path, frame_stride: int = 1, min_event_s: float = MIN_EVENT_S) -> pd.DataFrame:
+def synthetic_table(n: int, out: Path, frame_stride: int = 1, min_event_s: float = MIN_EVENT_S,
+                    tracker: dict | None = None) -> pd.DataFrame:
+    """``tracker``: manifest ``tracker`` settings over the defaults (e.g. ``{"seed_inside_max": {}}``)."""
     from topview.io.manifest import parse_manifest
     from topview.pipeline import run_clip
     from topview.synth import GeoPose, make_scene, render_clip
@@ -94,7 +97,7 @@ def synthetic_table(n: int, out: Path, frame_stride: int = 1, min_event_s: float
         clip = render_clip(make_scene(seed, frames=250, n_close_pairs=3), out / f"s{seed}", pose)
         manifest = parse_manifest({"cameras": [{"id": pose.camera_id, "lat": pose.lat, "lon": pose.lon,
                                                 "heading_deg": pose.heading_deg}],
-                                   "detector": {"frame_stride": frame_stride}})
+                                   "detector": {"frame_stride": frame_stride}, "tracker": tracker or {}})
         result = run_clip(clip.video, manifest, out_root=out / "runs", write_rerun=False,
                           detector="replay:auto?noise=0.03&miss=0.1&fp=0.3&seed=1")
         o = pd.read_parquet(clip.objects)
@@ -116,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--synthetic", type=int, default=6, help="synthetic clips (0: skip)")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--frame-stride", type=int, default=1, help="synthetic clips: detect every Nth frame")
+    ap.add_argument("--tracker-settings", type=json.loads, default=None, metavar="JSON",
+                    help='synthetic clips: the manifest\'s tracker settings, e.g. \'{"seed_inside_max": {}}\'')
     ap.add_argument("--min-event", type=float, default=MIN_EVENT_S, metavar="S",
                     help=f"shortest contact event counted (s; default {MIN_EVENT_S:g}; 0: every one)")
     args = ap.parse_args(argv)
@@ -127,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
             with tempfile.TemporaryDirectory() as tmp:
                 out = args.out or Path(tmp)
                 print("\nSynthetic clips: full pipeline vs the renderer's exact positions")
-                print(synthetic_table(args.synthetic, out, args.frame_stride, args.min_event).to_string(index=False))
+                print(synthetic_table(args.synthetic, out, args.frame_stride, args.min_event,
+                                      args.tracker_settings).to_string(index=False))
     return 0
 
 

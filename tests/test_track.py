@@ -113,3 +113,28 @@ def test_a_class_score_scale_lets_low_scoring_people_start_tracks_and_leaves_oth
     assert set(scaled["class"]) == {"person"} and scaled["track_id"].nunique() == 1 and len(scaled) >= 18
     with pytest.raises(ValueError, match="pedestrian"):
         make_tracker("bytetrack", class_score_scale={"pedestrian": 0.5})
+
+
+def test_a_second_box_on_a_tracked_person_starts_no_track_by_default():
+    """A detector's second, partial box on a person (here the upper two thirds, seen from frame 5 on) becomes a
+    second person track only with the rule off (seed_inside_max {}): two tracks on one person pair that person
+    with itself in the 2-metre counts. A person beside it, and a car's second box, still start tracks."""
+    frames = np.arange(30)
+    step = frames[:, None] * [1, 0, 1, 0]
+    person = np.array([100, 100, 110, 130], float) + step
+    partial = np.array([100, 100, 110, 120], float) + step  # 2/3 of the person's box, all of it inside
+    beside = np.array([130, 100, 140, 130], float) + step
+    car, car_part = np.array([200, 100, 240, 130], float) + step, np.array([200, 100, 225, 130], float) + step
+    later = frames >= 5
+    boxes = [person, partial[later], beside[later], car, car_part[later]]
+    classes = ["person", "person", "person", "car", "car"]
+    dets = Detections(np.concatenate([frames, frames[later], frames[later], frames, frames[later]]),
+                      np.concatenate(boxes), np.full(sum(len(b) for b in boxes), 0.9),
+                      np.concatenate([np.full(len(b), CLASS_ID[c]) for b, c in zip(boxes, classes)]))
+
+    def tracks_per_class(**settings):
+        return run(make_tracker("bytetrack", **settings), dets, [None] * len(frames)).groupby("class")[
+            "track_id"].nunique().to_dict()
+
+    assert tracks_per_class() == {"person": 2, "car": 2}  # the person and the one beside it; both car boxes
+    assert tracks_per_class(seed_inside_max={}) == {"person": 3, "car": 2}

@@ -235,7 +235,12 @@ class TrackerSettings(_Strict):
         None, description="ByteTrack: class -> factor its boxes' scores are divided by before the thresholds, "
                           "e.g. {person: 0.5}")
 
-    @field_validator("class_score_scale")
+    seed_inside_max: dict[str, float] | None = Field(
+        None, description="ByteTrack: class -> the share of a new box's (or of the track's, the smaller) area inside "
+                          "a track of its class matched in the same frame above which it starts no track (unset: "
+                          "{person: 0.6}, topview.track.bytetrack.SEED_INSIDE_MAX; {}: off)")
+
+    @field_validator("class_score_scale", "seed_inside_max")
     @classmethod
     def _known_classes(cls, value):
         from topview.classes import class_factors

@@ -36,6 +36,7 @@ class TrackStore:
         self.state = np.zeros(0, dtype=np.int64)
         self.hits = np.zeros(0, dtype=np.int64)
         self.misses = np.zeros(0, dtype=np.int64)  # frames since last matched
+        self.cls = np.zeros(0, dtype=np.int64)  # the class of the last box matched
         self.feature: np.ndarray | None = None
         self.momentum = feature_momentum
         self._next_uid = 1
@@ -64,6 +65,7 @@ class TrackStore:
         self.mean[rows], self.cov[rows] = kalman.update(self.mean[rows], self.cov[rows], z)
         self.hits[rows] += 1
         self.misses[rows] = 0
+        self.cls[rows] = dets.class_id[det_index]
         if features is not None and self.feature is not None:
             f = self.momentum * self.feature[rows] + (1 - self.momentum) * features[det_index]
             self.feature[rows] = f / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
@@ -83,6 +85,7 @@ class TrackStore:
         self.state = np.concatenate([self.state, np.full(n, CONFIRMED if confirmed else TENTATIVE)])
         self.hits = np.concatenate([self.hits, np.ones(n, dtype=np.int64)])
         self.misses = np.concatenate([self.misses, np.zeros(n, dtype=np.int64)])
+        self.cls = np.concatenate([self.cls, dets.class_id[det_index]])
         if features is not None:
             new = features[det_index]
             self.feature = new if self.feature is None or not len(self.feature) else np.concatenate([self.feature, new])
@@ -97,7 +100,7 @@ class TrackStore:
 
     def remove(self, drop: np.ndarray) -> None:
         keep = ~drop
-        for name in ("uid", "mean", "cov", "state", "hits", "misses"):
+        for name in ("uid", "mean", "cov", "state", "hits", "misses", "cls"):
             setattr(self, name, getattr(self, name)[keep])
         if self.feature is not None and len(self.feature):
             self.feature = self.feature[keep]

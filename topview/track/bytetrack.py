@@ -15,6 +15,13 @@ from topview.track.matching import assign, iou_matrix
 from topview.types import Detections
 
 
+#: a new person box more than this share inside a person track matched in the same frame (or the track's box inside
+#: it) starts no track: it is a second box on someone already tracked. On the real 12-clip night it took the person
+#: boxes overlapping another person's from 16.9% to 12.5% and the 2 m pair-instants from 6,153 to 4,874, for one of
+#: 108 judged people (pipelines/evaluate_people.py); vehicles' MOTA unchanged (0.446)
+SEED_INSIDE_MAX = {"person": 0.6}
+
+
 class ByteTracker:
     """Args:
         high_score: boxes at or above this are first-stage candidates.
@@ -28,6 +35,8 @@ class ByteTracker:
         class_score_scale: class name -> factor a box's score is divided by before the thresholds above, e.g.
             ``{"person": 0.5}``: a person box at 0.2 counts as a 0.4 box would (people score lower than vehicles
             at JamCam's size); unnamed classes 1.
+        seed_inside_max: class name -> the share of the smaller box inside a track of the class matched in the same
+            frame above which a box of the class starts no track (default :data:`SEED_INSIDE_MAX`; ``{}``: off).
     """
 
     name = "bytetrack"
@@ -35,7 +44,7 @@ class ByteTracker:
     def __init__(self, high_score: float = 0.3, low_score: float = 0.05, new_track_score: float = 0.4,
                  match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 60,
                  min_hits: int = 2, interpolate_gap_frames: int = 40, class_score_scale: dict | None = None,
-                 **_unused):
+                 seed_inside_max: dict | None = None, **_unused):
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         self.high_score, self.low_score, self.new_track_score = high_score, low_score, new_track_score
@@ -43,6 +52,8 @@ class ByteTracker:
         self.max_age_frames, self.min_hits = max_age_frames, min_hits
         self.interpolate_gap_frames = interpolate_gap_frames
         self._scale = class_factors(class_score_scale)
+        # 1 (a share never above it) for the classes not named
+        self._seed_inside_max = class_factors(SEED_INSIDE_MAX if seed_inside_max is None else seed_inside_max)
         self.tracks = TrackStore()
         self._frames_seen = 0
 
@@ -81,10 +92,28 @@ class ByteTracker:
 
         seeds = left_high[un_new]
         seeds = seeds[score[seeds] >= self.new_track_score]
+        if len(seeds) and (self._seed_inside_max < 1).any():
+            seeds = seeds[~self._inside_a_matched_track(detections, seeds)]
         # Tracks born on the first frame are confirmed at once (nothing earlier could have confirmed them).
         t.spawn(detections, seeds, frame, confirmed=self._frames_seen == 0)
         t.promote(self.min_hits)
         self._frames_seen += 1
+
+    def _inside_a_matched_track(self, detections: Detections, seeds: np.ndarray) -> np.ndarray:
+        """Which seed boxes share more than their class's ``seed_inside_max`` of the smaller box with a track of
+        their class matched this frame: a second box on a road user already tracked."""
+        t = self.tracks
+        live = np.flatnonzero(t.misses == 0)
+        if not len(live):
+            return np.zeros(len(seeds), bool)
+        a, b = detections.xyxy_px[seeds], t.boxes(live)
+        tl = np.maximum(a[:, None, :2], b[None, :, :2])
+        br = np.minimum(a[:, None, 2:], b[None, :, 2:])
+        inter = np.prod(np.clip(br - tl, 0, None), axis=2)
+        area_a, area_b = np.prod(a[:, 2:] - a[:, :2], axis=1), np.prod(b[:, 2:] - b[:, :2], axis=1)
+        share = inter / np.maximum(np.minimum(area_a[:, None], area_b[None, :]), 1e-9)
+        same = detections.class_id[seeds][:, None] == t.cls[live][None, :]
+        return ((share > self._seed_inside_max[detections.class_id[seeds]][:, None]) & same).any(axis=1)
 
     def result(self, fps: float) -> pd.DataFrame:
         return self.tracks.table(fps, max_gap=self.interpolate_gap_frames)
