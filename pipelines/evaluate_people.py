@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from topview.track.matching import assign, iou_matrix
+from topview.track.matching import assign, containment, iou_matrix
 
 HERE = Path(__file__).resolve().parent
 JUDGED = HERE / "data" / "jamcam_people_judged.csv"
@@ -42,19 +42,17 @@ def person_observations(clip: Path, manifest: Path, out: Path) -> pd.DataFrame:
     return tracks[tracks["class"] == "person"]
 
 
-def overlapping_boxes(boxes: np.ndarray, inside: float = 0.6) -> int:
-    """How many of one frame's person boxes have another box covering ``inside`` of the smaller of the two: two
+def overlapping(people: pd.DataFrame, inside: float = 0.6) -> np.ndarray:
+    """Which person boxes have another box of the same frame covering ``inside`` of the smaller of the two: two
     tracks on one person (a second, partial box) look like this, and so do people walking one behind another, so
-    it bounds the duplicates from above. A duplicate pairs a person with itself in the 2-metre counts."""
-    if len(boxes) < 2:
-        return 0
-    tl = np.maximum(boxes[:, None, :2], boxes[None, :, :2])
-    br = np.minimum(boxes[:, None, 2:], boxes[None, :, 2:])
-    inter = np.prod(np.clip(br - tl, 0, None), axis=2)
-    area = np.prod(boxes[:, 2:] - boxes[:, :2], axis=1)
-    share = inter / np.maximum(np.minimum(area[:, None], area[None, :]), 1e-9)
-    np.fill_diagonal(share, 0)
-    return int((share.max(1) >= inside).sum())
+    it bounds the duplicates from above. A duplicate pairs a person with itself in the 2-metre counts. One
+    self-join on the frame, not a loop over frames."""
+    rows = people[["frame", "x1", "y1", "x2", "y2"]].reset_index(drop=True).rename_axis("row").reset_index()
+    pairs = rows.merge(rows, on="frame", suffixes=("_a", "_b"))
+    pairs = pairs[pairs["row_a"] != pairs["row_b"]]
+    boxes = [pairs[[f"{c}_{s}" for c in ("x1", "y1", "x2", "y2")]].to_numpy(float) for s in "ab"]
+    hit = pairs.loc[containment(*boxes) >= inside, "row_a"].unique()
+    return np.isin(np.arange(len(rows)), hit)
 
 
 def score_frame(ours: pd.DataFrame, judged: pd.DataFrame) -> dict:
@@ -68,7 +66,7 @@ def score_frame(ours: pd.DataFrame, judged: pd.DataFrame) -> dict:
     return {"people": int((labels == "person").sum()), "found": int((found & (labels == "person")).sum()),
             "unsure": int((labels == "unsure").sum()), "unsure_found": int((found & (labels == "unsure")).sum()),
             "not_people_found": int((found & (labels == "not_person")).sum()), "unjudged_boxes": unmatched,
-            "overlapping": overlapping_boxes(ours[["x1", "y1", "x2", "y2"]].to_numpy(float))}
+            "overlapping": int(overlapping(ours.assign(frame=0)).sum())}  # one frame
 
 
 def evaluate(manifest: Path, data: Path) -> tuple[pd.DataFrame, dict]:
@@ -84,8 +82,7 @@ def evaluate(manifest: Path, data: Path) -> tuple[pd.DataFrame, dict]:
                 rows.append({"clip": Path(clip).stem[-11:], "frame": f.frame, **row,
                              "without_a_box": f.people_without_a_box})
             every["person boxes"] += len(people)
-            every["overlapping"] += sum(overlapping_boxes(g[["x1", "y1", "x2", "y2"]].to_numpy(float))
-                                        for _, g in people.groupby("frame"))
+            every["overlapping"] += int(overlapping(people).sum())
     return pd.DataFrame(rows), every
 
 

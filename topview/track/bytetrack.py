@@ -11,7 +11,7 @@ import pandas as pd
 
 from topview.classes import class_factors
 from topview.track.base import CONFIRMED, LOST, TENTATIVE, TrackStore
-from topview.track.matching import assign, iou_matrix
+from topview.track.matching import assign, containment, iou_matrix
 from topview.types import Detections
 
 
@@ -106,12 +106,7 @@ class ByteTracker:
         live = np.flatnonzero(t.misses == 0)
         if not len(live):
             return np.zeros(len(seeds), bool)
-        a, b = detections.xyxy_px[seeds], t.boxes(live)
-        tl = np.maximum(a[:, None, :2], b[None, :, :2])
-        br = np.minimum(a[:, None, 2:], b[None, :, 2:])
-        inter = np.prod(np.clip(br - tl, 0, None), axis=2)
-        area_a, area_b = np.prod(a[:, 2:] - a[:, :2], axis=1), np.prod(b[:, 2:] - b[:, :2], axis=1)
-        share = inter / np.maximum(np.minimum(area_a[:, None], area_b[None, :]), 1e-9)
+        share = containment(detections.xyxy_px[seeds][:, None], t.boxes(live)[None])
         same = detections.class_id[seeds][:, None] == t.cls[live][None, :]
         return ((share > self._seed_inside_max[detections.class_id[seeds]][:, None]) & same).any(axis=1)
 

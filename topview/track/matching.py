@@ -20,6 +20,16 @@ def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inter / np.maximum(area_a[:, None] + area_b[None, :] - inter, 1e-9)
 
 
+def containment(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The share of the smaller of two xyxy boxes that lies inside the other, for boxes ``a`` and ``b`` broadcast
+    against each other ((N, 4) with (N, 4) pairwise in order, ``a[:, None]`` with ``b[None]`` for all pairs): 1
+    where one box holds the other, as a second, partial box on one road user does, whatever their sizes."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    inter = np.prod(np.clip(np.minimum(a[..., 2:], b[..., 2:]) - np.maximum(a[..., :2], b[..., :2]), 0, None), axis=-1)
+    smaller = np.minimum(np.prod(a[..., 2:] - a[..., :2], axis=-1), np.prod(b[..., 2:] - b[..., :2], axis=-1))
+    return inter / np.maximum(smaller, 1e-9)
+
+
 def assign(cost: np.ndarray, max_cost: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-cost matching keeping only pairs with cost <= max_cost.
 
