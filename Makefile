@@ -34,6 +34,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_walking.py
 	$(BIN)/python pipelines/evaluate_still_counts.py
 	$(BIN)/python pipelines/evaluate_people.py
+	$(BIN)/python pipelines/evaluate_heading.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py

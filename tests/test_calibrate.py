@@ -221,3 +221,15 @@ def test_a_camera_surveyed_on_the_map_previews_where_its_survey_puts_it(setup, c
     assert record["mode"] == "explicit" and record["heading_deg"] == pytest.approx(POSE.heading_deg, abs=0.1)
     shot = _png(out)
     assert shot.shape[1] > 1.3 * shot.shape[0]  # three panels: the frame, the BEV and the map
+
+
+def test_a_road_bearing_heads_the_camera_as_the_night_does(setup, capsys):
+    """No heading_deg, the road's true bearing (the way the camera looks along it): calibrate reports the view's
+    heading from it and the road yaw it measures, as the night places the clip."""
+    truth = json.loads(next((setup / "archive").glob("*.truth.json")).read_text())
+    path = setup / "m_bearing.yaml"
+    path.write_text(MANIFEST.replace(f"    lon: {POSE.lon}\n", f"    lon: {POSE.lon}\n    calibration:\n"
+                                     f"      road_bearing_deg: {truth['geo']['road_bearing_deg']:.3f}\n"))
+    assert main(["calibrate", POSE.camera_id, "--manifest", str(path)]) == 0
+    heading = json.loads(capsys.readouterr().out)["heading_deg"]
+    assert abs((heading - POSE.heading_deg + 180) % 360 - 180) < 3.0, heading

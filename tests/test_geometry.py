@@ -14,7 +14,7 @@ from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.pinhole import PinholeCamera
 from topview.geo import bev_to_bng, lonlat_to_bng
 from topview.geometry.box3d import CLASS_SIZE_M, box_corners_world, fit_boxes, project_corners
-from topview.geometry.observations import add_map_coordinates, build_observations, view_heading_from_road
+from topview.geometry.observations import add_map_coordinates, build_observations
 
 CAM = PinholeCamera(352, 288, 320.0, 8.0, 15.0, 0.0, 1.0)
 
@@ -104,12 +104,6 @@ def test_georeferenced_points_lie_within_200_m_of_the_camera():
     e, n = bev_to_bng(0.0, 50.0, lon, lat, 90.0)
     assert e - e0 == pytest.approx(50.0) and n - n0 == pytest.approx(0.0, abs=1e-9)
     assert add_map_coordinates(obs, lon, lat, None)["easting"].isna().all()
-
-
-def test_view_heading_from_a_road_bearing():
-    # road runs toward bearing 30 deg, seen 10 deg to the right of the view, traffic moving away
-    assert view_heading_from_road(30.0, 10.0, tracks_away=True) == pytest.approx(20.0)
-    assert view_heading_from_road(30.0, 10.0, tracks_away=False) == pytest.approx(200.0)
 
 
 def _car_driving_away() -> tuple[pd.DataFrame, np.ndarray]:

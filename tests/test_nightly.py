@@ -438,8 +438,10 @@ def test_plan_names_each_way_a_camera_is_placed_and_calibrated():
         ({**pos, "heading_deg": 90.0, "calibration": {**survey, "ground_crs": "EPSG:4326"}}, "survey in EPSG:4326",
          "survey, 4 points"),
         ({**pos, "heading_deg": 90.0, "calibration": {"road_bearing_deg": 10.0}}, "heading_deg 90", "automatic metric"),
-        ({**pos, "calibration": {"road_bearing_deg": 10.0}}, "road bearing 10 + each clip's traffic",
-         "automatic metric"),
+        ({**pos, "calibration": {"road_bearing_deg": 10.0}}, "road bearing 10 along the view + each clip's road "
+         "direction", "automatic metric"),
+        ({**pos, "calibration": {"road_bearing_deg": 10.0, "road_bearing_of": "traffic"}}, "one-way traffic bearing "
+         "10 + each clip's road direction and vehicles' way", "automatic metric"),
         ({**pos, "calibration": {"road_bearing_deg": 10.0, "mode": "paper", "z": 1.4, "x": -20}},
          "off the map: counted in its own BEV metres (a road bearing needs a metric or surveyed camera, not paper "
          "mode)", "paper (z 1.4, x -20)"),

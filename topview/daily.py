@@ -185,8 +185,9 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                  result.summary["contact_events"], path)
     if off_map:  # one line for them all: most TfL cameras are like this until someone sets their headings
         shown = ", ".join(off_map[:20]) + (f" and {len(off_map) - 20} more" if len(off_map) > 20 else "")
-        problems.append(f"{len(off_map)} camera(s) without a heading (heading_deg or calibration.road_bearing_deg "
-                        f"in the manifest): {shown}. Their contacts and hourly counts are measured in each camera's "
+        problems.append(f"{len(off_map)} camera(s) without a heading (set heading_deg or calibration."
+                        "road_bearing_deg in the manifest; with road_bearing_of: traffic, a clip whose vehicles go "
+                        f"both ways gets none): {shown}. Their contacts and hourly counts are measured in each camera's "
                         "own BEV metres; their road users are not placed on the map")
     cameras = pd.DataFrame([r.summary | {"cleaning": r.cleaning.as_dict()} for r in results])
     hourly = pd.concat([r.hourly for r in results], ignore_index=True) if results else pd.DataFrame()

@@ -116,9 +116,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     from topview.camera.visible import MAX_GROUND_M_PER_PX
     from topview.classes import MAX_SPEED_MPS
     from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, WALKING_BAND_MPS, WALKING_MPS,
-                                               add_map_coordinates,
-                                               build_observations, speed_check, traffic_moves_away,
-                                               view_heading_from_road, walking_check)
+                                               add_map_coordinates, build_observations, speed_check,
+                                               walking_check)
+    from topview.geo.heading import compass_disagreement, heading_from_road_bearing
 
     warnings: list[str] = []
     # the scene without its traffic and noise: see topview.camera.view
@@ -173,8 +173,14 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         heading_source = f"survey (calibration.ground_crs {override.ground_crs})" if viewed else \
             f"survey (calibration.ground_crs {override.ground_crs}; no camera fits it: the grid's north, not a view)"
     elif heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None:
-        heading = view_heading_from_road(override.road_bearing_deg, road_yaw, traffic_moves_away(obs))
-        heading_source = "road bearing in the manifest + dominant track direction"
+        heading, heading_source, problem = heading_from_road_bearing(override.road_bearing_deg,
+                                                                     override.road_bearing_of, road_yaw, obs)
+        if problem:
+            warnings.append(f"camera {camera.id}: {problem}")
+    if heading is not None and surveyed_pose is None and camera is not None:
+        disagreement = compass_disagreement(heading, camera.view)
+        if disagreement:
+            warnings.append(f"camera {camera.id}: {disagreement}")
     frame_offset = getattr(getattr(calibration, "ground_frame", None), "offset", None)
     if surveyed_pose is None and frame_offset is not None and np.hypot(*frame_offset) > LOCAL_SURVEY_MAX_M:
         warnings.append(f"camera {camera.id}'s surveyed ground_points put it {np.hypot(*frame_offset) / 1000:.0f} km "
@@ -185,7 +191,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     elif lon is None or lat is None:
         warnings.append(f"camera {camera.id} has no lat/lon (in the manifest or TfL's metadata): BEV metres only, "
                         "no map coordinates")
-    elif heading is None:
+    elif heading is None and not (override is not None and override.road_bearing_deg is not None):
         warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
                         "BEV metres only, no map coordinates")
     obs = add_map_coordinates(obs, lon, lat, heading)

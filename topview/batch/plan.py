@@ -26,7 +26,8 @@ OFF_MAP = "off the map: counted in its own BEV metres"
 def map_placement(camera: Camera | None) -> str:
     """How the night will place the camera's road users on the map, in the order the pipeline tries
     (:func:`topview.pipeline.geometry_stage`): a survey in a map CRS, the manifest's heading, a road bearing with
-    each clip's measured road direction; else (no heading, no position, or an unknown camera) not at all."""
+    each clip's measured road direction (and, on a one-way road, its vehicles' way); else (no heading, no
+    position, or an unknown camera) not at all."""
     cal = camera.calibration if camera is not None else None
     if cal is not None and cal.ground_crs is not None:
         return f"survey in {cal.ground_crs}"
@@ -39,7 +40,9 @@ def map_placement(camera: Camera | None) -> str:
     if cal is not None and cal.road_bearing_deg is not None:
         if camera_mode(cal) == "paper":  # its trapezoid measures no road direction to turn the bearing by
             return f"{OFF_MAP} (a road bearing needs a metric or surveyed camera, not paper mode)"
-        return f"road bearing {cal.road_bearing_deg:g} + each clip's traffic"
+        if cal.road_bearing_of == "traffic":
+            return f"one-way traffic bearing {cal.road_bearing_deg:g} + each clip's road direction and vehicles' way"
+        return f"road bearing {cal.road_bearing_deg:g} along the view + each clip's road direction"
     return f"{OFF_MAP} (no heading)"
 
 

@@ -218,6 +218,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     lonlat = tuple(pose[:2]) if pose else (camera.lonlat if camera else None)
     heading = args.heading if args.heading is not None else (
         pose[2] if pose else (camera.heading_deg if camera is not None else None))
+    road_yaw = getattr(calibration, "evidence", {}).get("road_yaw_deg")
+    if heading is None and old.road_bearing_deg is not None and old.road_bearing_of == "view" and road_yaw is not None:
+        from topview.geo.heading import view_heading_from_road  # as the night heads the clip
+
+        heading = view_heading_from_road(old.road_bearing_deg, road_yaw)
     units = "m" if getattr(calibration, "mode", "") != "paper" else "BEV units"
     title = (f"{args.camera}  mode {calibration.mode}"
              + (f", z {override.z:g}, x {override.x:g}" if manual else "") + f"  ({Path(clip).name})")

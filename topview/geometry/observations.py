@@ -271,23 +271,3 @@ def add_map_coordinates(obs: pd.DataFrame, camera_lon: float | None, camera_lat:
         e = n = lon = lat = np.full(len(out), np.nan)
     out["easting"], out["northing"], out["lon"], out["lat"] = e, n, lon, lat
     return out
-
-
-def traffic_moves_away(obs: pd.DataFrame) -> bool:
-    """Whether the dominant moving traffic goes away from the camera (+y in the BEV)."""
-    moving = obs[~obs["stationary"]]
-    if moving.empty:
-        return True
-    ends = moving.groupby("track_id")["y_m"]
-    dy = ends.last() - ends.first()
-    return bool((dy > 0).sum() >= (dy < 0).sum())
-
-
-def view_heading_from_road(road_bearing_deg: float, road_yaw_deg: float, tracks_away: bool) -> float:
-    """The camera's view heading from a manifest road bearing (the direction of the dominant traffic).
-
-    The road VP direction has bearing ``view + road_yaw``; dominant traffic moving away from the camera travels
-    toward the VP, traffic coming toward it the opposite way.
-    """
-    toward_vp = road_bearing_deg if tracks_away else road_bearing_deg + 180.0
-    return float((toward_vp - road_yaw_deg) % 360)

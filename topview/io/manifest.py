@@ -51,7 +51,14 @@ class CalibrationOverride(_Strict):
                                    "web map; the survey then places the camera and its road users on the map "
                                    "itself (no lat/lon or heading needed). Unset: metres in a local frame of the "
                                    "surveyor's choosing, placed on the map by the camera's lat/lon and heading_deg")
-    road_bearing_deg: float | None = Field(None, ge=0, lt=360)
+    road_bearing_deg: float | None = Field(None, ge=0, lt=360, description="the road's compass bearing the way the "
+                                           "camera looks along it (toward where its lines meet); the camera's "
+                                           "heading is this turned by the road's measured direction in each clip")
+    road_bearing_of: Literal["view", "traffic"] = Field(
+        "view", description="'view' (default): road_bearing_deg is the way the camera looks along the road. "
+                            "'traffic', on a one-way road only: the traffic's bearing, so the way the camera looks is "
+                            "read from whether each clip's vehicles go away from it or come toward it "
+                            "(topview.geo.heading)")
     lane_width_m: float | None = Field(None, ge=LANE_WIDTH_RANGE_M[0], le=LANE_WIDTH_RANGE_M[1],
                                        description="metric mode: width of the painted lanes, the lane markings' "
                                                    "size prior (default 3.5 m); UK trunk roads have 3.65 m, urban "
