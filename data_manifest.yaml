@@ -64,6 +64,7 @@ tracker:
   interpolate_gap_frames: 40
   # seed_inside_max: {person: 0.6}   # the default: a person box 60% inside a tracked person starts no track
   # class_score_scale: {person: 0.5} # people's scores count double: more people, and more doubled ones
+  # extend_tracks: true              # follow moving tracks back and on through unused low boxes (offline)
 
 outputs:
   root: out

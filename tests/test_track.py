@@ -138,3 +138,56 @@ def test_a_second_box_on_a_tracked_person_starts_no_track_by_default():
 
     assert tracks_per_class() == {"person": 2, "car": 2}  # the person and the one beside it; both car boxes
     assert tracks_per_class(seed_inside_max={}) == {"person": 3, "car": 2}
+
+
+def _walker(frames: np.ndarray, start: tuple, step: tuple, scores: np.ndarray, cls: str = "person") -> Detections:
+    box = np.array(start, float) + frames[:, None] * np.array(step, float)
+    return Detections(frames, box, scores, np.full(len(frames), CLASS_ID[cls]))
+
+
+def _concat(*dets: Detections) -> Detections:
+    return Detections(*(np.concatenate([getattr(d, k) for d in dets]) for k in ("frame", "xyxy_px", "score",
+                                                                                  "class_id")))
+
+
+def test_extension_follows_a_track_back_before_its_seed_and_on_after_it_was_lost():
+    """Offline, the tracker may look back: a person seen at 0.1 for 15 frames and only then at 0.8 is tracked from
+    frame 15 by ByteTrack, from frame 0 with the extension. A car lost for a frame and then seen only at 0.1 (which
+    a lost track cannot take) is followed on. Boxes of another class, or where the road user is not, stay free."""
+    frames = np.arange(30)
+    scores = np.where(frames < 15, 0.1, 0.8)
+    person = _walker(frames, (100, 100, 110, 130), (3, 0, 3, 0), scores)
+    car_frames = np.setdiff1d(frames, [15])
+    car = _walker(car_frames, (200, 150, 240, 180), (6, 0, 6, 0), np.where(car_frames < 15, 0.8, 0.1), "car")
+    # a low bicycle box on the person's early path and a low person box far from anyone
+    noise = _concat(_walker(frames[:10], (100, 100, 110, 130), (3, 0, 3, 0), np.full(10, 0.1), "bicycle"),
+                    _walker(frames[:10], (20, 20, 30, 50), (0, 0, 0, 0), np.full(10, 0.1)))
+    dets = _concat(person, car, noise)
+
+    def spans(**settings):
+        t = run(make_tracker("bytetrack", **settings), dets, [None] * len(frames))
+        return {c: (g["frame"].min(), g["frame"].max(), g["track_id"].nunique()) for c, g in t.groupby("class")}
+
+    assert spans() == {"person": (15, 29, 1), "car": (0, 14, 1)}
+    assert spans(extend_tracks=True) == {"person": (0, 29, 1), "car": (0, 29, 1)}  # frame 15 interpolated
+
+
+def test_extension_leaves_a_track_that_did_not_move():
+    """A sign boxed as a car, 0.8 for frames 20-29 and 0.2 before: extended, a static false track would run the
+    whole clip; it is left as the tracker made it, while a moving car beside it is followed back."""
+    frames = np.arange(30)
+    scores = np.where(frames < 20, 0.2, 0.8)
+    sign = _walker(frames, (100, 100, 112, 112), (0, 0, 0, 0), scores, "car")
+    moving = _walker(frames, (150, 150, 180, 170), (4, 0, 4, 0), scores, "car")
+    t = run(make_tracker("bytetrack", extend_tracks=True), _concat(sign, moving), [None] * len(frames))
+    first = t.groupby("track_id")["frame"].min().sort_values().tolist()
+    assert first == [0, 20]  # the moving car from frame 0, the sign still from 20
+
+
+def test_extension_moves_the_box_with_the_track():
+    """A car crossing at 8 px a frame, 0.1 for its first 10 frames: a box left where the track began would lose
+    it after a frame or two (IoU under 0.5); moved by the track's velocity, it is followed to the first frame."""
+    frames = np.arange(25)
+    car = _walker(frames, (40, 150, 70, 170), (8, 0, 8, 0), np.where(frames < 10, 0.1, 0.9), "car")
+    t = run(make_tracker("bytetrack", extend_tracks=True), car, [None] * len(frames))
+    assert t["frame"].min() == 0 and t["track_id"].nunique() == 1 and len(t) == 25

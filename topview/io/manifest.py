@@ -246,6 +246,10 @@ class TrackerSettings(_Strict):
         None, description="ByteTrack: class -> the share of a new box's (or of the track's, the smaller) area inside "
                           "a track of its class matched in the same frame above which it starts no track (unset: "
                           "{person: 0.6}, topview.track.bytetrack.SEED_INSIDE_MAX; {}: off)")
+    extend_tracks: bool | None = Field(
+        None, description="ByteTrack: follow each track back before the box that started it and on after it was "
+                          "lost, through the low-score boxes no track took (offline: the clip is whole; "
+                          "topview.track.extend; unset: off)")
 
     @field_validator("class_score_scale", "seed_inside_max")
     @classmethod

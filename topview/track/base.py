@@ -109,18 +109,21 @@ class TrackStore:
         self._log.append((np.full(len(rows), frame), self.uid[rows], dets.xyxy_px[det_index],
                           dets.score[det_index], dets.class_id[det_index]))
 
-    def table(self, fps: float, max_gap: int = 0) -> pd.DataFrame:
-        """Observations of confirmed tracks, with 1-based public ids in order of first appearance and the class
-        decided over the whole track (score-weighted vote)."""
+    def observations(self) -> pd.DataFrame:
+        """The matched boxes of confirmed tracks: frame, uid, score, class_id, x1, y1, x2, y2."""
         if not self._log:
-            return empty_tracks()
+            return pd.DataFrame(columns=["frame", "uid", "score", "class_id", "x1", "y1", "x2", "y2"])
         frame, uid, xyxy, score, cls = (np.concatenate(p) for p in zip(*self._log))
         keep = np.isin(uid, np.fromiter(self.confirmed_uids, dtype=np.int64, count=len(self.confirmed_uids)))
-        frame, uid, xyxy, score, cls = frame[keep], uid[keep], xyxy[keep], score[keep], cls[keep]
-        if not len(frame):
+        return pd.DataFrame({"frame": frame[keep], "uid": uid[keep], "score": score[keep], "class_id": cls[keep],
+                             **{c: xyxy[keep, i] for i, c in enumerate(("x1", "y1", "x2", "y2"))}})
+
+    def table(self, fps: float, max_gap: int = 0, observations: pd.DataFrame | None = None) -> pd.DataFrame:
+        """Observations of confirmed tracks (or ``observations``, such a table), with 1-based public ids in order
+        of first appearance and the class decided over the whole track (score-weighted vote)."""
+        table = self.observations() if observations is None else observations
+        if table.empty:
             return empty_tracks()
-        table = pd.DataFrame({"frame": frame, "uid": uid, "score": score, "class_id": cls,
-                              "x1": xyxy[:, 0], "y1": xyxy[:, 1], "x2": xyxy[:, 2], "y2": xyxy[:, 3]})
         return finalize_tracks(interpolate_gaps(table, max_gap), fps)
 
 

@@ -11,6 +11,7 @@ import pandas as pd
 
 from topview.classes import class_factors
 from topview.track.base import CONFIRMED, LOST, TENTATIVE, TrackStore
+from topview.track.extend import BOX, extend_tracks
 from topview.track.matching import assign, containment, iou_matrix
 from topview.types import Detections
 
@@ -37,6 +38,8 @@ class ByteTracker:
             at JamCam's size); unnamed classes 1.
         seed_inside_max: class name -> the share of the smaller box inside a track of the class matched in the same
             frame above which a box of the class starts no track (default :data:`SEED_INSIDE_MAX`; ``{}``: off).
+        extend_tracks: when the clip is done, follow each track that moved back before its first box and on after
+            its last through the low-score boxes no track took (:mod:`topview.track.extend`; off by default).
     """
 
     name = "bytetrack"
@@ -44,7 +47,7 @@ class ByteTracker:
     def __init__(self, high_score: float = 0.3, low_score: float = 0.05, new_track_score: float = 0.4,
                  match_iou: float = 0.2, second_match_iou: float = 0.5, max_age_frames: int = 60,
                  min_hits: int = 2, interpolate_gap_frames: int = 40, class_score_scale: dict | None = None,
-                 seed_inside_max: dict | None = None, **_unused):
+                 seed_inside_max: dict | None = None, extend_tracks: bool = False, **_unused):
         if not 0 <= low_score <= high_score <= 1:
             raise ValueError(f"need 0 <= low_score ({low_score}) <= high_score ({high_score}) <= 1")
         self.high_score, self.low_score, self.new_track_score = high_score, low_score, new_track_score
@@ -56,6 +59,8 @@ class ByteTracker:
         self._seed_inside_max = class_factors(SEED_INSIDE_MAX if seed_inside_max is None else seed_inside_max)
         self.tracks = TrackStore()
         self._frames_seen = 0
+        self.extend = extend_tracks
+        self._boxes: list[pd.DataFrame] = []  # every box at or above low_score, for the offline extension
 
     def update(self, detections: Detections, frame: int, image_bgr: np.ndarray | None = None) -> None:
         t = self.tracks
@@ -63,6 +68,11 @@ class ByteTracker:
         score = detections.score / self._scale[detections.class_id]  # what the thresholds compare
         high = np.flatnonzero(score >= self.high_score)
         low = np.flatnonzero((score >= self.low_score) & (score < self.high_score))
+        if self.extend:
+            keep = score >= self.low_score
+            self._boxes.append(pd.DataFrame({"frame": frame, "score": detections.score[keep],
+                                             "class_id": detections.class_id[keep],
+                                             **{c: detections.xyxy_px[keep, i] for i, c in enumerate(BOX)}}))
 
         # Stage 1: confirmed and lost tracks against high-score boxes.
         pool = np.flatnonzero(t.state != TENTATIVE)
@@ -111,4 +121,12 @@ class ByteTracker:
         return ((share > self._seed_inside_max[detections.class_id[seeds]][:, None]) & same).any(axis=1)
 
     def result(self, fps: float) -> pd.DataFrame:
-        return self.tracks.table(fps, max_gap=self.interpolate_gap_frames)
+        obs = self.tracks.observations()
+        if self.extend and len(obs) and self._boxes:
+            boxes = pd.concat(self._boxes, ignore_index=True)
+            # the boxes no confirmed track holds (the same box in the same frame)
+            held = boxes.merge(obs[["frame", *BOX]].drop_duplicates(), on=["frame", *BOX], how="left", indicator=True)
+            free = boxes[(held["_merge"] == "left_only").to_numpy()]
+            new = extend_tracks(obs, free, min_iou=self.second_match_iou)
+            obs = pd.concat([obs, new[obs.columns]], ignore_index=True)
+        return self.tracks.table(fps, max_gap=self.interpolate_gap_frames, observations=obs)
