@@ -17,6 +17,7 @@ import pandas as pd
 
 from topview.batch.tasks import clip_keys
 from topview.camera.select import camera_mode
+from topview.geo.heading import compass_disagreement
 from topview.io.manifest import Camera, Manifest
 
 #: what the day report does with a camera's road users when they cannot be placed on the map
@@ -36,7 +37,8 @@ def map_placement(camera: Camera | None) -> str:
     if not camera.has_position:
         return f"{OFF_MAP} (no lat/lon)"
     if camera.heading_deg is not None:
-        return f"heading_deg {camera.heading_deg:g}"
+        doubt = compass_disagreement(camera.heading_deg, camera.view)
+        return f"heading_deg {camera.heading_deg:g}" + (f" ({doubt})" if doubt else "")
     if cal is not None and cal.road_bearing_deg is not None:
         if camera_mode(cal) == "paper":  # its trapezoid measures no road direction to turn the bearing by
             return f"{OFF_MAP} (a road bearing needs a metric or surveyed camera, not paper mode)"
