@@ -129,6 +129,7 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert len(gpd.read_file(city, layer="proximity_events")) == cams["contact_events"].sum()
     cam_layer = gpd.read_file(day / f"{POSE.camera_id}.gpkg", layer="cameras")
     assert cam_layer["area_source"].iloc[0] == "camera model"
+    assert cam_layer["heading_source"].iloc[0] == "manifest" and cams["heading_source"].iloc[0] == "manifest"
     # how far the camera's calibration can be trusted travels with it to the GIS layer and the report
     calibration = json.loads((good / "calibration.json").read_text())
     assert cam_layer["calibration_confidence"].iloc[0] == pytest.approx(calibration["confidence"])

@@ -152,12 +152,14 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
             off_map.append(camera_id)
         attrs = {"clips": len(camera_runs)}
         # where the clips placed the camera (its lat/lon, or where its survey in a map CRS puts it), else the table's
-        pose = next((r.pose for r in camera_runs if r.pose is not None), None)
+        placed = next((r for r in camera_runs if r.pose is not None), None)
+        pose = placed.pose if placed is not None else None
         if pose is not None or (cam is not None and cam.has_position):
             lon, lat = pose[:2] if pose is not None else (cam.lon, cam.lat)
             e, n = lonlat_to_bng(lon, lat)
             attrs |= {"lon": lon, "lat": lat, "easting": float(e), "northing": float(n),
-                      "heading_deg": pose[2] if pose else None}
+                      "heading_deg": pose[2] if pose else None,
+                      "heading_source": placed.calibration.get("heading_source") or "" if placed else ""}
         if cam is not None:
             attrs |= {"name": cam.name or "", "view": cam.view or ""}
         attrs |= calibration_quality(camera_runs)

@@ -92,7 +92,8 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
     point = shapely.Point(e, n)
     summary = {
         "camera_id": camera_id, "name": cam.get("name", ""), "lon": cam.get("lon"), "lat": cam.get("lat"),
-        "easting": e, "northing": n, "heading_deg": cam.get("heading_deg"), "view": cam.get("view", ""),
+        "easting": e, "northing": n, "heading_deg": cam.get("heading_deg"),
+        "heading_source": cam.get("heading_source", ""), "view": cam.get("view", ""),
         "on_map": on_map, "clips": cam.get("clips", 0),
         "observations": len(pos), "tracks": int(pos["track_id"].nunique()) if len(pos) else 0,
         "people_observed": int(pos.loc[pos["class"] == "person", "track_id"].nunique()) if len(pos) else 0,

@@ -123,8 +123,9 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     hourly_cols = ["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",
                    "people_observed", "person_s", "contact_s"]
     hourly = hourly[hourly_cols] if len(hourly) else pd.DataFrame(columns=hourly_cols)
-    cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "clips", "observations", "tracks",
-                "people_observed", "people_exposed", "pair_instants", "contact_events", "contact_events_low",
+    cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "heading_deg", "heading_source",
+                "clips", "observations", "tracks", "people_observed", "people_exposed", "pair_instants",
+                "contact_events", "contact_events_low",
                 "contact_events_high", "pair_instants_low", "pair_instants_high", "contact_s",
                 "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips",
                 "implausible_speed_clips", "walking_mps", "camera_height_m", "camera_height_spread", "scale_rel_error",
