@@ -487,5 +487,8 @@ def test_plan_placement_agrees_with_what_the_night_then_maps(archive, tmp_path, 
     mapped = {p.parent.parent.name for p in (out / "runs").glob("*/*/tracks.parquet")
               if pd.read_parquet(p)["lon"].notna().any()}
     assert mapped == planned_on_map
+    # the paper-mode camera's run says why its road bearing placed nothing
+    paper_run = next((out / "runs" / CAMERAS[1].camera_id).glob("*/run.json"))
+    assert any("does not measure" in w for w in json.loads(paper_run.read_text())["warnings"])
     assert nightly(manifest, out, *args, "--dry-run") == 0
     assert f"{DAY}: 3 clips of 3 cameras: 0 would run, 3 done already" in capsys.readouterr().out

@@ -172,11 +172,16 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         lon, lat, heading = surveyed_pose
         heading_source = f"survey (calibration.ground_crs {override.ground_crs})" if viewed else \
             f"survey (calibration.ground_crs {override.ground_crs}; no camera fits it: the grid's north, not a view)"
-    elif heading is None and override is not None and override.road_bearing_deg is not None and road_yaw is not None:
-        heading, heading_source, problem = heading_from_road_bearing(override.road_bearing_deg,
-                                                                     override.road_bearing_of, road_yaw, obs)
-        if problem:
-            warnings.append(f"camera {camera.id}: {problem}")
+    elif heading is None and override is not None and override.road_bearing_deg is not None:
+        if road_yaw is None:  # the paper's trapezoid, or a bare homography, measures no road direction
+            warnings.append(f"camera {camera.id}: calibration.road_bearing_deg is turned by the road's direction in "
+                            "the view, which this clip's calibration does not measure (a metric or surveyed camera "
+                            "does): BEV metres only, no map coordinates")
+        else:
+            heading, heading_source, problem = heading_from_road_bearing(override.road_bearing_deg,
+                                                                         override.road_bearing_of, road_yaw, obs)
+            if problem:
+                warnings.append(f"camera {camera.id}: {problem}")
     if heading is not None and surveyed_pose is None and camera is not None:
         disagreement = compass_disagreement(heading, camera.view)
         if disagreement:
