@@ -299,3 +299,23 @@ def test_frame_stride_detects_every_third_frame_and_interpolates_the_rest(tmp_pa
         if len(g) and len(t):
             hits.append((iou_matrix(g, t).max(1) >= 0.7).mean())
     assert np.mean(hits) > 0.9, np.mean(hits)
+
+
+@needs_data
+def test_a_clip_with_no_road_users_says_why_it_has_no_calibration(tmp_path):
+    """A detector that finds nothing (an empty road at night): the run still writes its tables, and run.json says
+    that with nothing tracked there is nothing to place and no calibration.json."""
+    import yaml
+
+    if not CLIP_03601.exists():
+        pytest.skip("real clip not available (../shared absent)")
+    empty = tmp_path / "nothing.txt"
+    empty.write_text("")
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({"detector": {"model": f"replay:{empty}"}}))
+    assert main(["run", str(CLIP_03601), "--manifest", str(manifest), "--out", str(tmp_path / "out"),
+                 "--max-frames", "5", "--no-rerun", "-q"]) == 0
+    run = tmp_path / "out" / "00001.03601" / CLIP_03601.stem
+    assert pd.read_parquet(run / "tracks.parquet").empty and not (run / "calibration.json").exists()
+    warnings = json.loads((run / "run.json").read_text())["warnings"]
+    assert any("no road user was tracked in its 5 frames" in w for w in warnings), warnings

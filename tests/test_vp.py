@@ -543,3 +543,25 @@ def test_the_road_vp_is_chosen_on_the_horizon():
     assert max(elevations) > 6  # the off-horizon family is there...
     assert elevation_deg(g.vp, g.horizon, w, h) <= ON_HORIZON_DEG  # ...and not chosen
     assert g.vp[0] < w / 2 and g.vp[1] < h / 2, g.vp  # the street runs to the upper left
+
+
+def test_a_road_vp_far_from_where_the_traffic_points_is_warned_of():
+    """auto's road VP 90 deg from the motion VP (the cross street's lines chosen on a clip too short for its
+    trajectories to vote, as on 03601's first 20 frames) is named; within 30 deg, or against evidence too weak to
+    count, it is not."""
+    from topview.vp.auto import evidence_disagreement
+    from topview.vp.types import SceneGeometry, horizontal_line_through
+
+    def chosen(vp, **evidence):
+        vp = np.asarray(vp, float)
+        return SceneGeometry(vp, horizontal_line_through(vp), "auto", 0.3, evidence)
+
+    cross = [-33600.0, 181.0]  # far left: the road would run across the view
+    moving = {"vp": [226.0, 51.0], "confidence": 0.4}
+    said = evidence_disagreement(chosen(cross, motion=moving), 352, 288)
+    assert said is not None and "the features on the vehicles" in said and "[226, 51]" in said
+    assert evidence_disagreement(chosen([200.0, -70.0], motion=moving), 352, 288) is None  # ~8 deg apart
+    assert evidence_disagreement(chosen(cross, motion={**moving, "confidence": 0.1}), 352, 288) is None
+    tracked = {"vp": [226.0, 51.0], "confidence": 0.5}
+    assert "trajectories" in evidence_disagreement(chosen(cross, tracks=tracked), 352, 288)
+    assert evidence_disagreement(chosen(cross), 352, 288) is None  # no traffic evidence: nothing to hold it to

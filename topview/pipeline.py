@@ -203,6 +203,12 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     from topview.camera.visible import scale_m_per_px, visible_ground_polygon
 
     metric = mode != "paper" and getattr(calibration, "mode", "") != "paper"
+    if metric and getattr(calibration, "mode", "") == "metric":  # a survey or a homography does not rest on it
+        from topview.vp.auto import evidence_disagreement
+
+        doubt = evidence_disagreement(geometry, frame.shape[1], frame.shape[0])
+        if doubt:
+            warnings.append(doubt)
     area = visible_ground_polygon(calibration, frame.shape[1], frame.shape[0]) if metric else np.zeros((0, 2))
     # what each VP estimator said, beside what auto made of it (a user checking a camera wants both)
     evidence = {k: geometry.extra[k] for k in ("lines", "motion", "tracks", "cnn", "lines_vs_motion_deg",
@@ -370,6 +376,10 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
                             f"{tracer.stopped_at} only (geometry.motion_vp holds at most {tracer.max_points:,} "
                             f"positions)")
     calibration = None
+    if geometry and not len(tracks):
+        warnings.append(f"{info.path.name}: no road user was tracked in its {times.frames} frames: "
+                        "nothing to place, so no calibration.json (an empty road, or the detector sees nothing "
+                        "at this size or light)")
     if geometry and len(tracks):
         t0 = time.perf_counter()
         from topview.camera.view import clip_background

@@ -162,3 +162,28 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     if from_cnn is not None:
         return SceneGeometry(from_cnn.vp, from_cnn.horizon, "auto", from_cnn.confidence, evidence)
     return SceneGeometry(from_lines.vp, from_lines.horizon, "auto", 0.0, evidence)
+
+
+#: a road VP this far (deg, seen from the image's bottom centre) from where the traffic points is another
+#: direction's: on the 12 real night clips and the labelled ones the chosen VP is within 10 deg of both
+EVIDENCE_DISAGREE_DEG = 30.0
+
+
+def evidence_disagreement(geometry: SceneGeometry, width: int, height: int) -> str | None:
+    """A sentence where ``auto``'s road VP lies more than :data:`EVIDENCE_DISAGREE_DEG` from the trajectories' VP or
+    the motion VP it was given (each where confident enough to count), else None. Seen on the first 20 frames of
+    JamCam 03601: no trajectory to vote yet, the lines' strongest VP was the cross street's, 33,600 px to the left
+    (a road yaw of -88 deg), 85 deg from where the features on the cars moved."""
+    for key, label, floor in (("tracks", "the vehicles' trajectories", 0.15),
+                              ("motion", "the features on the vehicles", MIN_MOTION_CONFIDENCE)):
+        said = geometry.extra.get(key)
+        if not isinstance(said, dict) or said.get("confidence", 0.0) < floor:
+            continue
+        gap = ray_angle_deg(np.asarray(said["vp"], float), geometry.vp, width, height)
+        if gap > EVIDENCE_DISAGREE_DEG:
+            vp, other = np.round(geometry.vp).astype(int).tolist(), np.round(said["vp"]).astype(int).tolist()
+            return (f"the road VP {vp} is {gap:.0f} deg from where {label} point ({other}): the road's direction "
+                    "may be another road's (too little traffic to vote among the lines' directions), so this "
+                    "clip's BEV, speeds and heading are suspect; a longer clip, pooling the camera's clips "
+                    "(topview camera --pool) or a survey fixes it")
+    return None
