@@ -122,6 +122,12 @@ def cmd_camera(args: argparse.Namespace) -> int:
         log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
                     "are uncertain%s", stability["focal_ratio"], focal_copies(stability),
                     "; --save keeps it all the same" if args.save else "")
+    if out["mode"] == "metric":
+        from topview.vp.auto import evidence_disagreement
+
+        doubt = evidence_disagreement(geometry, frame.shape[1], frame.shape[0])
+        if doubt:
+            log.warning(doubt)
     if args.to_ground:
         try:
             pts = np.array([[float(v) for v in p.split(",")] for p in args.to_ground])
