@@ -368,25 +368,3 @@ def test_calibration_quality_of_a_camera_day():
                                               "camera_height_spread": None, "walking_mps": None}
     assert calibration_quality(runs[:1])["camera_height_spread"] is None  # one clip: nothing to disagree with
     assert calibration_quality(runs[1:2])["walking_mps"] is None  # two walkers say too little
-
-
-def test_the_report_names_a_heading_against_the_tfl_view_text(synth_clip, tmp_path):
-    """A heading_deg pointing the other way from the camera's view text (a bearing given the wrong way round) is
-    in the clip's run.json and, once, in the day report's problems; a heading that agrees with it is not."""
-    import yaml
-
-    _, clip = synth_clip
-    opposite = "South" if abs((POSE.heading_deg + 180) % 360 - 180) < 45 else "North"
-    for view, named in ((opposite, True), ("North" if opposite == "South" else "South", False)):
-        manifest = tmp_path / f"{view}.yaml"
-        manifest.write_text(yaml.safe_dump({
-            "cameras": [{"id": POSE.camera_id, "lat": POSE.lat, "lon": POSE.lon, "heading_deg": POSE.heading_deg,
-                         "view": f"{view} (twds the river)"}],
-            "detector": {"model": "replay:auto?noise=0.02&seed=3"}, "outputs": {"root": str(tmp_path / view)}}))
-        assert main(["run", str(clip.video), "--manifest", str(manifest), "--no-rerun", "-q"]) == 0
-        warnings = json.loads(next((tmp_path / view).glob("*/*/run.json")).read_text())["warnings"]
-        assert any("TfL's view text" in w for w in warnings) == named, warnings
-        assert main(["report", "--manifest", str(manifest), "--date", "2026-06-01",
-                     "--out", str(tmp_path / f"rep_{view}")]) == 0
-        html = (tmp_path / f"rep_{view}" / "2026-06-01" / "report.html").read_text()
-        assert html.count("TfL&#x27;s view text") + html.count("TfL's view text") == int(named)

@@ -17,7 +17,6 @@ import shapely
 from topview.analytics.camera_day import AnalyticsConfig, CameraAnalytics, analyse_camera
 from topview.analytics.positions import from_observations, seconds_since
 from topview.camera.calibrate import SCALE_ERROR_WARN
-from topview.geo.heading import compass_disagreement
 from topview.geo.transform import lonlat_to_bng
 from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, MIN_WALKERS, WALKING_BAND_MPS,
                                            outside_walking_band)
@@ -163,10 +162,6 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                       "heading_source": placed.calibration.get("heading_source") or "" if placed else ""}
         if cam is not None:
             attrs |= {"name": cam.name or "", "view": cam.view or ""}
-            surveyed = pose is not None and (placed.calibration.get("heading_source") or "").startswith("survey")
-            doubt = compass_disagreement(pose[2], cam.view) if pose is not None and not surveyed else None
-            if doubt:  # also in each clip's run.json; said once here, where the day's reader looks
-                problems.append(f"{camera_id}: {doubt}")
         attrs |= calibration_quality(camera_runs)
         if (attrs["camera_height_spread"] or 0) >= HEIGHT_SPREAD_WARN:
             heights = sorted(clip_heights(camera_runs))
