@@ -440,8 +440,9 @@ def test_plan_names_each_way_a_camera_is_placed_and_calibrated():
         ({**pos, "heading_deg": 90.0, "calibration": {"road_bearing_deg": 10.0}}, "heading_deg 90", "automatic metric"),
         ({**pos, "heading_deg": 10.0, "view": "South (Earls Court Road)"}, "heading_deg 10 (its heading 10 deg points "
          "170 deg away from what TfL's view text 'South (Earls Court Road)' says (180 deg): check heading_deg or "
-         "calibration.road_bearing_deg (the road's bearing the way the camera looks along it); a pan-tilt-zoom "
-         "preset may also have moved)", "automatic metric"),
+         "calibration.road_bearing_deg (the road's bearing the way the camera looks along it), unless the text is "
+         "from another time than the clip (presets move: half of TfL's compass words changed between its 2020 and "
+         "2024 metadata))", "automatic metric"),
         ({**pos, "heading_deg": 200.0, "view": "South (Earls Court Road)"}, "heading_deg 200", "automatic metric"),
         ({**pos, "calibration": {"road_bearing_deg": 10.0}}, "road bearing 10 along the view + each clip's road "
          "direction", "automatic metric"),

@@ -24,7 +24,9 @@ MIN_ALONG_M = 2.0
 #: the classes that keep to the carriageway's direction (people walk both ways on a one-way street)
 DIRECTED_CLASSES = ("car", "bus", "truck", "motorcycle", "bicycle")
 #: a heading more than this far from the view text's compass word is reported (a compass word names a quarter or
-#: an eighth of the circle, and presets drift; further than a right angle is the opposite half of the circle)
+#: an eighth of the circle; further than a right angle is the opposite half of the circle). A hint only: the texts
+#: move with the presets. Of the 334 cameras with a compass word both in TfL's 2020 dump and in its 2024 GeoJSON,
+#: 173 changed it by more than 45 deg
 COMPASS_DISAGREE_DEG = 90.0
 
 _POINT = {"north": 0.0, "south": 180.0, "east": 90.0, "west": 270.0, "n": 0.0, "s": 180.0, "e": 90.0, "w": 270.0}
@@ -96,8 +98,9 @@ def compass_disagreement(heading_deg: float, view_text: str) -> str | None:
         return None
     return (f"its heading {heading_deg:.0f} deg points {angle_between_deg(heading_deg, word):.0f} deg away from "
             f"what TfL's view text '{view_text}' says ({word:.0f} deg): check heading_deg or "
-            "calibration.road_bearing_deg (the road's bearing the way the camera looks along it); a pan-tilt-zoom "
-            "preset may also have moved")
+            "calibration.road_bearing_deg (the road's bearing the way the camera looks along it), unless the text is "
+            "from another time than the clip (presets move: half of TfL's compass words changed between its 2020 "
+            "and 2024 metadata)")
 
 
 def heading_from_road_bearing(road_bearing_deg: float, bearing_of: str, road_yaw_deg: float,
