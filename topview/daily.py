@@ -159,7 +159,7 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
             e, n = lonlat_to_bng(lon, lat)
             attrs |= {"lon": lon, "lat": lat, "easting": float(e), "northing": float(n),
                       "heading_deg": pose[2] if pose else None,
-                      "heading_source": placed.calibration.get("heading_source") or "" if placed else ""}
+                      "heading_source": (placed.calibration.get("heading_source") or "") if placed else ""}
         if cam is not None:
             attrs |= {"name": cam.name or "", "view": cam.view or ""}
         attrs |= calibration_quality(camera_runs)

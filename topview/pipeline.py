@@ -165,6 +165,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     heading = camera.heading_deg if camera is not None else None
     heading_source = "manifest" if heading is not None else None
     road_yaw = cal_evidence.get("road_yaw_deg")
+    bearing_given = override is not None and override.road_bearing_deg is not None
     surveyed_pose = cal_evidence.get("map_pose")
     if surveyed_pose is not None:  # a survey in a map CRS places the camera itself
         viewed = getattr(calibration, "ground_frame", None) is not None  # a fitted camera, not a bare homography
@@ -172,7 +173,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
         lon, lat, heading = surveyed_pose
         heading_source = f"survey (calibration.ground_crs {override.ground_crs})" if viewed else \
             f"survey (calibration.ground_crs {override.ground_crs}; no camera fits it: the grid's north, not a view)"
-    elif heading is None and override is not None and override.road_bearing_deg is not None:
+    elif heading is None and bearing_given:
         if road_yaw is None:  # the paper's trapezoid, or a bare homography, measures no road direction
             warnings.append(f"camera {camera.id}: calibration.road_bearing_deg is turned by the road's direction in "
                             "the view, which this clip's calibration does not measure (a metric or surveyed camera "
@@ -196,14 +197,14 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     elif lon is None or lat is None:
         warnings.append(f"camera {camera.id} has no lat/lon (in the manifest or TfL's metadata): BEV metres only, "
                         "no map coordinates")
-    elif heading is None and not (override is not None and override.road_bearing_deg is not None):
+    elif heading is None and not bearing_given:
         warnings.append(f"camera {camera.id} has no heading_deg and no calibration.road_bearing_deg: "
                         "BEV metres only, no map coordinates")
     obs = add_map_coordinates(obs, lon, lat, heading)
     from topview.camera.visible import scale_m_per_px, visible_ground_polygon
 
     metric = mode != "paper" and getattr(calibration, "mode", "") != "paper"
-    if metric and getattr(calibration, "mode", "") == "metric":  # a survey or a homography does not rest on it
+    if getattr(calibration, "mode", "") == "metric":  # a survey or a homography does not rest on the VP
         from topview.vp.auto import evidence_disagreement
 
         doubt = evidence_disagreement(geometry, frame.shape[1], frame.shape[0])

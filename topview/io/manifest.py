@@ -241,7 +241,6 @@ class TrackerSettings(_Strict):
     class_score_scale: dict[str, float] | None = Field(
         None, description="ByteTrack: class -> factor its boxes' scores are divided by before the thresholds, "
                           "e.g. {person: 0.5}")
-
     seed_inside_max: dict[str, float] | None = Field(
         None, description="ByteTrack: class -> the share of a new box's (or of the track's, the smaller) area inside "
                           "a track of its class matched in the same frame above which it starts no track (unset: "

@@ -60,7 +60,7 @@ class ByteTracker:
         self.tracks = TrackStore()
         self._frames_seen = 0
         self.extend = extend_tracks
-        self._boxes: list[pd.DataFrame] = []  # every box at or above low_score, for the offline extension
+        self._boxes: list[Detections] = []  # every box at or above low_score, for the offline extension
 
     def update(self, detections: Detections, frame: int, image_bgr: np.ndarray | None = None) -> None:
         t = self.tracks
@@ -69,10 +69,8 @@ class ByteTracker:
         high = np.flatnonzero(score >= self.high_score)
         low = np.flatnonzero((score >= self.low_score) & (score < self.high_score))
         if self.extend:
-            keep = score >= self.low_score
-            self._boxes.append(pd.DataFrame({"frame": frame, "score": detections.score[keep],
-                                             "class_id": detections.class_id[keep],
-                                             **{c: detections.xyxy_px[keep, i] for i, c in enumerate(BOX)}}))
+            kept = detections[score >= self.low_score]
+            self._boxes.append(Detections(np.full(len(kept), frame), kept.xyxy_px, kept.score, kept.class_id))
 
         # Stage 1: confirmed and lost tracks against high-score boxes.
         pool = np.flatnonzero(t.state != TENTATIVE)
@@ -123,7 +121,9 @@ class ByteTracker:
     def result(self, fps: float) -> pd.DataFrame:
         obs = self.tracks.observations()
         if self.extend and len(obs) and self._boxes:
-            boxes = pd.concat(self._boxes, ignore_index=True)
+            seen = Detections.concatenate(self._boxes)
+            boxes = pd.DataFrame({"frame": seen.frame, "score": seen.score, "class_id": seen.class_id,
+                                  **{c: seen.xyxy_px[:, i] for i, c in enumerate(BOX)}})
             # the boxes no confirmed track holds (the same box in the same frame)
             held = boxes.merge(obs[["frame", *BOX]].drop_duplicates(), on=["frame", *BOX], how="left", indicator=True)
             free = boxes[(held["_merge"] == "left_only").to_numpy()]

@@ -20,6 +20,8 @@ AGREE_DEG = 10.0  # tracks pick the VP family, lines pin it down; detector track
 #: 4 s) but up to 3-6 deg, where the lines are within 0.4; and 1.5 deg off the annotated traffic of JamCam 07355
 MOTION_AGREE_DEG = 5.0
 MIN_MOTION_CONFIDENCE = 0.2
+#: the trajectories' VP counts as a hint among the line VPs from this confidence
+MIN_TRACK_CONFIDENCE = 0.15
 
 
 def _through(horizon: np.ndarray, point: np.ndarray) -> np.ndarray:
@@ -110,7 +112,7 @@ def estimate_auto(image_bgr: np.ndarray, tracks: pd.DataFrame | None = None, cnn
     from_tracks = estimate_tracks(tracks, w, h) if tracks is not None and len(tracks) else None
     from_cnn = None
     hint = None
-    if from_tracks is not None and from_tracks.confidence > 0.15:
+    if from_tracks is not None and from_tracks.confidence > MIN_TRACK_CONFIDENCE:
         hint = from_tracks.vp
     elif cnn is not None and lens is None and from_lines.confidence < 0.3:
         # the CNN is coarse on real footage (see pipelines/evaluate_vp.py): it only steers weak line evidence
@@ -173,8 +175,8 @@ def evidence_disagreement(geometry: SceneGeometry, width: int, height: int) -> s
     """A sentence where ``auto``'s road VP lies more than :data:`EVIDENCE_DISAGREE_DEG` from the trajectories' VP or
     the motion VP it was given (each where confident enough to count), else None. Seen on the first 20 frames of
     JamCam 03601: no trajectory to vote yet, the lines' strongest VP was the cross street's, 33,600 px to the left
-    (a road yaw of -88 deg), 85 deg from where the features on the cars moved."""
-    for key, label, floor in (("tracks", "the vehicles' trajectories", 0.15),
+    (a road yaw of -88 deg), 102 deg from where the features on the cars moved."""
+    for key, label, floor in (("tracks", "the vehicles' trajectories", MIN_TRACK_CONFIDENCE),
                               ("motion", "the features on the vehicles", MIN_MOTION_CONFIDENCE)):
         said = geometry.extra.get(key)
         if not isinstance(said, dict) or said.get("confidence", 0.0) < floor:
