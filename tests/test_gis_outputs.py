@@ -149,6 +149,7 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
            "cameras' stated distance errors)" in html
     assert cam_layer["unstable_focal_clips"].iloc[0] == (not calibration["stability"]["stable"])
     assert cam_layer["prior_focal_clips"].iloc[0] == ("prior" in calibration["focal_source"])
+    assert cam_layer["moved_clips"].iloc[0] == 0 and cams["moved_clips"].iloc[0] == 0 and "moved_clips" in html
     assert cam_layer["implausible_speed_clips"].iloc[0] == (calibration["speed_check"]["implausible_share"] > 0.05)
     assert "implausible_speed_clips" in cams and "implausible_speed_clips" in html
     assert cams["unstable_focal_clips"].iloc[0] == cam_layer["unstable_focal_clips"].iloc[0]
@@ -353,17 +354,18 @@ def test_calibration_quality_of_a_camera_day():
             run({"confidence": 0.3, "camera_height_m": 10.0, "stability": {"stable": False},
                  "focal_source": "road VP and vertical VP",
                  "speed_check": {"implausible_share": 0.01, "walkers": 2, "walking_mps": 2.0},
-                 "scale_rel_error": 0.12, "along_road_rel_error": 0.2, "across_road_rel_error": 0.12}),
+                 "scale_rel_error": 0.12, "along_road_rel_error": 0.2, "across_road_rel_error": 0.12,
+                 "steady_view": {"start_frame": 0, "stop_frame": 159, "frames": 240, "moved_s": [[6.4, 6.4]]}}),
             run({"confidence": 0.5, "camera_height_m": 30.0, "scale_rel_error": None}), run({})]
     assert calibration_quality(runs) == {"calibration_confidence": 0.3, "scale_rel_error": 0.12,
                                          "along_road_rel_error": 0.3, "across_road_rel_error": 0.12,
-                                         "unstable_focal_clips": 1, "prior_focal_clips": 1,
+                                         "unstable_focal_clips": 1, "prior_focal_clips": 1, "moved_clips": 1,
                                          "implausible_speed_clips": 1, "camera_height_m": 10.0,
                                          "camera_height_spread": 30.0 / 8.0,
                                          "walking_mps": (6 * 1.0 + 2 * 2.0) / 8}  # weighted by walkers
     assert calibration_quality([run({})]) == {"calibration_confidence": None, "scale_rel_error": None,
                                               "along_road_rel_error": None, "across_road_rel_error": None,
-                                              "unstable_focal_clips": 0, "prior_focal_clips": 0,
+                                              "unstable_focal_clips": 0, "prior_focal_clips": 0, "moved_clips": 0,
                                               "implausible_speed_clips": 0, "camera_height_m": None,
                                               "camera_height_spread": None, "walking_mps": None}
     assert calibration_quality(runs[:1])["camera_height_spread"] is None  # one clip: nothing to disagree with

@@ -83,7 +83,8 @@ def clip_heights(runs: list[RunRecord]) -> list[float]:
 def calibration_quality(runs: list[RunRecord]) -> dict:
     """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
-    (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), how many
+    (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), in how
+    many the camera moved, so that only their longest steady view was placed (``steady_view``), how many
     gave more than a few speeds no road user can reach (``speed_check``: a wrong scale or horizon), the
     largest relative error a clip's size evidence states for its scale (``scale_rel_error``) and for its distances
     along and across the road with the focal length's share (``along_road_rel_error``: speeds too; and
@@ -104,6 +105,7 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
             "across_road_rel_error": worst("across_road_rel_error"),
             "unstable_focal_clips": sum(1 for c in records if (c.get("stability") or {}).get("stable") is False),
             "prior_focal_clips": sum(1 for c in records if "prior" in (c.get("focal_source") or "")),
+            "moved_clips": sum(1 for c in records if c.get("steady_view")),
             "implausible_speed_clips": sum(1 for c in records if (c.get("speed_check") or {}).get(
                 "implausible_share", 0.0) > IMPLAUSIBLE_WARN_SHARE),
             "walking_mps": _walking_mps(records),

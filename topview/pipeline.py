@@ -101,13 +101,16 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
 def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mode: str | None = None,
                    background: np.ndarray | None = None, class_sizes: dict | None = None,
                    motion: pd.DataFrame | None = None,
-                   dash_patterns: list[tuple[float, float]] | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
+                   dash_patterns: list[tuple[float, float]] | None = None,
+                   view_frames: tuple[int, int] | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
     """VP -> camera model -> Observations (3D boxes, BEV metres, speed, map coordinates) for one clip.
 
     ``background``: the clip's :func:`~topview.camera.view.clip_background` when the caller has it already;
     ``class_sizes``: the manifest's ``geometry.class_sizes_m``; ``motion``: the clip's feature tracks
     (:class:`~topview.vp.motion.FeatureTracer`), for the road VP; ``dash_patterns``: the manifest's
-    ``geometry.lane_dashes_m``.
+    ``geometry.lane_dashes_m``; ``view_frames`` (first, last): where the camera moved during the clip, the frames
+    of the view to calibrate (:func:`~topview.camera.steady.steady_view`; ``background`` is then that view's):
+    only their road users calibrate it and are placed.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
     from topview.camera import calibrate  # (its SCALE_ERROR_WARN looked up at run time)
@@ -124,8 +127,13 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     # the scene without its traffic and noise: see topview.camera.view
     frame = background if background is not None else clip_background(clip)
     override = camera.calibration if camera is not None else None
-    calibration, geometry = calibrate_clip(frame, tracks, override, mode, class_sizes=class_sizes, motion=motion,
-                                           dash_patterns=dash_patterns)
+    in_view, motion_in_view = tracks, motion
+    if view_frames is not None:
+        in_view = tracks[tracks["frame"].between(*view_frames)]
+        if motion is not None:
+            motion_in_view = motion[motion["frame"].between(*view_frames)]
+    calibration, geometry = calibrate_clip(frame, in_view, override, mode, class_sizes=class_sizes,
+                                           motion=motion_in_view, dash_patterns=dash_patterns)
     cal_evidence = getattr(calibration, "evidence", {})  # what the calibration rests on (a homography camera: none)
     camera_fit = cal_evidence.get("camera_fit")
     if camera_fit:  # a survey no camera fits: its points need a look
@@ -144,7 +152,8 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                         f"{scale_error:.0%} error on this clip's scale (calibration.json's scale_rel_error), so on "
                         "its distances and 2 m contacts; pooling the camera's clips (topview camera CLIP --pool ... "
                         "--save) or four or more surveyed points fix it")
-    obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes)
+    obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes,
+                             view_frames=view_frames)
     speeds = speed_check(obs)
     if speeds["implausible_share"] > IMPLAUSIBLE_WARN_SHARE:
         warnings.append(f"{speeds['implausible']} of {speeds['measured']} measured ground speeds are faster than "
@@ -385,16 +394,26 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
         t0 = time.perf_counter()
         from topview.camera.view import clip_background
 
+        from topview.camera.steady import steady_view
+
         try:
-            background = clip_background(info.path)  # decoded once: the view check and the calibration share it
-            camera, view_warnings = _camera_for_view(camera, manifest, info.path, background)
-            warnings += view_warnings
-            tracks, calibration, geo_warnings = geometry_stage(info.path, tracks, info.fps, camera,
-                                                               background=background,
-                                                               class_sizes=manifest.geometry.class_sizes_m,
-                                                               dash_patterns=manifest.geometry.lane_dashes_m,
-                                                               motion=tracer.points() if tracer else None)
-            warnings += geo_warnings
+            steady = steady_view(info.path, max_frames=times.frames)
+            if steady.moved:
+                warnings.append(steady.warning(info.path.name))
+                log.warning(warnings[-1])
+            if steady.usable:
+                # decoded once: the view check and the calibration share it
+                background = steady.background if steady.moved else clip_background(info.path)
+                camera, view_warnings = _camera_for_view(camera, manifest, info.path, background)
+                warnings += view_warnings
+                tracks, calibration, geo_warnings = geometry_stage(
+                    info.path, tracks, info.fps, camera, background=background,
+                    class_sizes=manifest.geometry.class_sizes_m, dash_patterns=manifest.geometry.lane_dashes_m,
+                    motion=tracer.points() if tracer else None,
+                    view_frames=(steady.start, steady.stop) if steady.moved else None)
+                warnings += geo_warnings
+                if steady.moved:
+                    calibration["steady_view"] = steady.as_json()
         except (ValueError, np.linalg.LinAlgError) as err:  # ClipError is a ValueError
             msg = f"{info.path.name}: geometry stage failed, tracks kept without BEV columns: {err}"
             log.warning(msg)

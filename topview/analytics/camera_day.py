@@ -105,6 +105,7 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "along_road_rel_error": cam.get("along_road_rel_error"),
         "across_road_rel_error": cam.get("across_road_rel_error"),
         "unstable_focal_clips": cam.get("unstable_focal_clips", 0), "prior_focal_clips": cam.get("prior_focal_clips", 0),
+        "moved_clips": cam.get("moved_clips", 0),
         "implausible_speed_clips": cam.get("implausible_speed_clips", 0), "walking_mps": cam.get("walking_mps"),
         "camera_height_m": cam.get("camera_height_m"), "camera_height_spread": cam.get("camera_height_spread"),
         "attribution": "Powered by TfL Open Data",

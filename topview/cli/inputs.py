@@ -81,6 +81,7 @@ def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: b
 
         return image, road_users_in_still(image, manifest), None
     frame = clip_background_once(path).copy()
+    steady = steady_view_once(path)
     if not with_tracks:
         return frame, None, None
     from topview.detect import make_detector
@@ -94,16 +95,36 @@ def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: b
         detector = make_detector(replay_for_clip(manifest.detector.model, path), manifest)
         tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
                                         max_frames=max_frames, tracer=tracer)
-    return frame, tracks, tracer.points() if tracer is not None else None
+    motion = tracer.points() if tracer is not None else None
+    if steady.moved:  # only the calibrated view's road users
+        tracks = tracks[tracks["frame"].between(steady.start, steady.stop)]
+        if motion is not None:
+            motion = motion[motion["frame"].between(steady.start, steady.stop)]
+    return frame, tracks, motion
+
+
+@lru_cache(maxsize=16)
+def steady_view_once(path: str):
+    """Where a clip's camera held still longest (:mod:`topview.camera.steady`), said on stderr where it moved;
+    a clip that held no view long enough is refused."""
+    from topview.camera.steady import steady_view
+
+    steady = steady_view(path)
+    if steady.moved:
+        print(f"warning: {steady.warning(Path(path).name)}", file=sys.stderr)
+        if not steady.usable:
+            raise ValueError(f"{path}: the camera moved throughout the clip; no steady view to calibrate")
+    return steady
 
 
 @lru_cache(maxsize=16)
 def clip_background_once(path: str):
     """A clip's median background, decoded once per command: it is calibrated on, and its signature is what
-    pooling checks and --save stores."""
+    pooling checks and --save stores. Where the camera moved during the clip, its longest steady view's."""
     from topview.camera.view import clip_background
 
-    return clip_background(path)
+    steady = steady_view_once(path)
+    return steady.background if steady.moved else clip_background(path)
 
 
 def clip_signature(path: str):

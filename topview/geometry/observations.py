@@ -24,6 +24,8 @@ SMOOTH_FRAMES = 12  # velocity over +-12 frames (about a second at 25 fps)
 MEDIAN_FRAMES = 9  # positions are median-filtered first: detector boxes jitter by a metre at 40 m
 IMPLAUSIBLE = "road direction (speed implausible)"
 STILL_IN_IMAGE = "road direction (speed unknown, box still in the image)"
+#: a row seen while the camera showed another view than the calibrated one (it moved during the clip)
+OTHER_VIEW = "none (another view: the camera moved)"
 #: a clip with more than this share of its measured speeds implausible warns that its calibration is wrong
 IMPLAUSIBLE_WARN_SHARE = 0.05
 #: how fast people walk: the median over walkers of each one's median speed is 1.52 and 1.50 m/s on ETH's and
@@ -136,7 +138,7 @@ def _mean_velocity(g: pd.DataFrame) -> pd.DataFrame:
 
 
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
-                       class_sizes: dict | None = None) -> pd.DataFrame:
+                       class_sizes: dict | None = None, view_frames: tuple[int, int] | None = None) -> pd.DataFrame:
     """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified); ``class_sizes``: the
     3D box sizes per class over the defaults (:func:`~topview.geometry.box3d.class_sizes`).
 
@@ -151,10 +153,14 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     ``ground_m_per_px`` says how precise each BEV position is (:func:`ground_m_per_px`). Speeds are measured
     only from ground points within :data:`MAX_GROUND_M_PER_PX`, and a speed faster than the road user's class can
     move is left unknown (``heading_source`` says "speed implausible").
+    ``view_frames`` (first, last): the frames of the view the calibration belongs to, where the camera moved
+    during the clip (:mod:`topview.camera.steady`); the rows outside them get no ground position, speed or 3D box
+    (``heading_source`` says :data:`OTHER_VIEW`).
     """
     frame = getattr(calibration, "ground_frame", None)
     if frame is not None:  # a surveyed camera: fitted in its own BEV; its survey's coordinates beside
-        obs = build_observations(tracks, dataclasses.replace(calibration, ground_frame=None), fps, vp_x, class_sizes)
+        obs = build_observations(tracks, dataclasses.replace(calibration, ground_frame=None), fps, vp_x, class_sizes,
+                                 view_frames)
         xy = frame.from_bev(obs[["x_m", "y_m"]].to_numpy(float))
         obs["survey_x_m"], obs["survey_y_m"] = xy[:, 0], xy[:, 1]
         return obs
@@ -169,15 +175,19 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         ground0 = calibration.canvas_to_ground(_bottom_centres(boxes))
     else:
         ground0 = calibration.to_ground(frame_foot)
+    other_view = np.zeros(len(obs), bool) if view_frames is None else \
+        ~obs["frame"].between(*view_frames).to_numpy()
+    ground0[other_view] = np.nan  # seen from another view than the calibrated one: nowhere known on the ground
     valid = np.isfinite(ground0).all(1)
     # a pixel of the frame, where the detector's box bottom jitters, in ground metres: speeds use the precise points
     m_per_px = ground_m_per_px(calibration.to_ground, frame_foot, None if lens is not None else ground0)
+    m_per_px[other_view] = np.nan
     metric = getattr(calibration, "mode", "") != "paper"  # the paper's BEV units are no metres
     precise = (m_per_px <= MAX_GROUND_M_PER_PX) | (not metric)
     cut = _cut_sides(obs, calibration)
     vx, vy, measured_here = _velocities(obs, ground0, valid & ~cut.any(1) & precise, fps)
     speed = np.hypot(vx, vy)  # NaN where a track shows too little to measure it
-    implausible = (speed > obs["class"].map(MAX_SPEED_MPS).fillna(np.inf).to_numpy(float)) & metric
+    implausible = (speed > obs["class"].map(MAX_SPEED_MPS).fillna(np.inf).to_numpy(float)) & metric & ~other_view
     speed[implausible] = np.nan
     vx[implausible] = vy[implausible] = np.nan
     # where the ground speed is unknown (a cut box, a point beyond the precision, an implausible speed), a box
@@ -189,11 +199,13 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     # scenes (metric, automatic) the two took the F1 of "stationary" within 40 m from 0.89 to 0.95 (recall 0.81 ->
     # 0.91, precision 0.99), at every range from 0.82 to 0.85
     still_in_image = (np.isnan(speed) | (~measured_here & (speed >= STATIONARY_MPS))) & (bound < STATIONARY_MPS)
-    speed[still_in_image] = np.nan
+    still_in_image &= ~other_view
+    speed[still_in_image | other_view] = np.nan  # (another view's rows could borrow their track's speed)
     vx[still_in_image] = vy[still_in_image] = np.nan
     stationary = (speed < STATIONARY_MPS) | still_in_image
     road_yaw = np.radians(calibration.evidence.get("road_yaw_deg") or 0.0)
     heading = np.where(stationary | np.isnan(speed), road_yaw, np.arctan2(vx, vy))
+    heading[other_view] = np.nan
     # 3D boxes of class size, fitted inside the 2D boxes, with the camera's scale fixed
     size = class_sizes_for(obs["class"], class_sizes)
     xy = np.full((len(obs), 2), np.nan)
@@ -215,8 +227,9 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     obs["orientation"] = _orientations(obs["track_id"].to_numpy(), boxes, vp_x, width)
     obs["heading_deg"] = np.degrees(heading)
     obs["heading_source"] = np.select(
-        [stationary & ~still_in_image, implausible, still_in_image, np.isnan(speed)],
-        ["road direction (stationary)", IMPLAUSIBLE, STILL_IN_IMAGE, "road direction (speed unknown)"], "track")
+        [other_view, stationary & ~still_in_image, implausible, still_in_image, np.isnan(speed)],
+        [OTHER_VIEW, "road direction (stationary)", IMPLAUSIBLE, STILL_IN_IMAGE, "road direction (speed unknown)"],
+        "track")
     obs["x_m"], obs["y_m"] = xy[:, 0], xy[:, 1]
     obs["corners_px"] = list(corners_px.reshape(-1, 16))
     obs["footprint_m"] = list(footprint.reshape(-1, 8))

@@ -1,0 +1,163 @@
+"""A camera that moves during a clip (topview.camera.steady): real JamCam clips stay one view; cuts between two
+real clips, and pans and zooms over one, are found; the pipeline calibrates and places only the steady view."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import DATA, LABELLED, needs_data
+from topview.camera.steady import steady_view
+from topview.geometry.observations import OTHER_VIEW
+from topview.io.mot import read_mot
+from topview.io.video import ClipReader
+
+CLIP_07355 = LABELLED / "videos" / "2019-06-28_13-02-51.477310_00001.07355.mp4"
+GT_07355 = LABELLED / "mot_gt" / "2019-06-28_13-02-51.477310_00001.07355.txt"
+CLIP_03601 = LABELLED / "videos" / "2019-06-28_13-02-35.503167_00001.03601.mp4"
+GT_03601 = LABELLED / "mot_gt" / "2019-06-28_13-02-35.503167_00001.03601.txt"
+FPS = 25.0
+
+pytestmark = needs_data
+
+
+def frames_of(clip, n=240) -> list[np.ndarray]:
+    with ClipReader(clip) as reader:
+        return [f.image_bgr for f in reader.frames(max_frames=n)]
+
+
+def write_clip(frames: list[np.ndarray], path) -> None:
+    import av
+
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=int(FPS))
+        stream.width, stream.height, stream.pix_fmt = frames[0].shape[1], frames[0].shape[0], "yuv420p"
+        for f in frames:
+            out.mux(stream.encode(av.VideoFrame.from_ndarray(f, format="bgr24")))
+        out.mux(stream.encode())
+
+
+def moved_view(frames, start: int, stop: int, dx: float = 0.0, dy: float = 0.0, zoom_from: float = 1.25,
+               zoom_to: float | None = None) -> list[np.ndarray]:
+    """The clip seen through a PTZ move between frames ``start`` and ``stop``: a crop of the frame enlarged
+    ``zoom_from`` times that pans by (dx, dy) px and zooms to ``zoom_to``."""
+    h, w = frames[0].shape[:2]
+    out = []
+    for i, f in enumerate(frames):
+        a = float(np.clip((i - start) / max(stop - start, 1), 0, 1))
+        z = zoom_from if zoom_to is None else zoom_from + a * (zoom_to - zoom_from)
+        big = cv2.resize(f, None, fx=z, fy=z, interpolation=cv2.INTER_LINEAR)
+        ox, oy = int(round(a * dx)), int(round(a * dy))
+        out.append(big[oy:oy + h, ox:ox + w].copy())
+    return out
+
+
+@pytest.mark.parametrize("clip", sorted((DATA / "jamcam_clips").glob("*.mp4")) + sorted((LABELLED / "videos").glob("*.mp4")),
+                         ids=lambda p: p.stem[-11:])
+def test_real_clips_hold_one_view(clip):
+    steady = steady_view(clip)
+    assert not steady.moved, steady.as_json()
+    assert (steady.start, steady.stop) == (0, steady.frames - 1)
+    assert steady.background is None  # the pipeline keeps its usual background
+
+
+def test_a_cut_between_two_cameras_is_found_at_its_frame(tmp_path):
+    a, b = frames_of(CLIP_07355), frames_of(CLIP_03601)
+    write_clip(a[:160] + b[160:], tmp_path / "cut.mp4")
+    steady = steady_view(tmp_path / "cut.mp4")
+    assert steady.moved_s == [(6.4, 6.4)]  # frame 160 at 25 fps, a cut with no motion before it
+    assert (steady.start, steady.stop) == (0, 159)
+    assert steady.usable
+    # the longer side wins
+    write_clip(a[:80] + b[80:], tmp_path / "cut_early.mp4")
+    later = steady_view(tmp_path / "cut_early.mp4")
+    assert (later.start, later.stop) == (80, 239)
+    # its background is the second camera's view
+    from topview.camera.view import background_signature, clip_background, view_similarity
+
+    assert view_similarity(background_signature(later.background), background_signature(clip_background(CLIP_03601))) > \
+        view_similarity(background_signature(later.background), background_signature(clip_background(CLIP_07355)))
+
+
+@pytest.mark.parametrize("move", [dict(start=100, stop=137, dx=60, dy=8), dict(start=100, stop=150, dx=20, dy=5),
+                                  dict(start=100, stop=125, zoom_from=1.0, zoom_to=1.4)],
+                         ids=["pan 60 px in 1.5 s", "pan 20 px in 2 s", "zoom 1.4x in 1 s"])
+def test_a_pan_or_zoom_is_left_out_of_the_steady_view(tmp_path, move):
+    frames = frames_of(CLIP_07355)
+    write_clip(moved_view(frames, **move), tmp_path / "moved.mp4")
+    steady = steady_view(tmp_path / "moved.mp4")
+    assert steady.moved
+    t0, t1 = move["start"] / FPS, move["stop"] / FPS
+    assert any(a <= t1 and b >= t0 for a, b in steady.moved_s), steady.moved_s  # said where it moved
+    inside = np.arange(steady.start, steady.stop + 1)
+    assert not ((inside > move["start"]) & (inside < move["stop"])).any(), steady.as_json()
+    assert steady.usable and steady.stop - steady.start >= 80
+
+
+def test_the_same_view_enlarged_without_moving_is_steady(tmp_path):
+    write_clip(moved_view(frames_of(CLIP_07355), 0, 1), tmp_path / "still.mp4")  # the move's resampling alone
+    assert not steady_view(tmp_path / "still.mp4").moved
+
+
+def _replay_table(parts, path):
+    """A MOT file of the ground truths of clip pieces: (mot path, first frame, stop frame, id offset)."""
+    rows = []
+    for mot, first, stop, offset in parts:
+        g = read_mot(mot)
+        g = g[(g["frame"] >= first) & (g["frame"] < stop)]
+        rows.append(np.column_stack([g["frame"] + 1, g["track_id"] + offset, g["x1"], g["y1"], g["x2"] - g["x1"],
+                                     g["y2"] - g["y1"], np.ones(len(g)), -np.ones((len(g), 3))]))
+    np.savetxt(path, np.vstack(rows), fmt="%d,%d,%.2f,%.2f,%.2f,%.2f,%d,%d,%d,%d")
+    return path
+
+
+def test_the_pipeline_calibrates_and_places_only_the_steady_view(tmp_path):
+    """07355 for 6.4 s, then camera 03601's view: the camera is 07355's, within 2.5 deg of the VP its annotated
+    tracks give, and 03601's road users are not placed through it."""
+    from topview.pipeline import run_clip
+    from topview.vp.tracks import estimate_tracks
+    from topview.vp.types import ray_angle_deg
+
+    a, b = frames_of(CLIP_07355), frames_of(CLIP_03601)
+    write_clip(a[:160] + b[160:], tmp_path / "cut.mp4")
+    mot = _replay_table([(GT_07355, 0, 160, 0), (GT_03601, 160, 240, 1000)], tmp_path / "cut.gt.txt")
+    result = run_clip(tmp_path / "cut.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}", write_rerun=False)
+    assert any("the camera moved during the clip" in w and "frames 0-159" in w for w in result.warnings)
+    cal = json.loads((result.out_dir / "calibration.json").read_text())
+    assert cal["steady_view"] == {"start_frame": 0, "stop_frame": 159, "frames": 240, "moved_s": [[6.4, 6.4]]}
+    truth = estimate_tracks(read_mot(GT_07355).assign(**{"class": "car"}), 352, 288, margin_frac=0.0,
+                            edge_cut=True).vp
+    assert ray_angle_deg(cal["vp"], truth, 352, 288) < 2.5
+    obs = pd.read_parquet(result.out_dir / "tracks.parquet")
+    after, before = obs[obs["frame"] >= 160], obs[obs["frame"] < 160]
+    assert len(after) > 500 and len(before) > 1000
+    assert after["x_m"].isna().all() and after["speed_mps"].isna().all() and not after["stationary"].any()
+    assert (after["heading_source"] == OTHER_VIEW).all()
+    assert np.isfinite(before["x_m"]).mean() > 0.95
+    assert (before["heading_source"] != OTHER_VIEW).all()
+
+
+def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
+    a, b = frames_of(CLIP_07355, 120), frames_of(CLIP_03601, 120)
+    write_clip(a[:40] + b[40:80] + a[80:120], tmp_path / "swinging.mp4")  # three 1.6 s views
+    steady = steady_view(tmp_path / "swinging.mp4")
+    assert steady.moved and not steady.usable
+    from topview.pipeline import run_clip
+
+    mot = _replay_table([(GT_07355, 0, 40, 0), (GT_03601, 40, 80, 1000), (GT_07355, 80, 120, 2000)],
+                        tmp_path / "swinging.gt.txt")
+    result = run_clip(tmp_path / "swinging.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}",
+                      write_rerun=False)
+    assert any("held no view for 2 s" in w for w in result.warnings)
+    assert not (result.out_dir / "calibration.json").exists()
+    obs = pd.read_parquet(result.out_dir / "tracks.parquet")
+    assert len(obs) > 300 and "x_m" not in obs  # the tracks are kept, unplaced
+
+
+def test_a_short_clip_that_never_moved_is_calibrated():
+    steady = steady_view(CLIP_07355, max_frames=30)  # 1.2 s, under the 2 s a moved camera's view needs
+    assert not steady.moved and steady.usable and (steady.start, steady.stop, steady.frames) == (0, 29, 30)
