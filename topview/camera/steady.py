@@ -65,10 +65,10 @@ class SteadyView:
     def warning(self, clip_name: str) -> str:
         spans = ", ".join(f"{a:.1f}-{b:.1f} s" if b > a else f"{a:.1f} s" for a, b in self.moved_s)
         if not self.usable:
-            return (f"{clip_name}: the camera moved during the clip (a PTZ pan or preset change at {spans}) and held "
+            return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {spans}) and held "
                     f"no view for {MIN_STEADY_S:g} s: nothing is calibrated; its tracks keep their image boxes, "
                     "with no ground positions")
-        return (f"{clip_name}: the camera moved during the clip (a PTZ pan or preset change at {spans}); frames "
+        return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {spans}); frames "
                 f"{self.start}-{self.stop} ({(self.stop - self.start + 1) / self.fps:.1f} s, the longest steady "
                 "view) are calibrated and placed, and the road users seen outside them keep their image boxes, with "
                 "no ground positions")
