@@ -61,7 +61,7 @@ def moved_view(frames, start: int, stop: int, dx: float = 0.0, dy: float = 0.0, 
 def test_real_clips_hold_one_view(clip):
     steady = steady_view(clip)
     assert not steady.moved, steady.as_json()
-    assert (steady.start, steady.stop) == (0, steady.frames - 1)
+    assert steady.spans == [(0, steady.frames - 1)]
     assert steady.background is None  # the pipeline keeps its usual background
 
 
@@ -70,12 +70,12 @@ def test_a_cut_between_two_cameras_is_found_at_its_frame(tmp_path):
     write_clip(a[:160] + b[160:], tmp_path / "cut.mp4")
     steady = steady_view(tmp_path / "cut.mp4")
     assert steady.moved_s == [(6.4, 6.4)]  # frame 160 at 25 fps, a cut with no motion before it
-    assert (steady.start, steady.stop) == (0, 159)
+    assert steady.spans == [(0, 159)]
     assert steady.usable
     # the longer side wins
     write_clip(a[:80] + b[80:], tmp_path / "cut_early.mp4")
     later = steady_view(tmp_path / "cut_early.mp4")
-    assert (later.start, later.stop) == (80, 239)
+    assert later.spans == [(80, 239)]
     # its background is the second camera's view
     from topview.camera.view import background_signature, clip_background, view_similarity
 
@@ -93,9 +93,9 @@ def test_a_pan_or_zoom_is_left_out_of_the_steady_view(tmp_path, move):
     assert steady.moved
     t0, t1 = move["start"] / FPS, move["stop"] / FPS
     assert any(a <= t1 and b >= t0 for a, b in steady.moved_s), steady.moved_s  # said where it moved
-    inside = np.arange(steady.start, steady.stop + 1)
+    inside = np.concatenate([np.arange(a, b + 1) for a, b in steady.spans])
     assert not ((inside > move["start"]) & (inside < move["stop"])).any(), steady.as_json()
-    assert steady.usable and steady.stop - steady.start >= 80
+    assert steady.usable and len(inside) >= 80
 
 
 def test_the_same_view_enlarged_without_moving_is_steady(tmp_path):
@@ -128,7 +128,7 @@ def test_the_pipeline_calibrates_and_places_only_the_steady_view(tmp_path):
     result = run_clip(tmp_path / "cut.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}", write_rerun=False)
     assert any("the camera moved during the clip" in w and "frames 0-159" in w for w in result.warnings)
     cal = json.loads((result.out_dir / "calibration.json").read_text())
-    assert cal["steady_view"] == {"start_frame": 0, "stop_frame": 159, "frames": 240, "moved_s": [[6.4, 6.4]]}
+    assert cal["steady_view"] == {"view_frames": [[0, 159]], "frames": 240, "moved_s": [[6.4, 6.4]]}
     truth = estimate_tracks(read_mot(GT_07355).assign(**{"class": "car"}), 352, 288, margin_frac=0.0,
                             edge_cut=True).vp
     assert ray_angle_deg(cal["vp"], truth, 352, 288) < 2.5
@@ -141,15 +141,35 @@ def test_the_pipeline_calibrates_and_places_only_the_steady_view(tmp_path):
     assert (before["heading_source"] != OTHER_VIEW).all()
 
 
+def test_a_camera_that_comes_back_to_its_view_is_placed_in_both_spans(tmp_path):
+    """07355's view, 03601's for 4 s, 07355's again (a PTZ camera back at its preset): 07355's 5.6 s win."""
+    from topview.pipeline import run_clip
+
+    a, b = frames_of(CLIP_07355), frames_of(CLIP_03601)
+    write_clip(a[:70] + b[70:170] + a[170:], tmp_path / "back.mp4")
+    steady = steady_view(tmp_path / "back.mp4")
+    assert steady.spans == [(0, 69), (170, 239)] and steady.moved_s == [(2.8, 2.8), (6.8, 6.8)]
+    mot = _replay_table([(GT_07355, 0, 70, 0), (GT_03601, 70, 170, 1000), (GT_07355, 170, 240, 0)],
+                        tmp_path / "back.gt.txt")
+    result = run_clip(tmp_path / "back.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}", write_rerun=False)
+    assert any("frames 0-69 and 170-239 (5.6 s, the view it held longest)" in w for w in result.warnings)
+    obs = pd.read_parquet(result.out_dir / "tracks.parquet")
+    away = obs["frame"].between(70, 169)
+    assert obs.loc[away, "x_m"].isna().all() and (obs.loc[away, "heading_source"] == OTHER_VIEW).all()
+    for span in ((0, 69), (170, 239)):
+        placed = obs[obs["frame"].between(*span)]
+        assert len(placed) > 300 and np.isfinite(placed["x_m"]).mean() > 0.95
+
+
 def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
     a, b = frames_of(CLIP_07355, 120), frames_of(CLIP_03601, 120)
-    write_clip(a[:40] + b[40:80] + a[80:120], tmp_path / "swinging.mp4")  # three 1.6 s views
+    c = frames_of(DATA / "jamcam_clips" / "00001.09731-clip4.mp4", 120)
+    write_clip(a[:40] + b[40:80] + c[80:120], tmp_path / "swinging.mp4")  # three cameras' views, 1.6 s each
     steady = steady_view(tmp_path / "swinging.mp4")
     assert steady.moved and not steady.usable
     from topview.pipeline import run_clip
 
-    mot = _replay_table([(GT_07355, 0, 40, 0), (GT_03601, 40, 80, 1000), (GT_07355, 80, 120, 2000)],
-                        tmp_path / "swinging.gt.txt")
+    mot = _replay_table([(GT_07355, 0, 40, 0), (GT_03601, 40, 80, 1000)], tmp_path / "swinging.gt.txt")
     result = run_clip(tmp_path / "swinging.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}",
                       write_rerun=False)
     assert any("held no view for 2 s" in w for w in result.warnings)
@@ -160,4 +180,4 @@ def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
 
 def test_a_short_clip_that_never_moved_is_calibrated():
     steady = steady_view(CLIP_07355, max_frames=30)  # 1.2 s, under the 2 s a moved camera's view needs
-    assert not steady.moved and steady.usable and (steady.start, steady.stop, steady.frames) == (0, 29, 30)
+    assert not steady.moved and steady.usable and (steady.spans, steady.frames) == ([(0, 29)], 30)

@@ -102,15 +102,15 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                    background: np.ndarray | None = None, class_sizes: dict | None = None,
                    motion: pd.DataFrame | None = None,
                    dash_patterns: list[tuple[float, float]] | None = None,
-                   view_frames: tuple[int, int] | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
+                   view_frames: list[tuple[int, int]] | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
     """VP -> camera model -> Observations (3D boxes, BEV metres, speed, map coordinates) for one clip.
 
     ``background``: the clip's :func:`~topview.camera.view.clip_background` when the caller has it already;
     ``class_sizes``: the manifest's ``geometry.class_sizes_m``; ``motion``: the clip's feature tracks
     (:class:`~topview.vp.motion.FeatureTracer`), for the road VP; ``dash_patterns``: the manifest's
-    ``geometry.lane_dashes_m``; ``view_frames`` (first, last): where the camera moved during the clip, the frames
-    of the view to calibrate (:func:`~topview.camera.steady.steady_view`; ``background`` is then that view's):
-    only their road users calibrate it and are placed.
+    ``geometry.lane_dashes_m``; ``view_frames`` ((first, last) spans): where the camera moved during the clip, the
+    frames of the view to calibrate (:func:`~topview.camera.steady.steady_view`; ``background`` is then that
+    view's): only their road users calibrate it and are placed.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
     from topview.camera import calibrate  # (its SCALE_ERROR_WARN looked up at run time)
@@ -129,9 +129,11 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     override = camera.calibration if camera is not None else None
     in_view, motion_in_view = tracks, motion
     if view_frames is not None:
-        in_view = tracks[tracks["frame"].between(*view_frames)]
+        from topview.camera.steady import frames_in
+
+        in_view = tracks[frames_in(tracks["frame"], view_frames)]
         if motion is not None:
-            motion_in_view = motion[motion["frame"].between(*view_frames)]
+            motion_in_view = motion[frames_in(motion["frame"], view_frames)]
     calibration, geometry = calibrate_clip(frame, in_view, override, mode, class_sizes=class_sizes,
                                            motion=motion_in_view, dash_patterns=dash_patterns)
     cal_evidence = getattr(calibration, "evidence", {})  # what the calibration rests on (a homography camera: none)
@@ -410,7 +412,7 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
                     info.path, tracks, info.fps, camera, background=background,
                     class_sizes=manifest.geometry.class_sizes_m, dash_patterns=manifest.geometry.lane_dashes_m,
                     motion=tracer.points() if tracer else None,
-                    view_frames=(steady.start, steady.stop) if steady.moved else None)
+                    view_frames=steady.spans if steady.moved else None)
                 warnings += geo_warnings
                 if steady.moved:
                     calibration["steady_view"] = steady.as_json()

@@ -4,8 +4,9 @@ records, and a camera model of one view is wrong for another: its road users wou
 The clip is sampled every 0.2 s. The camera moved between two samples 1 s apart where the phase correlation of the
 two frames finds the whole image shifted by more than :data:`MOVED_WIDTH_SHARE` of its width; the view was cut
 between two samples 0.2 s apart where their :func:`~topview.camera.view.background_signature` (without the
-median) correlate below :data:`CUT_SIMILARITY`. The runs of samples between are steady views; neighbours that
-show the same view (a large vehicle filled the frame for a moment) are joined, and the longest is the clip's.
+median) correlate below :data:`CUT_SIMILARITY`. The runs of samples between are steady; runs that show one view
+(a large vehicle filled the frame for a moment, or the camera came back to its preset) are one, and the view held
+longest is the clip's.
 
 Measured on the 12 real JamCam clips here (static cameras), frames compared 176 px wide: the largest 1 s shift
 is 1.16 px (0.66% of the width; 07355), the lowest 0.2 s similarity 0.83 (06600), where two views of different
@@ -31,6 +32,9 @@ LAG_S = 1.0
 MOVED_WIDTH_SHARE = 0.012
 #: two samples :data:`SAMPLE_S` apart correlating below this show different views (a preset change)
 CUT_SIMILARITY = 0.7
+#: two runs whose medians align (within the shift above) at a phase-correlation peak of this or more are one view
+#: (runs of one clip measured 0.20 or more, views of two cameras at most 0.15, and those 9.9 px apart or more)
+SAME_VIEW_PEAK = 0.15
 #: the shortest steady view worth calibrating
 MIN_STEADY_S = 2.0
 _WIDTH = 176  # frames are compared at this width (so the thresholds hold for any resolution), and fast
@@ -38,12 +42,12 @@ _WIDTH = 176  # frames are compared at this width (so the thresholds hold for an
 
 @dataclass
 class SteadyView:
-    """The clip's longest steady view: frames ``start``..``stop`` (inclusive) of its ``frames``; ``moved_s``
-    the (start, end) seconds where the camera moved or the view was cut (empty: it never did);
-    ``background``: the median of the view's sampled frames, where the camera moved."""
+    """The view the clip's camera held longest: its frame ``spans`` ((first, last) inclusive, in order; several
+    where the camera left the view and came back to it, as a PTZ camera returns to its preset) of the clip's
+    ``frames``; ``moved_s`` the (start, end) seconds where the camera moved or the view was cut (empty: it never
+    did); ``background``: the median of the view's sampled frames, where the camera moved."""
 
-    start: int
-    stop: int
+    spans: list[tuple[int, int]]
     frames: int
     fps: float
     moved_s: list[tuple[float, float]]
@@ -54,24 +58,37 @@ class SteadyView:
         return bool(self.moved_s)
 
     @property
+    def seconds(self) -> float:
+        return sum(b - a + 1 for a, b in self.spans) / self.fps
+
+    @property
     def usable(self) -> bool:
-        """A camera that never moved, or a steady view long enough to calibrate."""
-        return self.stop >= self.start and (not self.moved or (self.stop - self.start + 1) / self.fps >= MIN_STEADY_S)
+        """A camera that never moved, or a view held long enough to calibrate."""
+        return bool(self.spans) and (not self.moved or self.seconds >= MIN_STEADY_S)
 
     def as_json(self) -> dict:
-        return {"start_frame": self.start, "stop_frame": self.stop, "frames": self.frames,
+        return {"view_frames": [[a, b] for a, b in self.spans], "frames": self.frames,
                 "moved_s": [[round(a, 2), round(b, 2)] for a, b in self.moved_s]}
 
     def warning(self, clip_name: str) -> str:
-        spans = ", ".join(f"{a:.1f}-{b:.1f} s" if b > a else f"{a:.1f} s" for a, b in self.moved_s)
+        moves = ", ".join(f"{a:.1f}-{b:.1f} s" if b > a else f"{a:.1f} s" for a, b in self.moved_s)
         if not self.usable:
-            return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {spans}) and held "
-                    f"no view for {MIN_STEADY_S:g} s: nothing is calibrated; its tracks keep their image boxes, "
-                    "with no ground positions")
-        return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {spans}); frames "
-                f"{self.start}-{self.stop} ({(self.stop - self.start + 1) / self.fps:.1f} s, the longest steady "
-                "view) are calibrated and placed, and the road users seen outside them keep their image boxes, with "
-                "no ground positions")
+            return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {moves}) "
+                    f"and held no view for {MIN_STEADY_S:g} s: nothing is calibrated; its tracks keep their image "
+                    "boxes, with no ground positions")
+        frames = " and ".join(f"{a}-{b}" for a, b in self.spans)
+        return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {moves}); "
+                f"frames {frames} ({self.seconds:.1f} s, the view it held longest) are calibrated and placed, and "
+                "the road users seen outside them keep their image boxes, with no ground positions")
+
+
+def frames_in(frame, spans: list[tuple[int, int]]) -> np.ndarray:
+    """Which of the frame numbers ``frame`` lie in one of ``spans`` ((first, last), inclusive)."""
+    frame = np.asarray(frame)
+    inside = np.zeros(frame.shape, bool)
+    for a, b in spans:
+        inside |= (frame >= a) & (frame <= b)
+    return inside
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
@@ -82,13 +99,18 @@ def _gray(image: np.ndarray) -> np.ndarray:
 
 
 def _shift(a: np.ndarray, b: np.ndarray, window: np.ndarray) -> float:
-    (dx, dy), _ = cv2.phaseCorrelate(a, b, window)
-    return float(np.hypot(dx, dy))
+    return _phase(a, b, window)[0]
+
+
+def _phase(a: np.ndarray, b: np.ndarray, window: np.ndarray) -> tuple[float, float]:
+    """How far (px) the whole of ``b`` is shifted from ``a``, and the phase correlation's peak (0-1)."""
+    (dx, dy), peak = cv2.phaseCorrelate(a, b, window)
+    return float(np.hypot(dx, dy)), float(peak)
 
 
 def steady_segments(samples: list[np.ndarray], lag: int) -> list[tuple[int, int]]:
     """The steady runs of ``samples`` (grey frames at :data:`SAMPLE_S` spacing, already at ``_WIDTH``) as
-    (first, last) sample indices, inclusive, in order; same-view neighbours joined."""
+    (first, last) sample indices, inclusive, in order; neighbours of one view joined."""
     n = len(samples)
     if n < 2:
         return [(0, n - 1)] if n else []
@@ -126,11 +148,26 @@ def steady_segments(samples: list[np.ndarray], lag: int) -> list[tuple[int, int]
     return joined
 
 
+def view_groups(samples: list[np.ndarray], runs: list[tuple[int, int]]) -> list[int]:
+    """Which view each steady run shows: runs of one view (the camera came back to it) share a number."""
+    window = cv2.createHanningWindow(samples[0].shape[::-1], cv2.CV_32F)
+    limit = MOVED_WIDTH_SHARE * _WIDTH
+    group: list[int] = []
+    for k, run in enumerate(runs):
+        same = [group[j] for j in range(k) if _same_view(samples, runs[j], run, window, limit)]
+        group.append(same[0] if same else max(group, default=-1) + 1)
+    return group
+
+
 def _same_view(samples, a: tuple[int, int], b: tuple[int, int], window, limit: float) -> bool:
+    """Whether two runs of samples show one view: their medians align, with a clear peak or like signatures.
+    Traffic alone can take the signatures apart (07355's first and last 2.8 s correlate at 0.57, its queue
+    changed), but not the static scene's alignment (shifted 0.27 px, peak 0.20)."""
     ma = np.median(np.stack(samples[a[0]:a[1] + 1]), axis=0)
     mb = np.median(np.stack(samples[b[0]:b[1] + 1]), axis=0)
-    return (view_similarity(background_signature(ma), background_signature(mb)) >= SAME_VIEW_MIN
-            and _shift(ma, mb, window) <= limit)
+    shift, peak = _phase(ma, mb, window)
+    return shift <= limit and (peak >= SAME_VIEW_PEAK or
+                               view_similarity(background_signature(ma), background_signature(mb)) >= SAME_VIEW_MIN)
 
 
 def steady_view(path: Path | str, max_frames: int | None = None) -> SteadyView:
@@ -147,10 +184,11 @@ def steady_view(path: Path | str, max_frames: int | None = None) -> SteadyView:
         wanted = reader.info.frame_count if max_frames is None else min(max_frames, reader.info.frame_count)
         frames = reader.ended_early[0] if reader.ended_early is not None else wanted
     if not index:
-        return SteadyView(0, -1, 0, fps, [])
-    runs = steady_segments([_gray(c) for c in colour], max(1, round(LAG_S / SAMPLE_S)))
+        return SteadyView([], 0, fps, [])
+    samples = [_gray(c) for c in colour]
+    runs = steady_segments(samples, max(1, round(LAG_S / SAMPLE_S)))
     if len(runs) == 1 and runs[0] == (0, len(index) - 1):
-        return SteadyView(0, frames - 1, frames, fps, [])
+        return SteadyView([(0, frames - 1)], frames, fps, [])
     # frame spans: a run reaches the clip's ends where it holds its first or last sample
     spans = [(0 if a == 0 else index[a], frames - 1 if b == len(index) - 1 else index[b] + step - 1) for a, b in runs]
     covered = np.zeros(frames, bool)
@@ -158,11 +196,14 @@ def steady_view(path: Path | str, max_frames: int | None = None) -> SteadyView:
         covered[a:b + 1] = True
     moved = _gaps(covered, runs, index, fps)
     if not runs:
-        return SteadyView(0, -1, frames, fps, moved or [(0.0, (frames - 1) / fps)])
-    best = max(range(len(runs)), key=lambda k: spans[k][1] - spans[k][0])
-    a, b = runs[best]
-    background = np.median(np.stack(colour[a:b + 1]), axis=0).astype(np.uint8)
-    return SteadyView(spans[best][0], spans[best][1], frames, fps, moved, background)
+        return SteadyView([], frames, fps, moved or [(0.0, (frames - 1) / fps)])
+    group = np.array(view_groups(samples, runs))
+    length = np.array([b - a + 1 for a, b in spans])
+    best = max(set(group.tolist()), key=lambda g: length[group == g].sum())
+    held = [k for k in range(len(runs)) if group[k] == best]
+    picked = np.concatenate([np.arange(runs[k][0], runs[k][1] + 1) for k in held])
+    background = np.median(np.stack([colour[i] for i in picked]), axis=0).astype(np.uint8)
+    return SteadyView([spans[k] for k in held], frames, fps, moved, background)
 
 
 def _gaps(covered: np.ndarray, runs, index, fps: float) -> list[tuple[float, float]]:

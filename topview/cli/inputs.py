@@ -97,9 +97,11 @@ def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: b
                                         max_frames=max_frames, tracer=tracer)
     motion = tracer.points() if tracer is not None else None
     if steady.moved:  # only the calibrated view's road users
-        tracks = tracks[tracks["frame"].between(steady.start, steady.stop)]
+        from topview.camera.steady import frames_in
+
+        tracks = tracks[frames_in(tracks["frame"], steady.spans)]
         if motion is not None:
-            motion = motion[motion["frame"].between(steady.start, steady.stop)]
+            motion = motion[frames_in(motion["frame"], steady.spans)]
     return frame, tracks, motion
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from topview.camera.calibrate import direction_rel_error
+from topview.camera.steady import frames_in
 from topview.camera.visible import MAX_GROUND_M_PER_PX, ground_m_per_px
 from topview.classes import MAX_SPEED_MPS
 from topview.frame_edge import cut_sides
@@ -138,7 +139,8 @@ def _mean_velocity(g: pd.DataFrame) -> pd.DataFrame:
 
 
 def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: float,
-                       class_sizes: dict | None = None, view_frames: tuple[int, int] | None = None) -> pd.DataFrame:
+                       class_sizes: dict | None = None,
+                       view_frames: list[tuple[int, int]] | None = None) -> pd.DataFrame:
     """Add geometry columns to a Tracks table (a new DataFrame; the input is not modified); ``class_sizes``: the
     3D box sizes per class over the defaults (:func:`~topview.geometry.box3d.class_sizes`).
 
@@ -153,7 +155,7 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
     ``ground_m_per_px`` says how precise each BEV position is (:func:`ground_m_per_px`). Speeds are measured
     only from ground points within :data:`MAX_GROUND_M_PER_PX`, and a speed faster than the road user's class can
     move is left unknown (``heading_source`` says "speed implausible").
-    ``view_frames`` (first, last): the frames of the view the calibration belongs to, where the camera moved
+    ``view_frames`` ((first, last) spans): the frames of the view the calibration belongs to, where the camera moved
     during the clip (:mod:`topview.camera.steady`); the rows outside them get no ground position, speed or 3D box
     (``heading_source`` says :data:`OTHER_VIEW`).
     """
@@ -175,8 +177,7 @@ def build_observations(tracks: pd.DataFrame, calibration, fps: float, vp_x: floa
         ground0 = calibration.canvas_to_ground(_bottom_centres(boxes))
     else:
         ground0 = calibration.to_ground(frame_foot)
-    other_view = np.zeros(len(obs), bool) if view_frames is None else \
-        ~obs["frame"].between(*view_frames).to_numpy()
+    other_view = np.zeros(len(obs), bool) if view_frames is None else ~frames_in(obs["frame"].to_numpy(), view_frames)
     ground0[other_view] = np.nan  # seen from another view than the calibrated one: nowhere known on the ground
     valid = np.isfinite(ground0).all(1)
     # a pixel of the frame, where the detector's box bottom jitters, in ground metres: speeds use the precise points
