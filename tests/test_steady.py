@@ -159,6 +159,11 @@ def test_a_camera_that_comes_back_to_its_view_is_placed_in_both_spans(tmp_path):
     for span in ((0, 69), (170, 239)):
         placed = obs[obs["frame"].between(*span)]
         assert len(placed) > 300 and np.isfinite(placed["x_m"]).mean() > 0.95
+    # a reviewer of the recording reads it in its camera text
+    from topview.outputs.rerun_log import calibration_markdown
+
+    text = calibration_markdown(json.loads((result.out_dir / "calibration.json").read_text()))
+    assert "| **camera moved** | at 2.8 s, 6.8 s: only frames 0-69 and 170-239 calibrated and placed |" in text
 
 
 def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):

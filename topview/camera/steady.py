@@ -71,15 +71,24 @@ class SteadyView:
                 "moved_s": [[round(a, 2), round(b, 2)] for a, b in self.moved_s]}
 
     def warning(self, clip_name: str) -> str:
-        moves = ", ".join(f"{a:.1f}-{b:.1f} s" if b > a else f"{a:.1f} s" for a, b in self.moved_s)
+        moves = said_moves(self.moved_s)
         if not self.usable:
             return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {moves}) "
                     f"and held no view for {MIN_STEADY_S:g} s: nothing is calibrated; its tracks keep their image "
                     "boxes, with no ground positions")
-        frames = " and ".join(f"{a}-{b}" for a, b in self.spans)
         return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {moves}); "
-                f"frames {frames} ({self.seconds:.1f} s, the view it held longest) are calibrated and placed, and "
+                f"frames {said_spans(self.spans)} ({self.seconds:.1f} s, the view it held longest) are calibrated and placed, and "
                 "the road users seen outside them keep their image boxes, with no ground positions")
+
+
+def said_moves(moved_s) -> str:
+    """``moved_s`` as a reader reads it: "4.0-5.8 s, 6.4 s" (an instant is a cut)."""
+    return ", ".join(f"{a:.1f}-{b:.1f} s" if b > a else f"{a:.1f} s" for a, b in moved_s)
+
+
+def said_spans(spans) -> str:
+    """Frame spans as a reader reads them: "0-69 and 170-239"."""
+    return " and ".join(f"{a}-{b}" for a, b in spans)
 
 
 def frames_in(frame, spans: list[tuple[int, int]]) -> np.ndarray:

@@ -222,6 +222,12 @@ def calibration_markdown(calibration: dict) -> str:
                         f"{stability['focal_ratio']:.2f}x ({focal_copies(stability)})"))
     if calibration.get("lens"):
         rows.append(("lens", f"division model k = {calibration['lens']['k']:+.2f} (corrected)"))
+    steady = calibration.get("steady_view")
+    if steady:
+        from topview.camera.steady import said_moves, said_spans
+
+        rows.insert(1, ("**camera moved**", f"at {said_moves(steady['moved_s'])}: only frames "
+                                            f"{said_spans(steady['view_frames'])} calibrated and placed"))
     return "| | |\n|---|---|\n" + "".join(f"| {k} | {str(v).replace('|', '/')} |\n" for k, v in rows)
 
 
