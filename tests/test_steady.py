@@ -13,6 +13,7 @@ import pytest
 from conftest import DATA, LABELLED, needs_data
 from topview.camera.steady import steady_view
 from topview.geometry.observations import OTHER_VIEW
+from topview.io.manifest import parse_manifest
 from topview.io.mot import read_mot
 from topview.io.video import ClipReader
 
@@ -146,12 +147,14 @@ def test_a_camera_that_comes_back_to_its_view_is_placed_in_both_spans(tmp_path):
     from topview.pipeline import run_clip
 
     a, b = frames_of(CLIP_07355), frames_of(CLIP_03601)
-    write_clip(a[:70] + b[70:170] + a[170:], tmp_path / "back.mp4")
-    steady = steady_view(tmp_path / "back.mp4")
+    clip = tmp_path / "2019-06-28_13-02-51.000000_00001.07355.mp4"  # a TfL name: camera id and start time
+    write_clip(a[:70] + b[70:170] + a[170:], clip)
+    steady = steady_view(clip)
     assert steady.spans == [(0, 69), (170, 239)] and steady.moved_s == [(2.8, 2.8), (6.8, 6.8)]
     mot = _replay_table([(GT_07355, 0, 70, 0), (GT_03601, 70, 170, 1000), (GT_07355, 170, 240, 0)],
                         tmp_path / "back.gt.txt")
-    result = run_clip(tmp_path / "back.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}", write_rerun=False)
+    manifest = parse_manifest({"cameras": [{"id": "00001.07355", "lat": 51.5, "lon": -0.1}]})
+    result = run_clip(clip, manifest, out_root=tmp_path / "out", detector=f"replay:{mot}", write_rerun=False)
     assert any("frames 0-69 and 170-239 (5.6 s, the view it held longest)" in w for w in result.warnings)
     obs = pd.read_parquet(result.out_dir / "tracks.parquet")
     away = obs["frame"].between(70, 169)
@@ -164,6 +167,14 @@ def test_a_camera_that_comes_back_to_its_view_is_placed_in_both_spans(tmp_path):
 
     text = calibration_markdown(json.loads((result.out_dir / "calibration.json").read_text()))
     assert "| **camera moved** | at 2.8 s, 6.8 s: only frames 0-69 and 170-239 calibrated and placed |" in text
+    # ... and the day's report counts the clip and says what its counts leave out
+    from datetime import date
+
+    from topview.daily import analyse_day
+
+    day = analyse_day(manifest, date(2019, 6, 28), tmp_path / "report", runs_root=tmp_path / "out")
+    assert int(day.cameras.set_index("camera_id").loc["00001.07355", "moved_clips"]) == 1
+    assert any("00001.07355: the camera moved during 1 of its clips" in p for p in day.problems)
 
 
 def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):

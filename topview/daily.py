@@ -180,6 +180,10 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
             problems.append(f"{camera_id}: the size evidence of its clips (road users, lanes) disagrees, a "
                             f"{attrs['scale_rel_error']:.0%} error on its scale (calibration.json's scale_rel_error): "
                             "its distances and 2 m contacts are that uncertain; pool its clips or survey it")
+        if attrs["moved_clips"]:
+            problems.append(f"{camera_id}: the camera moved during {attrs['moved_clips']} of its clips (a PTZ pan, "
+                            "zoom or preset change): only the view each held longest was placed, so its counts "
+                            "leave out the rest of those clips")
         result = analyse_camera(pos, camera_id, origin, attrs, area, cfg, on_map=on_map)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
                                 {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})
