@@ -61,7 +61,7 @@ def moved_view(frames, start: int, stop: int, dx: float = 0.0, dy: float = 0.0, 
                          ids=lambda p: p.stem[-11:])
 def test_real_clips_hold_one_view(clip):
     steady = steady_view(clip)
-    assert not steady.moved, steady.as_json()
+    assert not steady.interrupted, steady.as_json()
     assert steady.spans == [(0, steady.frames - 1)]
     assert steady.background is None  # the pipeline keeps its usual background
 
@@ -91,7 +91,7 @@ def test_a_pan_or_zoom_is_left_out_of_the_steady_view(tmp_path, move):
     frames = frames_of(CLIP_07355)
     write_clip(moved_view(frames, **move), tmp_path / "moved.mp4")
     steady = steady_view(tmp_path / "moved.mp4")
-    assert steady.moved
+    assert steady.interrupted
     t0, t1 = move["start"] / FPS, move["stop"] / FPS
     assert any(a <= t1 and b >= t0 for a, b in steady.moved_s), steady.moved_s  # said where it moved
     inside = np.concatenate([np.arange(a, b + 1) for a, b in steady.spans])
@@ -99,9 +99,25 @@ def test_a_pan_or_zoom_is_left_out_of_the_steady_view(tmp_path, move):
     assert steady.usable and len(inside) >= 80
 
 
+def test_a_placeholder_card_is_no_view_however_long(tmp_path):
+    """3.6 s of 07355, then 6 s of TfL's real "camera unavailable" card (a real still): the card is longer, but
+    it is no view, and the clip's view is 07355's; a corrupt frame's smear likewise."""
+    from topview.camera.steady import _gray, shows_no_view
+
+    card = cv2.imread(str(DATA / "stills" / "failing_images" / "TfL-images_20200501_0520_00001.06592.jpg"))
+    smear = cv2.imread(str(DATA / "stills" / "failing_images" / "TfL-images_20200504_0240_00001.08859.jpg"))
+    assert shows_no_view(_gray(card)) and shows_no_view(_gray(smear))
+    frames = frames_of(CLIP_07355)
+    assert not any(shows_no_view(_gray(f)) for f in frames[::5])
+    write_clip(frames[:90] + [card] * 150, tmp_path / "card.mp4")
+    steady = steady_view(tmp_path / "card.mp4")
+    assert steady.spans == [(0, 89)] and steady.moved_s == [] and steady.no_view_s == [(3.6, 9.56)]
+    assert steady.usable and "it showed no view at 3.6-9.6 s (a TfL placeholder card" in steady.warning("c.mp4")
+
+
 def test_the_same_view_enlarged_without_moving_is_steady(tmp_path):
     write_clip(moved_view(frames_of(CLIP_07355), 0, 1), tmp_path / "still.mp4")  # the move's resampling alone
-    assert not steady_view(tmp_path / "still.mp4").moved
+    assert not steady_view(tmp_path / "still.mp4").interrupted
 
 
 def _replay_table(parts, path):
@@ -129,7 +145,7 @@ def test_the_pipeline_calibrates_and_places_only_the_steady_view(tmp_path):
     result = run_clip(tmp_path / "cut.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}", write_rerun=False)
     assert any("the camera moved during the clip" in w and "frames 0-159" in w for w in result.warnings)
     cal = json.loads((result.out_dir / "calibration.json").read_text())
-    assert cal["steady_view"] == {"view_frames": [[0, 159]], "frames": 240, "moved_s": [[6.4, 6.4]]}
+    assert cal["steady_view"] == {"view_frames": [[0, 159]], "frames": 240, "moved_s": [[6.4, 6.4]], "no_view_s": []}
     truth = estimate_tracks(read_mot(GT_07355).assign(**{"class": "car"}), 352, 288, margin_frac=0.0,
                             edge_cut=True).vp
     assert ray_angle_deg(cal["vp"], truth, 352, 288) < 2.5
@@ -182,7 +198,7 @@ def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
     c = frames_of(DATA / "jamcam_clips" / "00001.09731-clip4.mp4", 120)
     write_clip(a[:40] + b[40:80] + c[80:120], tmp_path / "swinging.mp4")  # three cameras' views, 1.6 s each
     steady = steady_view(tmp_path / "swinging.mp4")
-    assert steady.moved and not steady.usable
+    assert steady.interrupted and not steady.usable
     from topview.pipeline import run_clip
 
     mot = _replay_table([(GT_07355, 0, 40, 0), (GT_03601, 40, 80, 1000)], tmp_path / "swinging.gt.txt")
@@ -196,4 +212,4 @@ def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
 
 def test_a_short_clip_that_never_moved_is_calibrated():
     steady = steady_view(CLIP_07355, max_frames=30)  # 1.2 s, under the 2 s a moved camera's view needs
-    assert not steady.moved and steady.usable and (steady.spans, steady.frames) == ([(0, 29)], 30)
+    assert not steady.interrupted and steady.usable and (steady.spans, steady.frames) == ([(0, 29)], 30)

@@ -400,21 +400,21 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
 
         try:
             steady = steady_view(info.path, max_frames=times.frames)
-            if steady.moved:
+            if steady.interrupted:
                 warnings.append(steady.warning(info.path.name))
                 log.warning(warnings[-1])
             if steady.usable:
                 # decoded once: the view check and the calibration share it
-                background = steady.background if steady.moved else clip_background(info.path)
+                background = steady.background if steady.interrupted else clip_background(info.path)
                 camera, view_warnings = _camera_for_view(camera, manifest, info.path, background)
                 warnings += view_warnings
                 tracks, calibration, geo_warnings = geometry_stage(
                     info.path, tracks, info.fps, camera, background=background,
                     class_sizes=manifest.geometry.class_sizes_m, dash_patterns=manifest.geometry.lane_dashes_m,
                     motion=tracer.points() if tracer else None,
-                    view_frames=steady.spans if steady.moved else None)
+                    view_frames=steady.spans if steady.interrupted else None)
                 warnings += geo_warnings
-                if steady.moved:
+                if steady.interrupted:
                     calibration["steady_view"] = steady.as_json()
         except (ValueError, np.linalg.LinAlgError) as err:  # ClipError is a ValueError
             msg = f"{info.path.name}: geometry stage failed, tracks kept without BEV columns: {err}"

@@ -6,7 +6,8 @@ two frames finds the whole image shifted by more than :data:`MOVED_WIDTH_SHARE` 
 between two samples 0.2 s apart where their :func:`~topview.camera.view.background_signature` (without the
 median) correlate below :data:`CUT_SIMILARITY`. The runs of samples between are steady; runs that show one view
 (a large vehicle filled the frame for a moment, or the camera came back to its preset) are one, and the view held
-longest is the clip's.
+longest is the clip's. A sample showing no view (TfL's placeholder card, a corrupt frame: :func:`shows_no_view`)
+belongs to none.
 
 Measured on the 12 real JamCam clips here (static cameras), frames compared 176 px wide: the largest 1 s shift
 is 1.16 px (0.66% of the width; 07355), the lowest 0.2 s similarity 0.83 (06600), where two views of different
@@ -18,13 +19,14 @@ over one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from topview.camera.view import SAME_VIEW_MIN, background_signature, view_similarity
+from topview.io.images import MAX_FLAT_SHARE, MAX_REPEATED_ROW_SHARE
 
 SAMPLE_S = 0.2
 LAG_S = 1.0
@@ -45,17 +47,20 @@ class SteadyView:
     """The view the clip's camera held longest: its frame ``spans`` ((first, last) inclusive, in order; several
     where the camera left the view and came back to it, as a PTZ camera returns to its preset) of the clip's
     ``frames``; ``moved_s`` the (start, end) seconds where the camera moved or the view was cut (empty: it never
-    did); ``background``: the median of the view's sampled frames, where the camera moved."""
+    did), ``no_view_s`` those where the clip showed no view (a TfL placeholder card, a corrupt frame);
+    ``background``: the median of the view's sampled frames, where the view did not hold the whole clip."""
 
     spans: list[tuple[int, int]]
     frames: int
     fps: float
     moved_s: list[tuple[float, float]]
     background: np.ndarray | None = None
+    no_view_s: list[tuple[float, float]] = field(default_factory=list)
 
     @property
-    def moved(self) -> bool:
-        return bool(self.moved_s)
+    def interrupted(self) -> bool:
+        """The view did not hold the whole clip: the camera moved, or showed no view for a while."""
+        return bool(self.moved_s or self.no_view_s)
 
     @property
     def seconds(self) -> float:
@@ -64,19 +69,23 @@ class SteadyView:
     @property
     def usable(self) -> bool:
         """A camera that never moved, or a view held long enough to calibrate."""
-        return bool(self.spans) and (not self.moved or self.seconds >= MIN_STEADY_S)
+        return bool(self.spans) and (not self.interrupted or self.seconds >= MIN_STEADY_S)
 
     def as_json(self) -> dict:
         return {"view_frames": [[a, b] for a, b in self.spans], "frames": self.frames,
-                "moved_s": [[round(a, 2), round(b, 2)] for a, b in self.moved_s]}
+                "moved_s": [[round(a, 2), round(b, 2)] for a, b in self.moved_s],
+                "no_view_s": [[round(a, 2), round(b, 2)] for a, b in self.no_view_s]}
 
     def warning(self, clip_name: str) -> str:
-        moves = said_moves(self.moved_s)
+        what = " and ".join(
+            [f"the camera moved during the clip (a PTZ pan, zoom or preset change at {said_moves(self.moved_s)})"]
+            * bool(self.moved_s)
+            + [f"it showed no view at {said_moves(self.no_view_s)} (a TfL placeholder card or corrupt frames)"]
+            * bool(self.no_view_s))
         if not self.usable:
-            return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {moves}) "
-                    f"and held no view for {MIN_STEADY_S:g} s: nothing is calibrated; its tracks keep their image "
-                    "boxes, with no ground positions")
-        return (f"{clip_name}: the camera moved during the clip (a PTZ pan, zoom or preset change at {moves}); "
+            return (f"{clip_name}: {what}, and it held no view for {MIN_STEADY_S:g} s: nothing is calibrated; its "
+                    "tracks keep their image boxes, with no ground positions")
+        return (f"{clip_name}: {what}; "
                 f"frames {said_spans(self.spans)} ({self.seconds:.1f} s, the view it held longest) are calibrated and placed, and "
                 "the road users seen outside them keep their image boxes, with no ground positions")
 
@@ -107,6 +116,17 @@ def _gray(image: np.ndarray) -> np.ndarray:
     return g.astype(np.float32)
 
 
+def shows_no_view(gray: np.ndarray) -> bool:
+    """A sample (:func:`_gray`) that is a TfL placeholder card (one flat grey over :data:`MAX_FLAT_SHARE` of it) or
+    a corrupt frame (over :data:`MAX_REPEATED_ROW_SHARE` of its rows repeating the one above): the tests of
+    :func:`~topview.io.images.frame_problem` on the small grey frame (0.11 against 7.0 ms a frame here). On the 12 real clips' samples
+    the flat share is at most 0.047 and no row repeats; TfL's placeholder still 0.79, its corrupt one 0.47 of rows."""
+    levels = np.bincount(np.clip(np.rint(gray), 0, 255).astype(np.uint8).ravel(), minlength=256)
+    if levels.max() > MAX_FLAT_SHARE * gray.size:
+        return True
+    return bool((np.abs(np.diff(gray, axis=0)).mean(axis=1) < 0.5).mean() > MAX_REPEATED_ROW_SHARE)
+
+
 def _shift(a: np.ndarray, b: np.ndarray, window: np.ndarray) -> float:
     return _phase(a, b, window)[0]
 
@@ -117,12 +137,14 @@ def _phase(a: np.ndarray, b: np.ndarray, window: np.ndarray) -> tuple[float, flo
     return float(np.hypot(dx, dy)), float(peak)
 
 
-def steady_segments(samples: list[np.ndarray], lag: int) -> list[tuple[int, int]]:
+def steady_segments(samples: list[np.ndarray], lag: int, no_view: np.ndarray | None = None) -> list[tuple[int, int]]:
     """The steady runs of ``samples`` (grey frames at :data:`SAMPLE_S` spacing, already at ``_WIDTH``) as
-    (first, last) sample indices, inclusive, in order; neighbours of one view joined."""
+    (first, last) sample indices, inclusive, in order; neighbours of one view joined. ``no_view``: samples that
+    show none (:func:`shows_no_view`), in no run."""
     n = len(samples)
+    no_view = np.zeros(n, bool) if no_view is None else np.asarray(no_view, bool)
     if n < 2:
-        return [(0, n - 1)] if n else []
+        return [(0, n - 1)] if n and not no_view.any() else []
     window = cv2.createHanningWindow(samples[0].shape[::-1], cv2.CV_32F)
     limit = MOVED_WIDTH_SHARE * _WIDTH
     signatures = [background_signature(s) for s in samples]
@@ -132,10 +154,13 @@ def steady_segments(samples: list[np.ndarray], lag: int) -> list[tuple[int, int]
     moving = np.zeros(n, bool)
     lag = max(1, min(lag, n - 1))
     for i in range(n - lag):
+        if no_view[i] or no_view[i + lag]:
+            continue
         if view[i] == view[i + lag] and _shift(samples[i], samples[i + lag], window) > limit:
             # the steps of that second that moved their share (a static camera's jitter is not the move)
             j = i + np.flatnonzero(step[i:i + lag] > limit / lag)
             moving[j] = moving[j + 1] = True
+    moving |= no_view
     runs, start = [], None
     for i in range(n):
         if moving[i]:
@@ -195,24 +220,30 @@ def steady_view(path: Path | str, max_frames: int | None = None) -> SteadyView:
     if not index:
         return SteadyView([], 0, fps, [])
     samples = [_gray(c) for c in colour]
-    runs = steady_segments(samples, max(1, round(LAG_S / SAMPLE_S)))
+    no_view = np.array([shows_no_view(s) for s in samples])
+    runs = steady_segments(samples, max(1, round(LAG_S / SAMPLE_S)), no_view)
     if len(runs) == 1 and runs[0] == (0, len(index) - 1):
         return SteadyView([(0, frames - 1)], frames, fps, [])
     # frame spans: a run reaches the clip's ends where it holds its first or last sample
     spans = [(0 if a == 0 else index[a], frames - 1 if b == len(index) - 1 else index[b] + step - 1) for a, b in runs]
-    covered = np.zeros(frames, bool)
+    covered, blank = np.zeros(frames, bool), np.zeros(frames, bool)
     for a, b in spans:
         covered[a:b + 1] = True
-    moved = _gaps(covered, runs, index, fps)
+    for i in np.flatnonzero(no_view):
+        blank[index[i]:index[i] + step] = True
+    blank &= ~covered
+    moved = _gaps(covered | blank, runs, index, fps)
+    no_view_s = _gaps(~blank, [], index, fps)
     if not runs:
-        return SteadyView([], frames, fps, moved or [(0.0, (frames - 1) / fps)])
+        return SteadyView([], frames, fps, moved or ([] if no_view_s else [(0.0, (frames - 1) / fps)]),
+                          no_view_s=no_view_s)
     group = np.array(view_groups(samples, runs))
     length = np.array([b - a + 1 for a, b in spans])
     best = max(set(group.tolist()), key=lambda g: length[group == g].sum())
     held = [k for k in range(len(runs)) if group[k] == best]
     picked = np.concatenate([np.arange(runs[k][0], runs[k][1] + 1) for k in held])
     background = np.median(np.stack([colour[i] for i in picked]), axis=0).astype(np.uint8)
-    return SteadyView([spans[k] for k in held], frames, fps, moved, background)
+    return SteadyView([spans[k] for k in held], frames, fps, moved, background, no_view_s)
 
 
 def _gaps(covered: np.ndarray, runs, index, fps: float) -> list[tuple[float, float]]:

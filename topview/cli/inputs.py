@@ -96,7 +96,7 @@ def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: b
         tracks, _, _ = detect_and_track(reader, detector, make_tracker("bytetrack", manifest.tracker),
                                         max_frames=max_frames, tracer=tracer)
     motion = tracer.points() if tracer is not None else None
-    if steady.moved:  # only the calibrated view's road users
+    if steady.interrupted:  # only the calibrated view's road users
         from topview.camera.steady import frames_in
 
         tracks = tracks[frames_in(tracks["frame"], steady.spans)]
@@ -112,7 +112,7 @@ def steady_view_once(path: str):
     from topview.camera.steady import steady_view
 
     steady = steady_view(path)
-    if steady.moved:
+    if steady.interrupted:
         print(f"warning: {steady.warning(Path(path).name)}", file=sys.stderr)
         if not steady.usable:
             raise ValueError(f"{path}: the camera moved throughout the clip; no steady view to calibrate")
@@ -126,7 +126,7 @@ def clip_background_once(path: str):
     from topview.camera.view import clip_background
 
     steady = steady_view_once(path)
-    return steady.background if steady.moved else clip_background(path)
+    return steady.background if steady.interrupted else clip_background(path)
 
 
 def clip_signature(path: str):
