@@ -57,8 +57,10 @@ def moved_view(frames, start: int, stop: int, dx: float = 0.0, dy: float = 0.0, 
     return out
 
 
-@pytest.mark.parametrize("clip", sorted((DATA / "jamcam_clips").glob("*.mp4")) + sorted((LABELLED / "videos").glob("*.mp4")),
-                         ids=lambda p: p.stem[-11:])
+REAL_CLIPS = sorted((DATA / "jamcam_clips").glob("*.mp4")) + sorted((LABELLED / "videos").glob("*.mp4"))
+
+
+@pytest.mark.parametrize("clip", REAL_CLIPS, ids=lambda p: p.stem[-11:])
 def test_real_clips_hold_one_view(clip):
     steady = steady_view(clip)
     assert not steady.interrupted, steady.as_json()
@@ -80,8 +82,9 @@ def test_a_cut_between_two_cameras_is_found_at_its_frame(tmp_path):
     # its background is the second camera's view
     from topview.camera.view import background_signature, clip_background, view_similarity
 
-    assert view_similarity(background_signature(later.background), background_signature(clip_background(CLIP_03601))) > \
-        view_similarity(background_signature(later.background), background_signature(clip_background(CLIP_07355)))
+    seen = background_signature(later.background)
+    assert view_similarity(seen, background_signature(clip_background(CLIP_03601))) > \
+        view_similarity(seen, background_signature(clip_background(CLIP_07355)))
 
 
 @pytest.mark.parametrize("move", [dict(start=100, stop=137, dx=60, dy=8), dict(start=100, stop=150, dx=20, dy=5),

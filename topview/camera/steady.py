@@ -85,9 +85,9 @@ class SteadyView:
         if not self.usable:
             return (f"{clip_name}: {what}, and it held no view for {MIN_STEADY_S:g} s: nothing is calibrated; its "
                     "tracks keep their image boxes, with no ground positions")
-        return (f"{clip_name}: {what}; "
-                f"frames {said_spans(self.spans)} ({self.seconds:.1f} s, the view it held longest) are calibrated and placed, and "
-                "the road users seen outside them keep their image boxes, with no ground positions")
+        return (f"{clip_name}: {what}; frames {said_spans(self.spans)} ({self.seconds:.1f} s, the view it held "
+                "longest) are calibrated and placed, and the road users seen outside them keep their image boxes, "
+                "with no ground positions")
 
 
 def said_moves(moved_s) -> str:
@@ -119,8 +119,9 @@ def _gray(image: np.ndarray) -> np.ndarray:
 def shows_no_view(gray: np.ndarray) -> bool:
     """A sample (:func:`_gray`) that is a TfL placeholder card (one flat grey over :data:`MAX_FLAT_SHARE` of it) or
     a corrupt frame (over :data:`MAX_REPEATED_ROW_SHARE` of its rows repeating the one above): the tests of
-    :func:`~topview.io.images.frame_problem` on the small grey frame (0.11 against 7.0 ms a frame here). On the 12 real clips' samples
-    the flat share is at most 0.047 and no row repeats; TfL's placeholder still 0.79, its corrupt one 0.47 of rows."""
+    :func:`~topview.io.images.frame_problem` on the small grey frame (0.11 against 7.0 ms a frame here). On the
+    12 real clips' samples the flat share is at most 0.047 and no row repeats; TfL's placeholder still 0.79, its
+    corrupt one 0.47 of rows."""
     levels = np.bincount(np.clip(np.rint(gray), 0, 255).astype(np.uint8).ravel(), minlength=256)
     if levels.max() > MAX_FLAT_SHARE * gray.size:
         return True
