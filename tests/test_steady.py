@@ -193,7 +193,8 @@ def test_a_camera_that_comes_back_to_its_view_is_placed_in_both_spans(tmp_path):
 
     day = analyse_day(manifest, date(2019, 6, 28), tmp_path / "report", runs_root=tmp_path / "out")
     assert int(day.cameras.set_index("camera_id").loc["00001.07355", "moved_clips"]) == 1
-    assert any("00001.07355: the camera moved during 1 of its clips" in p for p in day.problems)
+    assert any("00001.07355: the camera moved (a PTZ pan, zoom or preset change) or showed no view during 1 of its "
+               "clips" in p for p in day.problems)
 
 
 def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):

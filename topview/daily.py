@@ -84,7 +84,8 @@ def calibration_quality(runs: list[RunRecord]) -> dict:
     """How far a camera-day's metric calibrations can be trusted, for the cameras layer: the least confident
     clip's confidence, how many clips' focal lengths moved under half a pixel of resampling
     (``calibration.json``'s ``stability``), how many took the field-of-view prior (stable, but a guess), in how
-    many the camera moved, so that only their longest steady view was placed (``steady_view``), how many
+    many the camera moved or showed no view for a while, so that only the view each held longest was placed
+    (``steady_view``), how many
     gave more than a few speeds no road user can reach (``speed_check``: a wrong scale or horizon), the
     largest relative error a clip's size evidence states for its scale (``scale_rel_error``) and for its distances
     along and across the road with the focal length's share (``along_road_rel_error``: speeds too; and
@@ -181,9 +182,9 @@ def analyse_day(manifest: Manifest, day: date, out_dir: Path | str, runs_root: P
                             f"{attrs['scale_rel_error']:.0%} error on its scale (calibration.json's scale_rel_error): "
                             "its distances and 2 m contacts are that uncertain; pool its clips or survey it")
         if attrs["moved_clips"]:
-            problems.append(f"{camera_id}: the camera moved during {attrs['moved_clips']} of its clips (a PTZ pan, "
-                            "zoom or preset change): only the view each held longest was placed, so its counts "
-                            "leave out the rest of those clips")
+            problems.append(f"{camera_id}: the camera moved (a PTZ pan, zoom or preset change) or showed no view "
+                            f"during {attrs['moved_clips']} of its clips: only the view each held longest was placed, "
+                            "so its counts leave out the rest of those clips")
         result = analyse_camera(pos, camera_id, origin, attrs, area, cfg, on_map=on_map)
         path = write_geopackage(out / f"{camera_id}.gpkg", result.layers,
                                 {"camera_id": camera_id, "date": f"{day:%Y-%m-%d}", "crs": "EPSG:27700"})

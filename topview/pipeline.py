@@ -394,9 +394,8 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
                         "at this size or light)")
     if geometry and len(tracks):
         t0 = time.perf_counter()
-        from topview.camera.view import clip_background
-
         from topview.camera.steady import steady_view
+        from topview.camera.view import clip_background
 
         try:
             steady = steady_view(info.path, max_frames=times.frames)

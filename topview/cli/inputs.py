@@ -109,13 +109,14 @@ def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: b
 def steady_view_once(path: str):
     """Where a clip's camera held still longest (:mod:`topview.camera.steady`), said on stderr where it moved;
     a clip that held no view long enough is refused."""
-    from topview.camera.steady import steady_view
+    from topview.camera.steady import MIN_STEADY_S, steady_view
 
     steady = steady_view(path)
     if steady.interrupted:
         print(f"warning: {steady.warning(Path(path).name)}", file=sys.stderr)
         if not steady.usable:
-            raise ValueError(f"{path}: the camera moved throughout the clip; no steady view to calibrate")
+            raise ValueError(f"{path}: no view held for {MIN_STEADY_S:g} s (the camera moved, or showed none): "
+                             "nothing to calibrate")
     return steady
 
 
