@@ -10,25 +10,18 @@ The patterns: the Czech ones on BrnoCompSpeed, and for the JamCam clips a guess 
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pandas as pd
 
-from bench_lens import best_of, print_table
+from bench_lens import best_of, data_and_repeats, print_table
 
-HERE = Path(__file__).resolve().parent
 CZECH = [(3.0, 6.0), (6.0, 12.0), (1.5, 1.5)]
 UK_GUESS = [(2.0, 7.0), (4.0, 5.0), (1.0, 5.0)]
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
-    ap.add_argument("--repeats", type=int, default=3)
-    args = ap.parse_args()
+    args = data_and_repeats(__doc__)
     from topview.camera.select import calibrate_clip
     from topview.camera.view import clip_background
 

@@ -25,6 +25,14 @@ def print_table(df: pd.DataFrame) -> None:
     print(df.to_string(index=False, float_format="{:.3f}".format))
 
 
+def data_and_repeats(doc: str) -> argparse.Namespace:
+    """The real-data benchmarks' two options: ``--data`` (the shared data folder) and ``--repeats`` (best of)."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
+    ap.add_argument("--repeats", type=int, default=3)
+    return ap.parse_args()
+
+
 def best_of(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
@@ -47,10 +55,7 @@ def real_frames(data: Path, brno_views: int | None = None) -> list[tuple[str, np
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
-    ap.add_argument("--repeats", type=int, default=3)
-    args = ap.parse_args()
+    args = data_and_repeats(__doc__)
     from topview.camera.lens import estimate_lens
     from topview.camera.select import calibrate_clip
 

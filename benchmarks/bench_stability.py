@@ -9,22 +9,14 @@ No tracks are given: the calibration's own cost, not that of the box fits.
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
-from bench_lens import best_of, print_table, real_frames
-
-HERE = Path(__file__).resolve().parent
+from bench_lens import best_of, data_and_repeats, print_table, real_frames
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
-    ap.add_argument("--repeats", type=int, default=3)
-    args = ap.parse_args()
+    args = data_and_repeats(__doc__)
     from topview.camera.select import calibrate_clip
     from topview.camera.stability import focal_stability
 

@@ -7,22 +7,14 @@ and what it finds on each.
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 
-from bench_lens import best_of, print_table
-
-HERE = Path(__file__).resolve().parent
+from bench_lens import best_of, data_and_repeats, print_table
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared" / "data")
-    ap.add_argument("--repeats", type=int, default=3)
-    args = ap.parse_args()
+    args = data_and_repeats(__doc__)
     from topview.camera.steady import SAMPLE_S, steady_view
     from topview.camera.view import clip_background
     from topview.io.video import ClipReader
