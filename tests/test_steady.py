@@ -109,9 +109,9 @@ def test_a_placeholder_card_is_no_view_however_long(tmp_path):
 
     card = cv2.imread(str(DATA / "stills" / "failing_images" / "TfL-images_20200501_0520_00001.06592.jpg"))
     smear = cv2.imread(str(DATA / "stills" / "failing_images" / "TfL-images_20200504_0240_00001.08859.jpg"))
-    assert shows_no_view(_gray(card)) and shows_no_view(_gray(smear))
+    assert shows_no_view(card, _gray(card)) and shows_no_view(smear, _gray(smear))
     frames = frames_of(CLIP_07355)
-    assert not any(shows_no_view(_gray(f)) for f in frames[::5])
+    assert not any(shows_no_view(f, _gray(f)) for f in frames[::5])
     write_clip(frames[:90] + [card] * 150, tmp_path / "card.mp4")
     steady = steady_view(tmp_path / "card.mp4")
     assert steady.spans == [(0, 89)] and steady.moved_s == [] and steady.no_view_s == [(3.6, 9.56)]
@@ -208,7 +208,7 @@ def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
     mot = _replay_table([(GT_07355, 0, 40, 0), (GT_03601, 40, 80, 1000)], tmp_path / "swinging.gt.txt")
     result = run_clip(tmp_path / "swinging.mp4", out_root=tmp_path / "out", detector=f"replay:{mot}",
                       write_rerun=False)
-    assert any("held no view for 2 s" in w for w in result.warnings)
+    assert any("held no view for 2 s or half the clip" in w for w in result.warnings)
     assert not (result.out_dir / "calibration.json").exists()
     obs = pd.read_parquet(result.out_dir / "tracks.parquet")
     assert len(obs) > 300 and "x_m" not in obs  # the tracks are kept, unplaced
@@ -217,3 +217,14 @@ def test_a_clip_that_holds_no_view_long_enough_is_not_calibrated(tmp_path):
 def test_a_short_clip_that_never_moved_is_calibrated():
     steady = steady_view(CLIP_07355, max_frames=30)  # 1.2 s, under the 2 s a moved camera's view needs
     assert not steady.interrupted and steady.usable and (steady.spans, steady.frames) == ([(0, 29)], 30)
+
+
+def test_a_synthetic_scene_flat_shaded_is_a_view(tmp_path):
+    """A 2 s synthetic 704x576 clip: its flat-shaded road is a third of the frame in one grey once averaged, but
+    it is a view, not TfL's placeholder card (as CI found when the test looked at the averaged copy)."""
+    from topview.synth import GeoPose, make_scene, render_clip
+
+    pose = GeoPose("90000.00301", "Synthetic: Aldwych", 51.5128, -0.1175, 80.0)
+    clip = render_clip(make_scene(503, frames=50, size=(704, 576)), tmp_path, pose)
+    steady = steady_view(clip.video)
+    assert not steady.interrupted and steady.spans == [(0, 49)], steady.as_json()

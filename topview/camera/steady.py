@@ -68,8 +68,10 @@ class SteadyView:
 
     @property
     def usable(self) -> bool:
-        """A camera that never moved, or a view held long enough to calibrate."""
-        return bool(self.spans) and (not self.interrupted or self.seconds >= MIN_STEADY_S)
+        """A camera that never moved, or a view held long enough to calibrate: :data:`MIN_STEADY_S`, or half of a
+        shorter clip."""
+        held = sum(b - a + 1 for a, b in self.spans)
+        return bool(self.spans) and (not self.interrupted or self.seconds >= MIN_STEADY_S or 2 * held >= self.frames)
 
     def as_json(self) -> dict:
         return {"view_frames": [[a, b] for a, b in self.spans], "frames": self.frames,
@@ -83,8 +85,8 @@ class SteadyView:
             + [f"it showed no view at {said_moves(self.no_view_s)} (a TfL placeholder card or corrupt frames)"]
             * bool(self.no_view_s))
         if not self.usable:
-            return (f"{clip_name}: {what}, and it held no view for {MIN_STEADY_S:g} s: nothing is calibrated; its "
-                    "tracks keep their image boxes, with no ground positions")
+            return (f"{clip_name}: {what}, and it held no view for {MIN_STEADY_S:g} s or half the clip: nothing is "
+                    "calibrated; its tracks keep their image boxes, with no ground positions")
         return (f"{clip_name}: {what}; frames {said_spans(self.spans)} ({self.seconds:.1f} s, the view it held "
                 "longest) are calibrated and placed, and the road users seen outside them keep their image boxes, "
                 "with no ground positions")
@@ -116,14 +118,18 @@ def _gray(image: np.ndarray) -> np.ndarray:
     return g.astype(np.float32)
 
 
-def shows_no_view(gray: np.ndarray) -> bool:
-    """A sample (:func:`_gray`) that is a TfL placeholder card (one flat grey over :data:`MAX_FLAT_SHARE` of it) or
-    a corrupt frame (over :data:`MAX_REPEATED_ROW_SHARE` of its rows repeating the one above): the tests of
-    :func:`~topview.io.images.frame_problem` on the small grey frame (0.11 against 7.0 ms a frame here). On the
-    12 real clips' samples the flat share is at most 0.047 and no row repeats; TfL's placeholder still 0.79, its
-    corrupt one 0.47 of rows."""
-    levels = np.bincount(np.clip(np.rint(gray), 0, 255).astype(np.uint8).ravel(), minlength=256)
-    if levels.max() > MAX_FLAT_SHARE * gray.size:
+def shows_no_view(image_bgr: np.ndarray, gray: np.ndarray) -> bool:
+    """A sample that is a TfL placeholder card (one flat colour over :data:`MAX_FLAT_SHARE` of it) or a corrupt
+    frame (over :data:`MAX_REPEATED_ROW_SHARE` of its rows repeating the one above): the tests of
+    :func:`~topview.io.images.frame_problem`, the colours counted on about 25,000 of the frame's pixels and the rows
+    on its small grey copy ``gray`` (:func:`_gray`), 0.6 against 7.0 ms a 352x288 frame. Counted on pixels, not on
+    an averaged copy: averaging makes a synthetic scene's flat-shaded road one grey (0.34 of a 704x576 frame at 176
+    px wide, 0.12 in colour on its pixels). The 12 real clips' samples are at most 0.028 one colour, no row repeats;
+    the 12 synthetic clips' 0.23; TfL's placeholder still 0.79, its corrupt one 0.47 of rows."""
+    step = max(2, int(np.sqrt(image_bgr.shape[0] * image_bgr.shape[1] / 25_000)))
+    b, g, r = (image_bgr[::step, ::step, k].astype(np.int32).ravel() for k in range(3))
+    colours = b << 16 | g << 8 | r
+    if np.unique(colours, return_counts=True)[1].max() > MAX_FLAT_SHARE * len(colours):
         return True
     return bool((np.abs(np.diff(gray, axis=0)).mean(axis=1) < 0.5).mean() > MAX_REPEATED_ROW_SHARE)
 
@@ -221,7 +227,7 @@ def steady_view(path: Path | str, max_frames: int | None = None) -> SteadyView:
     if not index:
         return SteadyView([], 0, fps, [])
     samples = [_gray(c) for c in colour]
-    no_view = np.array([shows_no_view(s) for s in samples])
+    no_view = np.array([shows_no_view(c, s) for c, s in zip(colour, samples)])
     runs = steady_segments(samples, max(1, round(LAG_S / SAMPLE_S)), no_view)
     if len(runs) == 1 and runs[0] == (0, len(index) - 1):
         return SteadyView([(0, frames - 1)], frames, fps, [])
