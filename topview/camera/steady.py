@@ -1,5 +1,5 @@
-"""Did the camera move during a clip? A PTZ JamCam can be panned, tilted or switched to another preset while it
-records, and a camera model of one view is wrong for another: its road users would be placed metres off.
+"""Did the camera move during a clip? A PTZ JamCam can be panned, tilted, zoomed or switched to another preset
+while it records, and a camera model of one view is wrong for another: its road users would be placed metres off.
 
 The clip is sampled every 0.2 s. The camera moved between two samples 1 s apart where the phase correlation of the
 two frames finds the whole image shifted by more than :data:`MOVED_WIDTH_SHARE` of its width; the view was cut
@@ -13,8 +13,8 @@ Measured on the 12 real JamCam clips here (static cameras), frames compared 176 
 is 1.16 px (0.66% of the width; 07355), the lowest 0.2 s similarity 0.83 (06600), where two views of different
 cameras correlate at most 0.54. A pan of 20 px of 352 over 2 s (a few degrees) shifts 5.1-5.9 px over 1 s on
 every clip, so :data:`MOVED_WIDTH_SHARE` (2.1 px) sits between. A drift slower than about 1% of the width a
-second is not seen. ``tests/test_steady.py`` checks the real clips, a cut between two of them, a pan and a zoom
-over one.
+second is not seen. ``tests/test_steady.py`` checks the real clips, cuts between two of them (and back), pans
+and a zoom over one, TfL's placeholder card and a flat-shaded synthetic scene.
 """
 
 from __future__ import annotations
