@@ -115,6 +115,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     """
     from topview.camera import calibrate  # (its SCALE_ERROR_WARN looked up at run time)
     from topview.camera.select import calibrate_clip
+    from topview.camera.steady import rows_in_view
     from topview.camera.view import clip_background
     from topview.camera.visible import MAX_GROUND_M_PER_PX
     from topview.classes import MAX_SPEED_MPS
@@ -127,15 +128,9 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     # the scene without its traffic and noise: see topview.camera.view
     frame = background if background is not None else clip_background(clip)
     override = camera.calibration if camera is not None else None
-    in_view, motion_in_view = tracks, motion
-    if view_frames is not None:
-        from topview.camera.steady import frames_in
-
-        in_view = tracks[frames_in(tracks["frame"], view_frames)]
-        if motion is not None:
-            motion_in_view = motion[frames_in(motion["frame"], view_frames)]
-    calibration, geometry = calibrate_clip(frame, in_view, override, mode, class_sizes=class_sizes,
-                                           motion=motion_in_view, dash_patterns=dash_patterns)
+    calibration, geometry = calibrate_clip(frame, rows_in_view(tracks, view_frames), override, mode,
+                                           class_sizes=class_sizes, motion=rows_in_view(motion, view_frames),
+                                           dash_patterns=dash_patterns)
     cal_evidence = getattr(calibration, "evidence", {})  # what the calibration rests on (a homography camera: none)
     camera_fit = cal_evidence.get("camera_fit")
     if camera_fit:  # a survey no camera fits: its points need a look

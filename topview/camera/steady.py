@@ -63,15 +63,19 @@ class SteadyView:
         return bool(self.moved_s or self.no_view_s)
 
     @property
+    def held_frames(self) -> int:
+        return sum(b - a + 1 for a, b in self.spans)
+
+    @property
     def seconds(self) -> float:
-        return sum(b - a + 1 for a, b in self.spans) / self.fps
+        return self.held_frames / self.fps
 
     @property
     def usable(self) -> bool:
         """A camera that never moved, or a view held long enough to calibrate: :data:`MIN_STEADY_S`, or half of a
         shorter clip."""
-        held = sum(b - a + 1 for a, b in self.spans)
-        return bool(self.spans) and (not self.interrupted or self.seconds >= MIN_STEADY_S or 2 * held >= self.frames)
+        return bool(self.spans) and (not self.interrupted or self.seconds >= MIN_STEADY_S
+                                     or 2 * self.held_frames >= self.frames)
 
     def as_json(self) -> dict:
         return {"view_frames": [[a, b] for a, b in self.spans], "frames": self.frames,
@@ -109,6 +113,13 @@ def frames_in(frame, spans: list[tuple[int, int]]) -> np.ndarray:
     for a, b in spans:
         inside |= (frame >= a) & (frame <= b)
     return inside
+
+
+def rows_in_view(table, spans: list[tuple[int, int]] | None):
+    """The rows of a per-frame table (tracks, feature points; None passes) in ``spans``; all where None."""
+    if table is None or spans is None:
+        return table
+    return table[frames_in(table["frame"], spans)]
 
 
 def _gray(image: np.ndarray) -> np.ndarray:

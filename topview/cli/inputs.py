@@ -97,11 +97,9 @@ def frame_and_tracks(path: str, manifest, max_frames: int | None, with_tracks: b
                                         max_frames=max_frames, tracer=tracer)
     motion = tracer.points() if tracer is not None else None
     if steady.interrupted:  # only the calibrated view's road users
-        from topview.camera.steady import frames_in
+        from topview.camera.steady import rows_in_view
 
-        tracks = tracks[frames_in(tracks["frame"], steady.spans)]
-        if motion is not None:
-            motion = motion[frames_in(motion["frame"], steady.spans)]
+        tracks, motion = rows_in_view(tracks, steady.spans), rows_in_view(motion, steady.spans)
     return frame, tracks, motion
 
 
