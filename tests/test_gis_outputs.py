@@ -370,3 +370,47 @@ def test_calibration_quality_of_a_camera_day():
                                               "camera_height_spread": None, "walking_mps": None}
     assert calibration_quality(runs[:1])["camera_height_spread"] is None  # one clip: nothing to disagree with
     assert calibration_quality(runs[1:2])["walking_mps"] is None  # two walkers say too little
+
+
+def test_map_labels_of_neighbouring_cameras_do_not_overlap(tmp_path):
+    """The day map labels its busiest cameras; five of the real night's cameras lie within 4 km of each other
+    (BNG metres of TfL's own positions), a few points apart on a map of London, so labels put at fixed sides of
+    their cameras overlapped each other and the markers. Each label must lie clear of the others, of every camera
+    marker and inside the axes, with its leader line to its own camera."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from topview.outputs.report import _text_extent, label_cameras
+
+    cams = pd.DataFrame({"camera_id": ["00001.07450", "00001.06592", "00001.07458", "00001.03601", "00001.03507",
+                                       "00001.06600", "00001.09731"],
+                         "easting": [529534.0, 529144.9, 529753.1, 531651.1, 533116.7, 525351.9, 520881.1],
+                         "northing": [180612.3, 180402.1, 180896.0, 180399.6, 180148.4, 178838.3, 195275.9],
+                         "events": [49, 17, 5, 11, 2, 1, 0]})
+    fig, ax = plt.subplots(figsize=(9, 8), dpi=110)
+    radius_pt = np.sqrt((30 + 400 * np.sqrt(cams["events"] / 49)) / np.pi)
+    ax.scatter(cams["easting"], cams["northing"], s=np.pi * radius_pt ** 2)
+    ax.set_xlim(503000, 559000)
+    ax.set_ylim(155000, 204000)
+    ax.set_aspect("equal")
+    fig.tight_layout()
+    top = cams.nlargest(5, "events")
+    labels = label_cameras(ax, top[["easting", "northing"]].to_numpy(), top["camera_id"].tolist(),
+                           cams[["easting", "northing"]].to_numpy(), radius_pt.to_numpy())
+    renderer = fig.canvas.get_renderer()
+    boxes = [_text_extent(a, renderer) for a in labels]  # the text, not its leader line
+    assert [a.get_text() for a in labels] == top["camera_id"].tolist()
+    assert [tuple(a.xy) for a in labels] == [tuple(p) for p in top[["easting", "northing"]].to_numpy()]
+    for i in range(len(boxes)):
+        for j in range(i):
+            assert not boxes[i].overlaps(boxes[j]), (labels[i].get_text(), labels[j].get_text())
+    frame = ax.get_window_extent(renderer)
+    markers = ax.transData.transform(cams[["easting", "northing"]].to_numpy())
+    for a, b in zip(labels, boxes):
+        assert frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1, a.get_text()
+        nearest = np.clip(markers, [b.x0, b.y0], [b.x1, b.y1])
+        clear = np.hypot(*(markers - nearest).T) >= radius_pt.to_numpy() * fig.dpi / 72
+        assert clear.all(), (a.get_text(), cams["camera_id"][~clear].tolist())
+    plt.close(fig)

@@ -30,6 +30,69 @@ def _nice_length(span_m: float) -> float:
     return float(max(m * base for m in (1, 2, 5) if m * base <= target) if target >= base else base)
 
 
+#: where a label may go, in points from its camera: rings at growing distances, eight directions each
+_LABEL_RINGS_PT = (10.0, 28.0, 48.0, 70.0)
+_LABEL_ANGLES = np.radians([45, -45, 135, -135, 0, 180, 90, -90])
+
+
+def label_cameras(ax, xy: np.ndarray, texts: list[str], markers_xy: np.ndarray, markers_radius_pt: np.ndarray) -> list:
+    """Label the cameras at ``xy`` (data coordinates, most important first), each at the first place on
+    :data:`_LABEL_RINGS_PT` where its text overlaps no label placed before it, no camera marker (circles of
+    ``markers_radius_pt``) and stays inside the axes, with a leader line to its camera: a city's busiest cameras
+    sit a few hundred metres apart, a few points on the map, so labels at fixed sides overlapped. Falls back to
+    the least crowded place when none is free. Returns the annotations."""
+    fig = ax.figure
+    renderer = fig.canvas.get_renderer()
+    to_px = ax.transData.transform
+    pt = fig.dpi / 72.0
+    marker_px = to_px(markers_xy) if len(markers_xy) else np.zeros((0, 2))
+    marker_r = np.asarray(markers_radius_pt, float) * pt
+    axes_box = ax.get_window_extent(renderer)
+    placed, labels = [], []
+    for (x, y), text in zip(xy, texts):
+        ann = ax.annotate(text, (x, y), xytext=(0, 0), textcoords="offset points", fontsize=7, zorder=4,
+                          arrowprops=dict(arrowstyle="-", lw=0.5, color="0.3", shrinkA=0, shrinkB=2))
+        best = None
+        for radius in _LABEL_RINGS_PT:
+            for angle in _LABEL_ANGLES:
+                dx, dy = radius * np.cos(angle), radius * np.sin(angle)
+                ann.set_position((dx, dy))
+                ann.set_horizontalalignment("left" if dx > 1 else "right" if dx < -1 else "center")
+                ann.set_verticalalignment("bottom" if dy > 1 else "top" if dy < -1 else "center")
+                box = _text_extent(ann, renderer)
+                clash = sum(box.overlaps(b) for b in placed) + _box_hits_circles(box, marker_px, marker_r)
+                inside = (box.x0 >= axes_box.x0 and box.x1 <= axes_box.x1 and box.y0 >= axes_box.y0
+                          and box.y1 <= axes_box.y1)
+                cost = (clash + (0 if inside else 100), radius)
+                if best is None or cost < best[0]:
+                    best = (cost, (dx, dy), ann.get_horizontalalignment(), ann.get_verticalalignment(), box)
+            if best[0][0] == 0:
+                break
+        _, position, ha, va, box = best
+        ann.set_position(position)
+        ann.set_horizontalalignment(ha)
+        ann.set_verticalalignment(va)
+        placed.append(box)
+        labels.append(ann)
+    return labels
+
+
+def _text_extent(annotation, renderer):
+    """An annotation's text in display pixels, without its leader line (which runs to the camera)."""
+    from matplotlib.text import Text
+
+    annotation.update_positions(renderer)  # places the text's transform at its offset from the point
+    return Text.get_window_extent(annotation, renderer)
+
+
+def _box_hits_circles(box, centres: np.ndarray, radii: np.ndarray) -> int:
+    """How many circles (display pixels) a text's window extent overlaps."""
+    if not len(centres):
+        return 0
+    nearest = np.clip(centres, [box.x0, box.y0], [box.x1, box.y1])
+    return int((np.hypot(*(centres - nearest).T) < radii).sum())
+
+
 def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None, title: str) -> Path:
     """Cameras sized and coloured by contact events, over every known camera (grey), with scale bar and north."""
     import matplotlib
@@ -47,11 +110,6 @@ def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None,
                     lw=0.6, zorder=3, vmin=0, vmax=max(ev.max(), 1.0), label="analysed cameras")
     fig.colorbar(sc, ax=ax, shrink=0.7, label="contact events (< threshold) per day")
     top = cameras.nlargest(min(5, len(cameras)), "contact_events")
-    # each label to another side of its camera: neighbouring cameras a few hundred metres apart overlap at 6 pt
-    sides = [(6, 6), (6, -12), (-62, 6), (-62, -12), (6, 18)]
-    for (e, n, cam_id), offset in zip(top[["easting", "northing", "camera_id"]].itertuples(index=False), sides):
-        ax.annotate(str(cam_id), (e, n), xytext=offset, textcoords="offset points", fontsize=7, zorder=4,
-                    arrowprops=dict(arrowstyle="-", lw=0.5, color="0.3", shrinkA=0, shrinkB=2))  # whose label
     pts = cameras[["easting", "northing"]].to_numpy(float)
     if background is not None and len(background):
         pts = np.vstack([pts, background[["easting", "northing"]].to_numpy(float)])
@@ -74,6 +132,9 @@ def draw_map(path: Path, cameras: pd.DataFrame, background: pd.DataFrame | None,
     ax.set_title(title, fontsize=11)
     ax.legend(loc="upper left", fontsize=8, markerscale=0.5)
     fig.tight_layout()
+    # labels last, on the final layout: their clashes are measured in the figure's pixels
+    label_cameras(ax, top[["easting", "northing"]].to_numpy(float), top["camera_id"].astype(str).tolist(),
+                  cameras[["easting", "northing"]].to_numpy(float), np.sqrt(size / np.pi))
     fig.text(0.99, 0.01, ATTRIBUTION + " · north arrow: grid north", ha="right", va="bottom", fontsize=7)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
