@@ -42,7 +42,8 @@ import numpy as np
 import pandas as pd
 
 from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, state_distance_errors, unit_camera
-from topview.camera.dashes import dashed_lines, pattern_duties
+from topview.camera.dashes import dashed_lines, pattern_duties, under_camera
+from topview.camera.focal_fit import refine_focal
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
@@ -148,6 +149,12 @@ PERTURBATIONS = {
 }
 
 
+def _refined(cal) -> str:
+    """", the broken lines against the other sizes take f to 2638 px": where topview.camera.focal_fit moved it."""
+    fit = cal.evidence.get("focal_fit")
+    return f", the broken lines against the other sizes take f to {cal.camera.focal_px:.0f} px" if fit else ""
+
+
 def brno(still_input_size: int | None = None, perturb: str | None = None, width: int | None = None) -> pd.DataFrame:
     """``width``: each still (its mask and its pairs' points) resampled to this many pixels wide first, e.g. 352 for
     JamCam's resolution, where the zenith's segments are a few pixels long."""
@@ -197,9 +204,21 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         ours_lane = ground_distances(ours_with(lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         ours_car = ground_distances(ours_with(class_sizes=local_cars), p1, p2)
         ours_both = ground_distances(ours_with(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
-        czech = partial(ours_with, dashed_lines=dashed, dash_patterns=CZECH_DASHES_M)
+        def czech(**given):
+            """Ours with the Czech broken lines given, as the pipeline calibrates with them: where the lines and the
+            other sizes disagree, at the focal length that makes them agree (topview.camera.focal_fit)"""
+            c = ours_with(dashed_lines=dashed, dash_patterns=CZECH_DASHES_M, **given)
+            state_distance_errors(c, stability.ratio)  # the same zenith, so the same focal length
+
+            def at_focal(focal_px):
+                cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=focal_px)
+                return calibrate_metric(
+                    g.vp, g.horizon, w, h, tracks=vehicles, focal_px=focal_px,
+                    lane_offsets_unit=lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask),
+                    dashed_lines=[under_camera(d, cam_f) for d in dashed], dash_patterns=CZECH_DASHES_M, **given)
+            return refine_focal(c, at_focal)
+
         cal_dash = czech()
-        state_distance_errors(cal_dash, stability.ratio)  # the same zenith, so the same focal length
         ours_dash = ground_distances(cal_dash, p1, p2)
         ours_local = ground_distances(czech(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         # what `topview camera screen.png` gives: the pipeline's own calibration (auto VP, lens check), with the
@@ -273,8 +292,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
               f"h={cal.camera.height_m:.2f} m "
               f"({cal.evidence['scale_source']}), lens k {lens_check.k:+.2f} ({'would be corrected' if lens_check.applied else 'pinhole'}), "
               f"mean err ours {relative_errors(ours, true).mean():.1%} "
-              f"(with the Czech lane dashes {relative_errors(ours_dash, true).mean():.1%}), "
-              f"Dubska {relative_errors(theirs, true).mean():.1%}; `topview camera` (no mask) "
+              f"(with the Czech lane dashes {relative_errors(ours_dash, true).mean():.1%}"
+              f"{_refined(cal_dash)}), Dubska {relative_errors(theirs, true).mean():.1%}; `topview camera` (no mask) "
               f"{relative_errors(ours_cli, true).mean():.1%} (with the dashes "
               f"{relative_errors(ours_cli_dash, true).mean():.1%}); the scale that fits the truth is "
               f"{best_scale:.2f}x ours (with it {relative_errors(shape_only, true).mean():.1%}; our scale's stated "

@@ -101,7 +101,8 @@ class Calibration:
                 "confidence": self.confidence,
                 **({} if self.ground_frame is None else {"ground_frame": self.ground_frame.as_json()}),
                 **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
-                                                         "stability", "survey", "map_pose",
+                                                         "stability", "focal_fit", "focal_fit_ambiguous",
+                                                         "survey", "map_pose",
                                                          "scale_rel_error", "focal_rel_error",
                                                          "along_road_rel_error", "across_road_rel_error")}}
 
@@ -352,12 +353,15 @@ def direction_rel_error(scale_rel_error: float | None, focal_rel_error: float | 
 
 
 def state_distance_errors(cal: "Calibration", focal_ratio: float = 1.0) -> None:
-    """Write the focal length's and the distances' stated errors (:func:`focal_rel_error`,
-    :func:`distance_rel_errors`) into ``cal.evidence``; again with the focal ratio once the view's stability is
-    known."""
+    """Write the focal length's and the distances' stated errors (:func:`focal_rel_error`, or a
+    :mod:`topview.camera.focal_fit` refinement's own, and :func:`distance_rel_errors`) into ``cal.evidence``; again
+    with the focal ratio once the view's stability is known."""
     ev = cal.evidence
-    ev["focal_rel_error"] = focal_rel_error(ev["focal_source"], cal.camera.tilt_deg, ev.get("road_yaw_deg") or 0.0,
-                                            focal_ratio)
+    if ev.get("focal_fit"):  # refined by the broken lines against the other sizes: the fit states its own
+        ev["focal_rel_error"] = float(ev["focal_fit"]["rel_error"])
+    else:
+        ev["focal_rel_error"] = focal_rel_error(ev["focal_source"], cal.camera.tilt_deg,
+                                                ev.get("road_yaw_deg") or 0.0, focal_ratio)
     ev.update(distance_rel_errors(ev.get("scale_rel_error"), ev["focal_rel_error"],
                                   ev.get("along_road_share", 0.0)))
 

@@ -9,7 +9,7 @@ measured on the unit-height camera and the duty cycle tells the patterns apart.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -41,11 +41,28 @@ MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must f
 @dataclass(frozen=True)
 class DashedLine:
     """One broken painted line along the road on the unit-height camera: its lateral offset, the median
-    period and duty cycle of its clean dash pairs, and how many pairs."""
+    period and duty cycle of its clean dash pairs, and how many pairs; ``pair_px``: where each clean pair's two
+    dash starts are in the image (canvas pixels, (pairs, 2, 2)), so the same dashes can be measured under
+    another camera (:func:`under_camera`)."""
     offset: float
     period: float
     duty: float
     pairs: int
+    pair_px: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+
+def under_camera(line: DashedLine, unit_cam: PinholeCamera) -> DashedLine:
+    """The same dashes measured on another unit-height camera (another focal length, say): each clean pair's
+    period is the ground distance between its two dash starts under that camera. The duty cycle stays: along one
+    line the ground is an affine image of the line, whatever the focal length (once the horizon is right)."""
+    if line.pair_px is None or not len(line.pair_px):
+        return line
+    ground = unit_cam.ground_from_image(line.pair_px.reshape(-1, 2)).reshape(-1, 2, 2)
+    period = np.hypot(*(ground[:, 1] - ground[:, 0]).T)
+    ok = np.isfinite(period) & (period > 0)
+    if not ok.any():
+        return line
+    return DashedLine(line.offset, float(np.median(period[ok])), line.duty, line.pairs, line.pair_px)
 
 
 def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
@@ -179,16 +196,24 @@ def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_de
 
 
 def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, yaw_deg: float, offset: float,
-                 along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int] | None:
-    """(period, duty, clean pairs) of the dashes on the ground line at ``offset`` on the axis ``yaw_deg``, or
-    None when it is not a broken line of one of ``duties``."""
-    return broken_line_in_profile(along, _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens), duties)
+                 along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int, np.ndarray] | None:
+    """(period, duty, clean pairs, the pairs' dash starts in canvas pixels) of the dashes on the ground line at
+    ``offset`` on the axis ``yaw_deg``, or None when it is not a broken line of one of ``duties``."""
+    found = broken_line_in_profile(along, _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens), duties)
+    if found is None:
+        return None
+    period, duty, pairs, starts = found
+    yaw = np.radians(yaw_deg)
+    across, ahead = np.array([np.cos(yaw), -np.sin(yaw)]), np.array([np.sin(yaw), np.cos(yaw)])
+    ground = offset * across + starts.reshape(-1, 1) * ahead
+    px, _ = unit_cam.project(np.column_stack([ground, np.zeros(len(ground))]))
+    return period, duty, pairs, px.reshape(-1, 2, 2)
 
 
 def broken_line_in_profile(along: np.ndarray, contrast: np.ndarray,
-                           duties: list[float]) -> tuple[float, float, int] | None:
-    """(period, duty, clean pairs) of a contrast profile along a painted line when it is a broken line of one of
-    ``duties``, else None. A clean pair: start-to-start and end-to-end periods agree, the duty cycle is a
+                           duties: list[float]) -> tuple[float, float, int, np.ndarray] | None:
+    """(period, duty, clean pairs, each clean pair's two dash starts along the line (pairs, 2)) of a contrast
+    profile along a painted line when it is a broken line of one of ``duties``, else None. A clean pair: start-to-start and end-to-end periods agree, the duty cycle is a
     standard's, and the gap between is bare road."""
     start, end = dashes_in_profile(along, contrast)
     if len(start) < 2:
@@ -209,7 +234,8 @@ def broken_line_in_profile(along: np.ndarray, contrast: np.ndarray,
     # stains or road studs that happen to fit one pair do not)
     if not clean.any() or clean.sum() < MIN_FILL * (span / np.median(period[clean]) - 1):
         return None
-    return float(np.median(period[clean])), float(np.median(duty[clean])), int(clean.sum())
+    pair_starts = np.column_stack([start[:-1], start[1:]])[clean]
+    return float(np.median(period[clean])), float(np.median(duty[clean])), int(clean.sum()), pair_starts
 
 
 def _mean_contrast(along: np.ndarray, contrast: np.ndarray, start: np.ndarray, end: np.ndarray):
