@@ -49,7 +49,7 @@ from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
 from topview.camera.stability import focal_stability
 from topview.frame_edge import cut_sides
-from topview.vp.lines import estimate_lines
+from topview.vp.lines import detect_segments, estimate_lines
 from topview.vp.types import ray_angle_deg
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -204,6 +204,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         ours_lane = ground_distances(ours_with(lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         ours_car = ground_distances(ours_with(class_sizes=local_cars), p1, p2)
         ours_both = ground_distances(ours_with(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
+        segments = detect_segments(img, mask)  # the lane markings' segments, for every focal length tried
+
         def czech(**given):
             """Ours with the Czech broken lines given, as the pipeline calibrates with them: where the lines and the
             other sizes disagree, at the focal length that makes them agree (topview.camera.focal_fit)"""
@@ -214,7 +216,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
                 cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=focal_px)
                 return calibrate_metric(
                     g.vp, g.horizon, w, h, tracks=vehicles, focal_px=focal_px,
-                    lane_offsets_unit=lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask),
+                    lane_offsets_unit=lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask,
+                                                           segments=segments),
                     dashed_lines=[under_camera(d, cam_f) for d in dashed], dash_patterns=CZECH_DASHES_M, **given)
             return refine_focal(c, at_focal)
 

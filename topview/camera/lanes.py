@@ -9,15 +9,17 @@ from topview.vp.lines import angular_residual, detect_segments
 
 
 def lane_marking_offsets(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
-                         mask: np.ndarray | None = None, threshold_deg: float = 0.7, lens=None) -> np.ndarray:
+                         mask: np.ndarray | None = None, threshold_deg: float = 0.7, lens=None,
+                         segments: np.ndarray | None = None) -> np.ndarray:
     """Lateral positions (unit-height camera) of the painted lines converging on the road VP, one per marking.
 
     Segments through the VP in the lower half of the image are back-projected to the ground; their offsets across
     the road are clustered so that the two edges of one painted line count once. ``lens``: the camera and the VP
-    are on this lens' undistorted canvas (see :func:`~topview.vp.lines.detect_segments`).
+    are on this lens' undistorted canvas (see :func:`~topview.vp.lines.detect_segments`). ``segments``: that
+    function's segments of this image, where the caller has them already (they do not depend on the camera).
     """
     h = image_bgr.shape[0] if lens is None else lens.canvas_size[1]
-    seg = detect_segments(image_bgr, mask, lens=lens)
+    seg = detect_segments(image_bgr, mask, lens=lens) if segments is None else segments
     if not len(seg):
         return np.zeros(0)
     seg = seg[(seg[:, 1] + seg[:, 3]) / 2 > h * 0.45]

@@ -13,6 +13,7 @@ from topview.camera.lanes import lane_marking_offsets
 from topview.camera.stability import focal_stability
 from topview.frame_edge import EDGE_PX, whole_boxes
 from topview.vp import estimate
+from topview.vp.lines import detect_segments
 from topview.vp.types import SceneGeometry
 
 
@@ -219,7 +220,9 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     from topview.camera.calibrate import unit_camera
 
     cam1, ev = unit_camera(geometry.vp, geometry.horizon, w, h, vp2=vp2, zenith=zenith)
-    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask, lens=lens)
+    segments = detect_segments(frame_bgr, mask, lens=lens)  # the lane markings', under any camera
+    offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask, lens=lens,
+                                   segments=segments)
     dashed = dashed_lines(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], pattern_duties(dash_patterns),
                           mask=mask, lens=lens) if dash_patterns else None
     # lane widths set the scale of a still (no trajectories; its detected road users add theirs); on clips the
@@ -240,7 +243,7 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
             return calibrate_metric(
                 geometry.vp, geometry.horizon, w, h, tracks=tracks, focal_px=focal_px,
                 lane_offsets_unit=lane_marking_offsets(frame_bgr, cam_f, geometry.vp, ev_f["road_yaw_deg"], mask=mask,
-                                                       lens=lens) if still else None,
+                                                       lens=lens, segments=segments) if still else None,
                 lane_width_m=override.lane_width_m if override is not None else None, class_sizes=class_sizes,
                 dashed_lines=[under_camera(d, cam_f) for d in dashed], dash_patterns=dash_patterns)
         cal = refine_focal(cal, calibrate_at)
