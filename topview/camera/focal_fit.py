@@ -22,8 +22,9 @@ import numpy as np
 
 from topview.camera.calibrate import state_distance_errors
 
-#: focal lengths tried, as factors of the calibrated one: a coarse grid over 0.6-1.67x (the prior's focal length
-#: is off by up to that on BrnoCompSpeed), then the two halfway points either side of the best
+#: focal lengths tried, as factors of the calibrated one: a coarse grid over 0.6-1.67x (BrnoCompSpeed's two views
+#: on the 60-deg prior are 1.07x and 1.65x short of their truth-fitted focal lengths, the vertical VP's within
+#: 0.83-1.13x), then the two halfway points either side of the best
 COARSE_FACTORS = np.exp(np.linspace(np.log(0.6), np.log(1 / 0.6), 7))
 #: below this chi-square (one stated error) the broken lines agree with the other sizes: nothing to refine
 AGREE_CHI2 = 1.0
@@ -46,7 +47,7 @@ class FocalFit:
 
     def as_json(self) -> dict:
         return {"factor": self.factor, "rel_error": self.rel_error,
-                "tried": [{"factor": k, "chi2": c if np.isfinite(c) else None, "dashes": d} for k, c, d in self.tried]}
+                "tried": [{"factor": k, "score": c if np.isfinite(c) else None, "dashes": d} for k, c, d in self.tried]}
 
 
 def size_chi2(evidence: dict) -> float:
