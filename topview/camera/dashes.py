@@ -213,8 +213,9 @@ def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, y
 def broken_line_in_profile(along: np.ndarray, contrast: np.ndarray,
                            duties: list[float]) -> tuple[float, float, int, np.ndarray] | None:
     """(period, duty, clean pairs, each clean pair's two dash starts along the line (pairs, 2)) of a contrast
-    profile along a painted line when it is a broken line of one of ``duties``, else None. A clean pair: start-to-start and end-to-end periods agree, the duty cycle is a
-    standard's, and the gap between is bare road."""
+    profile along a painted line when it is a broken line of one of ``duties``, else None. A clean pair:
+    start-to-start and end-to-end periods agree, the duty cycle is a standard's, and the gap between is bare
+    road."""
     start, end = dashes_in_profile(along, contrast)
     if len(start) < 2:
         return None
