@@ -135,3 +135,25 @@ def test_a_brnocompspeed_view_with_a_weak_vertical_vp():
     assert cal.camera.focal_px == pytest.approx(3663, rel=0.05)
     measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
     assert np.mean(np.abs(measured - true) / true) < 0.065
+
+
+def test_topview_camera_says_which_focal_length_it_used(tmp_path, capsys, caplog):
+    """`topview camera STILL --lane-dashes ... --json`: on a road whose broken lines settle the focal length the
+    JSON carries the fit (focal_source, focal_fit with where it started) and the refined focal length; where two
+    focal lengths fit, it warns with both and keeps the prior's."""
+    from topview.cli import main
+
+    for true_focal, pattern, refined in ((1000.0, (3.0, 6.0), True), (1300.0, (6.0, 12.0), False)):
+        cam = PinholeCamera(960, 540, true_focal, 8.0, 14.0, 0.0, 0.5)
+        still = tmp_path / f"road_{true_focal:.0f}.png"
+        cv2.imwrite(str(still), _painted_road({-5.25: None, -1.75: pattern, 1.75: pattern, 5.25: None}, camera=cam))
+        caplog.clear()
+        assert main(["camera", str(still), "--lane-dashes", "3,6", "6,12", "1.5,1.5", "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        warned = [r.getMessage() for r in caplog.records if "agree at two focal lengths" in r.getMessage()]
+        if refined:
+            assert out["focal_source"] == REFINED_SOURCE and out["focal_px"] == pytest.approx(true_focal, rel=0.05)
+            assert "prior" in out["focal_fit"]["from_focal_source"] and not warned
+        else:
+            assert "prior" in out["focal_source"] and out["focal_fit_ambiguous"]
+            assert len(warned) == 1 and f"{out['focal_px']:.0f} px" in warned[0]

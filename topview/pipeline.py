@@ -122,6 +122,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     from topview.geometry.observations import (IMPLAUSIBLE_WARN_SHARE, WALKING_BAND_MPS, WALKING_MPS,
                                                add_map_coordinates, build_observations, speed_check,
                                                walking_check)
+    from topview.camera.focal_fit import focal_fit_warning
     from topview.geo.heading import compass_disagreement, heading_from_road_bearing
 
     warnings: list[str] = []
@@ -139,10 +140,16 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     if stability is not None and not stability["stable"]:
         from topview.camera.stability import focal_copies
 
+        refined = cal_evidence.get("focal_fit")
         warnings.append(f"the focal length moves {stability['focal_ratio']:.2f}x when the background is resampled "
                         f"by half a pixel ({focal_copies(stability)}): the view shows too few vertical edges to "
-                        "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
-                        "(calibration.image_points / ground_points) fix it")
+                        + (f"fix it, so the broken lines against the other sizes set it instead, "
+                           f"{calibration.camera.focal_px:.0f} px (calibration.json's focal_fit)" if refined else
+                           "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
+                           "(calibration.image_points / ground_points) fix it"))
+    ambiguous = focal_fit_warning(cal_evidence, calibration.camera.focal_px) if cal_evidence else None
+    if ambiguous:
+        warnings.append(ambiguous)
     scale_error = cal_evidence.get("scale_rel_error")
     if scale_error is not None and scale_error >= calibrate.SCALE_ERROR_WARN:
         warnings.append(f"the size evidence disagrees ({cal_evidence.get('scale_source')}): a "

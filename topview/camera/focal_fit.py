@@ -141,3 +141,16 @@ def refine_focal(cal, calibrate_at: Callable[[float], object]):
         ev["stability"] = cal.evidence["stability"]
     state_distance_errors(refined)
     return refined
+
+
+def focal_fit_warning(evidence: dict, focal_px: float) -> str | None:
+    """The warning a calibration whose broken lines fit two focal lengths deserves (``focal_fit_ambiguous``), or
+    None."""
+    rivals = evidence.get("focal_fit_ambiguous")
+    if not rivals:
+        return None
+    lengths = " and ".join(f"{focal_px * k:.0f} px" for k in rivals)
+    return (f"the broken lines and the other sizes agree at two focal lengths, about {lengths} (patterns of one duty "
+            f"cycle, such as 3 + 6 and 6 + 12 m, read a line at two lengths): the focal length stays "
+            f"{focal_px:.0f} px ({evidence.get('focal_source')}), and its distances along the road are as uncertain "
+            "as that; the camera's focal length in the manifest or four or more surveyed points settle it")

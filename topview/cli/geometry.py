@@ -73,6 +73,7 @@ def cmd_camera(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from topview.camera.select import calibrate_clip
+    from topview.camera.focal_fit import focal_fit_warning
     from topview.camera.stability import focal_copies
     from topview.io.images import ImageError
     from topview.io.manifest import LANE_WIDTH_RANGE_M, CalibrationOverride, ManifestError
@@ -118,10 +119,17 @@ def cmd_camera(args: argparse.Namespace) -> int:
 
         out["scale_m_per_px"] = scale_m_per_px(calibration, frame.shape[1], frame.shape[0])
     stability = out.get("stability")
-    if stability is not None and not stability["stable"]:
+    if stability is not None and not stability["stable"] and out.get("focal_fit"):
+        log.warning("the vertical VP's focal length moves %.2fx when this view is resampled by half a pixel (%s): "
+                    "the broken lines against the other sizes set it instead, %.0f px (focal_fit)",
+                    stability["focal_ratio"], focal_copies(stability), calibration.camera.focal_px)
+    elif stability is not None and not stability["stable"]:
         log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
                     "are uncertain%s", stability["focal_ratio"], focal_copies(stability),
                     "; --save keeps it all the same" if args.save else "")
+    ambiguous = focal_fit_warning(out, calibration.camera.focal_px) if out["mode"] == "metric" else None
+    if ambiguous:
+        log.warning(ambiguous)
     if out["mode"] == "metric":
         from topview.vp.auto import evidence_disagreement
 
