@@ -147,9 +147,8 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                            f"{calibration.camera.focal_px:.0f} px (calibration.json's focal_fit)" if refined else
                            "fix it, so this clip's BEV distances are uncertain; four or more surveyed points "
                            "(calibration.image_points / ground_points) fix it"))
-    ambiguous = focal_fit_warning(cal_evidence, calibration.camera.focal_px) if cal_evidence else None
-    if ambiguous:
-        warnings.append(ambiguous)
+    if cal_evidence.get("focal_fit_ambiguous"):  # (metric cameras only)
+        warnings.append(focal_fit_warning(cal_evidence, calibration.camera.focal_px))
     scale_error = cal_evidence.get("scale_rel_error")
     if scale_error is not None and scale_error >= calibrate.SCALE_ERROR_WARN:
         warnings.append(f"the size evidence disagrees ({cal_evidence.get('scale_source')}): a "

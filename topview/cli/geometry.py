@@ -127,9 +127,8 @@ def cmd_camera(args: argparse.Namespace) -> int:
         log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
                     "are uncertain%s", stability["focal_ratio"], focal_copies(stability),
                     "; --save keeps it all the same" if args.save else "")
-    ambiguous = focal_fit_warning(out, calibration.camera.focal_px) if out["mode"] == "metric" else None
-    if ambiguous:
-        log.warning(ambiguous)
+    if out.get("focal_fit_ambiguous"):  # (metric cameras only)
+        log.warning(focal_fit_warning(out, calibration.camera.focal_px))
     if out["mode"] == "metric":
         from topview.vp.auto import evidence_disagreement
 
