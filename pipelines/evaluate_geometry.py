@@ -42,8 +42,8 @@ import numpy as np
 import pandas as pd
 
 from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, state_distance_errors, unit_camera
-from topview.camera.dashes import dashed_lines, pattern_duties, under_camera
-from topview.camera.focal_fit import refine_focal
+from topview.camera.dashes import dashed_lines, pattern_duties
+from topview.camera.focal_fit import calibrator, refine_focal
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
@@ -211,15 +211,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
             other sizes disagree, at the focal length that makes them agree (topview.camera.focal_fit)"""
             c = ours_with(dashed_lines=dashed, dash_patterns=CZECH_DASHES_M, **given)
             state_distance_errors(c, stability.ratio)  # the same zenith, so the same focal length
-
-            def at_focal(focal_px):
-                cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=focal_px)
-                return calibrate_metric(
-                    g.vp, g.horizon, w, h, tracks=vehicles, focal_px=focal_px,
-                    lane_offsets_unit=lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask,
-                                                           segments=segments),
-                    dashed_lines=[under_camera(d, cam_f) for d in dashed], dash_patterns=CZECH_DASHES_M, **given)
-            return refine_focal(c, at_focal)
+            return refine_focal(c, calibrator(img, g.vp, g.horizon, w, h, dashed, CZECH_DASHES_M, vehicles,
+                                              lane_segments=segments, mask=mask, **given))
 
         cal_dash = czech()
         ours_dash = ground_distances(cal_dash, p1, p2)

@@ -117,12 +117,17 @@ def _own_axis(unit_cam: PinholeCamera, seg: np.ndarray, road_yaw_deg: float, off
     return float(np.degrees(own)), float(own_offset)
 
 
+def _axes(yaw_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors across and along a ground axis at ``yaw_deg`` (the BEV's +x right, +y ahead)."""
+    yaw = np.radians(yaw_deg)
+    return np.array([np.cos(yaw), -np.sin(yaw)]), np.array([np.sin(yaw), np.cos(yaw)])
+
+
 def _profile(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, road_yaw_deg: float, offset: float,
              along: np.ndarray, lens=None) -> np.ndarray:
     """Contrast of the paint over the road (grey levels; NaN off the frame or the mask) at ``along`` on the
     line at ``offset``: the brightest of three samples across the line, less the darker side of the road."""
-    yaw = np.radians(road_yaw_deg)
-    across, ahead = np.array([np.cos(yaw), -np.sin(yaw)]), np.array([np.sin(yaw), np.cos(yaw)])
+    across, ahead = _axes(road_yaw_deg)
     h, w = gray.shape
 
     def sample(d: float) -> tuple[np.ndarray, np.ndarray]:
@@ -203,8 +208,7 @@ def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, y
     if found is None:
         return None
     period, duty, pairs, starts = found
-    yaw = np.radians(yaw_deg)
-    across, ahead = np.array([np.cos(yaw), -np.sin(yaw)]), np.array([np.sin(yaw), np.cos(yaw)])
+    across, ahead = _axes(yaw_deg)
     ground = offset * across + starts.reshape(-1, 1) * ahead
     px, _ = unit_cam.project(np.column_stack([ground, np.zeros(len(ground))]))
     return period, duty, pairs, px.reshape(-1, 2, 2)

@@ -20,7 +20,9 @@ from typing import Callable
 
 import numpy as np
 
-from topview.camera.calibrate import state_distance_errors
+from topview.camera.calibrate import Calibration, calibrate_metric, state_distance_errors, unit_camera
+from topview.camera.dashes import DashedLine, under_camera
+from topview.camera.lanes import lane_marking_offsets
 
 #: focal lengths tried, as factors of the calibrated one: a coarse grid over 0.6-1.67x (BrnoCompSpeed's two views
 #: on the 60-deg prior are 1.07x and 1.65x short of their truth-fitted focal lengths, the vertical VP's within
@@ -97,10 +99,13 @@ def fit_focal(calibrate_at: Callable[[float], object], base, focal_rel_error: fl
     step = np.log(factors[1] / factors[0]) / 2
     for k in (factors[best] * np.exp(-step), factors[best] * np.exp(step)):
         score(float(k))
+    def best_tried() -> tuple[np.ndarray, np.ndarray, int]:
+        ks = np.array(sorted(tried))
+        values = np.array([tried[k][0] for k in ks])
+        return ks, values, int(np.nanargmin(values))
+
     rel = focal_rel_error
-    ks = np.array(sorted(tried))
-    values = np.array([tried[k][0] for k in ks])
-    i = int(np.nanargmin(values))
+    ks, values, i = best_tried()
     if 0 < i < len(ks) - 1 and np.isfinite(values[i - 1:i + 2]).all():
         # a parabola through the best and its neighbours (in log): its vertex is the best focal length between
         # them, its curvature the score's width, i.e. the refined focal length's error
@@ -109,9 +114,7 @@ def fit_focal(calibrate_at: Callable[[float], object], base, focal_rel_error: fl
         if a > 0:
             rel = float(min(1 / np.sqrt(a), focal_rel_error))
             score(float(np.exp(np.clip(-b / (2 * a), x[0], x[2]))))
-    ks = np.array(sorted(tried))
-    values = np.array([tried[k][0] for k in ks])
-    i = int(np.nanargmin(values))
+    ks, _, i = best_tried()
     return FocalFit(float(ks[i]), rel, tried[ks[i]][1], _tried(tried))
 
 
@@ -120,6 +123,23 @@ def _tried(tried: dict) -> tuple[tuple[float, float, bool], ...]:
 
 
 REFINED_SOURCE = "broken lines against the other sizes"
+
+
+def calibrator(frame_bgr: np.ndarray, vp, horizon, width: int, height: int, dashed: list[DashedLine],
+               dash_patterns, tracks=None, lane_segments: np.ndarray | None = None, mask: np.ndarray | None = None,
+               lens=None, **sizes) -> Callable[[float], Calibration]:
+    """``calibrate_at(focal_px)`` for :func:`fit_focal`: the metric calibration of this view at a given focal
+    length, its broken lines ``dashed`` (found once) measured under that camera, its lane markings read from
+    ``lane_segments`` (a still's; None: no lane width, as on a clip) and its ``tracks``' road users sized under it.
+    ``sizes``: :func:`~topview.camera.calibrate.calibrate_metric`'s ``lane_width_m`` and ``class_sizes``."""
+    def calibrate_at(focal_px: float) -> Calibration:
+        cam, ev = unit_camera(vp, horizon, width, height, focal_px=focal_px)
+        lanes = None if lane_segments is None else lane_marking_offsets(
+            frame_bgr, cam, vp, ev["road_yaw_deg"], mask=mask, lens=lens, segments=lane_segments)
+        return calibrate_metric(vp, horizon, width, height, tracks=tracks, focal_px=focal_px, lane_offsets_unit=lanes,
+                                dashed_lines=[under_camera(d, cam) for d in dashed], dash_patterns=dash_patterns,
+                                **sizes)
+    return calibrate_at
 
 
 def refine_focal(cal, calibrate_at: Callable[[float], object]):

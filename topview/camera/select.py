@@ -7,8 +7,8 @@ import pandas as pd
 
 from topview.camera.calibrate import calibrate_metric, distance_rel_errors, pick_vp2, state_distance_errors
 from topview.camera.homography import explicit_homography, paper_homography
-from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties, under_camera
-from topview.camera.focal_fit import refine_focal
+from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
+from topview.camera.focal_fit import calibrator, refine_focal
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.stability import focal_stability
 from topview.frame_edge import EDGE_PX, whole_boxes
@@ -238,15 +238,10 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     cal.evidence["stability"] = stability.as_json()
     state_distance_errors(cal, stability.ratio)  # the focal length's spread over the copies widens its error
     if dashed:
-        def calibrate_at(focal_px: float):
-            cam_f, ev_f = unit_camera(geometry.vp, geometry.horizon, w, h, focal_px=focal_px)
-            return calibrate_metric(
-                geometry.vp, geometry.horizon, w, h, tracks=tracks, focal_px=focal_px,
-                lane_offsets_unit=lane_marking_offsets(frame_bgr, cam_f, geometry.vp, ev_f["road_yaw_deg"], mask=mask,
-                                                       lens=lens, segments=segments) if still else None,
-                lane_width_m=override.lane_width_m if override is not None else None, class_sizes=class_sizes,
-                dashed_lines=[under_camera(d, cam_f) for d in dashed], dash_patterns=dash_patterns)
-        cal = refine_focal(cal, calibrate_at)
+        cal = refine_focal(cal, calibrator(frame_bgr, geometry.vp, geometry.horizon, w, h, dashed, dash_patterns,
+                                           tracks, lane_segments=segments if still else None, mask=mask, lens=lens,
+                                           lane_width_m=override.lane_width_m if override is not None else None,
+                                           class_sizes=class_sizes))
     cal.confidence *= stability.confidence_factor
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method
