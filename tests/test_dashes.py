@@ -45,7 +45,7 @@ def test_the_period_of_broken_lines_gives_the_camera_height():
     assert by_period[0].period == pytest.approx(9 / 8, rel=0.03)
     assert by_period[1].period == pytest.approx(18 / 8, rel=0.03)
     assert all(abs(d.duty - 1 / 3) < 0.06 for d in found)
-    h, pattern, n = height_from_dashes(found, CZECH, near_height_m=9.5)
+    h, pattern, n, _ = height_from_dashes(found, CZECH, near_height_m=9.5)
     assert h == pytest.approx(8.0, rel=0.03) and n == 2
 
 
@@ -70,13 +70,13 @@ def test_broken_lines_that_agree_outvote_the_other_evidence():
     from topview.camera.dashes import DashedLine
 
     half, third = DashedLine(0.2, 3.0 / 8, 0.5, 10), DashedLine(-0.2, 9.0 / 8, 1 / 3, 4)
-    h, pattern, n = height_from_dashes([half, third], CZECH, 13.0)
+    h, pattern, n, _ = height_from_dashes([half, third], CZECH, 13.0)
     assert h == pytest.approx(8.0, rel=1e-6) and n == 2 and pattern == (1.5, 1.5)
     assert height_from_dashes([third], CZECH, 13.0)[0] == pytest.approx(16.0)
     # two lines that agree on no height cannot both be right: the one nearer the other evidence wins
     wild = DashedLine(0.5, 9.0 / 12, 1 / 3, 4)  # 12 m or 24 m
-    assert height_from_dashes([third, wild], CZECH, 13.0) == (pytest.approx(12.0), (3.0, 6.0), 1)
-    assert height_from_dashes([third, wild], CZECH, 15.0) == (pytest.approx(16.0), (6.0, 12.0), 1)
+    assert height_from_dashes([third, wild], CZECH, 13.0)[:3] == (pytest.approx(12.0), (3.0, 6.0), 1)
+    assert height_from_dashes([third, wild], CZECH, 15.0)[:3] == (pytest.approx(16.0), (6.0, 12.0), 1)
     # the more patterns, the likelier a chance agreement: JamCam 07307's two lines under the UK's six standards
     # (2 + 7 m: 4.31 m; 2 + 4 m: 3.94 m) are 9% apart, not within 5%, and 20 vehicles there say 15.7 m
     uk = [(2, 4), (3, 6), (1, 5), (2, 7), (4, 2), (6, 3)]
@@ -251,3 +251,24 @@ def test_a_run_takes_the_manifests_dash_standard_into_its_calibration(tmp_path):
     found = re.search(r"lane dashes 3 \+ 6 m \(\d+ broken lines: ([\d.]+) \+-", sources["given"])
     assert found, sources["given"]
     assert float(found.group(1)) == pytest.approx(true_height, rel=0.04)
+
+
+def test_a_lines_measured_error_grows_as_its_dashes_shrink_in_the_image():
+    """One road, 3 + 6 m and 6 + 12 m lines, seen by one camera at 960 and at 352 px wide: the dashes'
+    measured error (period_error) of the 3 + 6 m line is larger at 352 px (where the 6 + 12 m line's far dashes
+    are too small to find), at 960 px larger than the 6 + 12 m line's, and each measured period lies within
+    three of its stated errors (with the 2% a painted standard itself keeps) of the truth."""
+    errors = {}
+    for width, focal in ((960, 900.0), (352, 900.0 * 352 / 960)):
+        height = round(540 * width / 960)
+        cam = PinholeCamera(width, height, focal, 8.0, 14.0, 0.0, 0.5)
+        unit = PinholeCamera(width, height, focal, 1.0, 14.0, 0.0, 0.5)
+        img = _painted_road({-1.75: (3.0, 6.0), 1.75: (6.0, 12.0)}, camera=cam)
+        found = dashed_lines(img, unit, cam.vanishing_point([0.0, 1.0, 0.0]), 0.0, pattern_duties(CZECH))
+        assert len(found) == (2 if width == 960 else 1), (width, found)
+        for d in found:
+            true = (9.0 if d.period < 1.7 else 18.0) / 8.0
+            assert d.period_error > 0
+            assert abs(np.log(d.period / true)) < 3 * np.hypot(0.02, d.period_error), (width, d)
+            errors[width, round(true * 8)] = d.period_error
+    assert errors[352, 9] > 1.5 * errors[960, 9] and errors[960, 9] > errors[960, 18]

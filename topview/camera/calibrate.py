@@ -42,6 +42,7 @@ ONE_ROAD_USER_ERROR = {"people": 0.10, "vehicles": 0.12}
 #: - lanes: widths of 3.0-3.75 m.
 #: - dashes: a standard's broken lines are painted to within a few percent. Under the truth-fitted calibration
 #:   of BrnoCompSpeed they measure 9.1, 3.1 and 17.5-17.8 m for 9, 3 and 18 m patterns.
+#:   Their measurement's own error (:func:`topview.camera.dashes.period_error`) is added to this in quadrature.
 PRIOR_BIAS = {"people": 0.03, "vehicles": 0.08, "lanes": 0.07, "dashes": 0.02}
 #: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
 #: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleets' sizes by about a tenth
@@ -406,10 +407,11 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
         found = height_from_dashes(dashed_lines, dash_patterns,
                                    combine_heights(estimates, errors) if estimates else None)
         if found is not None and MIN_HEIGHT_M <= found[0] <= MAX_HEIGHT_M:
-            dash_h, (line_m, gap_m), n = found
+            dash_h, (line_m, gap_m), n, measured = found
             dash_at = len(estimates)
             estimates.append(dash_h)
-            errors.append(PRIOR_BIAS["dashes"] * dash_h)
+            # the standard's own tolerance and the dashes' measurement, which grows as they shrink in the image
+            errors.append(np.hypot(PRIOR_BIAS["dashes"], measured) * dash_h)
             sources.append(f"lane dashes {line_m:g} + {gap_m:g} m ({n} broken lines: {dash_h:.2f} +- "
                            f"{errors[-1]:.2f} m)")
     if estimates:

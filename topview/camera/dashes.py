@@ -36,6 +36,9 @@ CONSENSUS_RATIO = 2.0  # agreeing lines outvote other size evidence this far off
 OWN_FIT_MAX_DEG = 1.5  # a painted line's own fit this far off the road direction is another line (or none)
 MAX_GAP_SHARE = 0.7  # a gap under this share of its dashes' mean contrast is bare road (broken_line_in_profile)
 MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must fill
+#: how far a dash's start is found along its line, in pixels: the pairs' periods on BrnoCompSpeed's lines of
+#: three pairs or more scatter as 0.4 px would at 1080p (5 lines) and as 1.05 px would resampled to 352 px (6)
+START_ERROR_PX = 0.7
 
 
 @dataclass(frozen=True)
@@ -49,6 +52,8 @@ class DashedLine:
     duty: float
     pairs: int
     pair_px: np.ndarray | None = field(default=None, compare=False, repr=False)
+    #: the relative standard error of ``period`` as measured (:func:`period_error`); 0 where unknown
+    period_error: float = 0.0
 
 
 def under_camera(line: DashedLine, unit_cam: PinholeCamera) -> DashedLine:
@@ -62,7 +67,36 @@ def under_camera(line: DashedLine, unit_cam: PinholeCamera) -> DashedLine:
     ok = np.isfinite(period) & (period > 0)
     if not ok.any():
         return line
-    return DashedLine(line.offset, float(np.median(period[ok])), line.duty, line.pairs, line.pair_px)
+    return DashedLine(line.offset, float(np.median(period[ok])), line.duty, line.pairs, line.pair_px,
+                      period_error(line.pair_px[ok], unit_cam))
+
+
+def period_error(pair_px: np.ndarray, unit_cam: PinholeCamera) -> float:
+    """The relative standard error of the median period of a line's clean pairs (their dash starts in canvas
+    pixels, (pairs, 2, 2)) under ``unit_cam``: each pair's period errs by its two starts' :data:`START_ERROR_PX`
+    in ground metres there (a pixel of a far dash is far more ground than a near one's), the pairs together
+    as their precisions add, or by how much the pairs' periods scatter where that is more (three pairs or
+    more), and a median by sqrt(pi / 2) times a mean's. On BrnoCompSpeed resampled to JamCam's 352 px a
+    6 + 12 m line's one pair errs by 1.0-2.0% per pixel, a 1.5 + 1.5 m line's by 11% in the median; at 1080p
+    0.2-0.4% and 2-5%."""
+    if pair_px is None or not len(pair_px):
+        return 0.0
+    starts = pair_px.reshape(-1, 2)
+    ahead = pair_px[:, 1] - pair_px[:, 0]
+    ahead = np.repeat(ahead / np.maximum(np.linalg.norm(ahead, axis=1, keepdims=True), 1e-9), 2, axis=0)
+    ground = unit_cam.ground_from_image(starts)
+    per_px = np.linalg.norm(unit_cam.ground_from_image(starts + ahead) - ground, axis=1).reshape(-1, 2)
+    ground = ground.reshape(-1, 2, 2)
+    period = np.linalg.norm(ground[:, 1] - ground[:, 0], axis=1)
+    ok = np.isfinite(period) & (period > 0) & np.isfinite(per_px).all(1)
+    if not ok.any():
+        return 0.0
+    period, per_px = period[ok], per_px[ok]
+    each = START_ERROR_PX * np.hypot(*per_px.T) / period  # each pair's period's relative error
+    error = 1 / np.sqrt((1 / each ** 2).sum())  # the near pairs', which are measured best, weigh most
+    if len(period) >= 3:
+        error = max(error, 1.4826 * float(np.median(np.abs(period / np.median(period) - 1))) / np.sqrt(len(period)))
+    return float(np.sqrt(np.pi / 2) * error)  # a median's error is sqrt(pi / 2) times the mean's
 
 
 def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
@@ -201,8 +235,8 @@ def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_de
 
 
 def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, yaw_deg: float, offset: float,
-                 along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int, np.ndarray] | None:
-    """(period, duty, clean pairs, the pairs' dash starts in canvas pixels) of the dashes on the ground line at
+                 along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int, np.ndarray, float] | None:
+    """(period, duty, clean pairs, the pairs' dash starts in canvas pixels, the period's relative error) of the dashes on the ground line at
     ``offset`` on the axis ``yaw_deg``, or None when it is not a broken line of one of ``duties``."""
     found = broken_line_in_profile(along, _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens), duties)
     if found is None:
@@ -211,7 +245,8 @@ def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, y
     across, ahead = _axes(yaw_deg)
     ground = offset * across + starts.reshape(-1, 1) * ahead
     px, _ = unit_cam.project(np.column_stack([ground, np.zeros(len(ground))]))
-    return period, duty, pairs, px.reshape(-1, 2, 2)
+    px = px.reshape(-1, 2, 2)
+    return period, duty, pairs, px, period_error(px, unit_cam)
 
 
 def broken_line_in_profile(along: np.ndarray, contrast: np.ndarray,
@@ -263,9 +298,10 @@ def pattern_duties(patterns_m) -> list[float]:
 
 
 def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float | None,
-                       max_ratio: float = 1.35) -> tuple[float, tuple[float, float], int] | None:
+                       max_ratio: float = 1.35) -> tuple[float, tuple[float, float], int, float] | None:
     """The camera height (m) that makes the dashes one of the standard ``patterns_m`` ((line, gap) in metres),
-    its pattern and how many lines agree, or None.
+    its pattern, how many lines agree and the height's relative error as measured (the lines' ``period_error``
+    combined as their pair-weighted mean's), or None.
 
     Patterns of one duty cycle (3 + 6 and 6 + 12 m) differ by their length alone. Where two or more lines agree
     on a height (within :data:`LINES_AGREE`) under some choice of their patterns, and the other size evidence, if
@@ -279,10 +315,10 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
         return None
     patterns = np.asarray(patterns_m, float).reshape(-1, 2)
     period_m, duty_m = patterns.sum(1), patterns[:, 0] / patterns.sum(1)
-    cands = pd.DataFrame([(i, k, period_m[k] / line.period, line.pairs, len(fits))
+    cands = pd.DataFrame([(i, k, period_m[k] / line.period, line.pairs, len(fits), line.period_error)
                           for i, line in enumerate(lines)
                           for fits in [np.flatnonzero(np.abs(duty_m - line.duty) <= DUTY_TOLERANCE)] for k in fits],
-                         columns=["line", "pattern", "h", "pairs", "options"])
+                         columns=["line", "pattern", "h", "pairs", "options", "error"])
     if cands.empty:
         return None
     log_h = np.log(cands["h"].to_numpy())
@@ -308,5 +344,7 @@ def height_from_dashes(lines: list[DashedLine], patterns_m, near_height_m: float
     if rows.empty:
         return None
     h = float(np.average(rows["h"], weights=rows["pairs"]))
+    weight = rows["pairs"].to_numpy(float) / rows["pairs"].sum()
+    error = float(np.sqrt((weight ** 2 * rows["error"].to_numpy(float) ** 2).sum()))
     top = int(rows.groupby("pattern")["pairs"].sum().idxmax())
-    return h, (float(patterns[top, 0]), float(patterns[top, 1])), len(rows)
+    return h, (float(patterns[top, 0]), float(patterns[top, 1])), len(rows), error
