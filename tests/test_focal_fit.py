@@ -30,7 +30,7 @@ def _fake_calibration(focal_px: float, true_focal: float, person_err: float = 0.
 
 
 def test_the_focal_length_that_makes_the_sizes_agree_is_found():
-    """From the 60-degree prior 30% short (a log error of 0.3 stated), the fit lands within 3% of the truth and
+    """From a field-of-view prior 30% short (a log error of 0.3 stated), the fit lands within 3% of the truth and
     states a smaller error than the prior's; the stated error covers the miss."""
     truth = 1000.0
     base = _fake_calibration(700.0, truth)
@@ -81,10 +81,10 @@ def test_the_same_dashes_measured_under_another_camera():
             assert np.min(np.abs(moved / d.period - 1)) < 0.01, (focal, moved, d.period)
 
 
-@pytest.mark.parametrize("true_focal, pattern", [(600.0, (6.0, 12.0)), (1000.0, (3.0, 6.0)), (1300.0, (3.0, 6.0))])
+@pytest.mark.parametrize("true_focal, pattern", [(840.0, (6.0, 12.0)), (1400.0, (3.0, 6.0)), (1800.0, (3.0, 6.0))])
 def test_a_painted_road_without_verticals_gets_its_focal_length_from_its_broken_lines(true_focal, pattern):
     """A road seen from 8 m with 3.5 m lanes and broken lines, nothing upright in view: the vertical VP is
-    missing, so the focal length is the 60-degree prior's 831 px (off by 0.72-1.56x here). With the Czech
+    missing, so the focal length is the 45-degree prior's 1159 px (off by 0.72-1.55x here). With the Czech
     standards given, its lane width (across the road, which no focal length moves) and its broken lines (along
     it) agree only at the true focal length: within 5% of it, and the camera height within 4%."""
     cam = PinholeCamera(960, 540, true_focal, 8.0, 14.0, 0.0, 0.5)
@@ -101,9 +101,9 @@ def test_a_painted_road_without_verticals_gets_its_focal_length_from_its_broken_
 
 def test_two_focal_lengths_that_fit_alike_are_left_open():
     """6 + 12 m lines read as 3 + 6 m ones agree with the lanes at a focal length about 2.4x shorter: seen at
-    1300 px, both 612 and 1300 px fit (from the 831 px prior), so the prior's focal length is kept and
-    calibration.json names the rivals, rather than a coin toss that can land 53% short."""
-    cam = PinholeCamera(960, 540, 1300.0, 8.0, 14.0, 0.0, 0.5)
+    1800 px, both about 820 and 1930 px fit (from the 1159 px prior), so the prior's focal length is kept and
+    calibration.json names the rivals, rather than a coin toss that can land 55% short."""
+    cam = PinholeCamera(960, 540, 1800.0, 8.0, 14.0, 0.0, 0.5)
     img = _painted_road({-5.25: None, -1.75: (6.0, 12.0), 1.75: (6.0, 12.0), 5.25: None}, camera=cam)
     cal, _ = calibrate_clip(img, NO_ROAD_USERS, None, dash_patterns=CZECH)
     assert "prior" in cal.evidence["focal_source"] and len(cal.evidence["focal_fit_ambiguous"]) == 2
@@ -143,7 +143,7 @@ def test_topview_camera_says_which_focal_length_it_used(tmp_path, capsys, caplog
     focal lengths fit, it warns with both and keeps the prior's."""
     from topview.cli import main
 
-    for true_focal, pattern, refined in ((1000.0, (3.0, 6.0), True), (1300.0, (6.0, 12.0), False)):
+    for true_focal, pattern, refined in ((1400.0, (3.0, 6.0), True), (1800.0, (6.0, 12.0), False)):
         cam = PinholeCamera(960, 540, true_focal, 8.0, 14.0, 0.0, 0.5)
         still = tmp_path / f"road_{true_focal:.0f}.png"
         cv2.imwrite(str(still), _painted_road({-5.25: None, -1.75: pattern, 1.75: pattern, 5.25: None}, camera=cam))

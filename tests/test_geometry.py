@@ -636,24 +636,37 @@ def test_the_stated_focal_and_distance_errors_follow_where_the_focal_length_came
 
 @needs_data
 @needs_models
-def test_a_stills_stated_along_road_error_covers_the_truth_where_its_scale_error_alone_does_not():
+def test_a_stills_stated_along_road_error_covers_the_truth_where_its_scale_error_alone_does_not(monkeypatch):
     """BrnoCompSpeed session3_right as ``topview camera STILL`` sees it: nothing in view measures its focal
-    length, the 60-deg prior is 0.61x the truth-fitted calibration's, and its distances along the road come out
-    26% short (log 0.30). Its size evidence alone states 13.7%, which that misses by over two errors; with the
-    prior's error added, the along-road error it states covers it, and across the road its stated error covers
-    the scale that fits the truth there."""
+    length, so it takes the field-of-view prior. Under the default 45-deg prior (0.85x the truth-fitted focal
+    length) its stated errors cover the truth along and across the road. Under a 60-deg prior (0.61x) its
+    distances along the road come out 26% short (log 0.30): its size evidence alone states 13.7%, which that
+    misses by over two errors; with the prior's error added, the along-road error it states covers it, and across
+    the road its stated error covers the scale that fits the truth there."""
     import json
 
-    cal, _ = _brno_still_as_the_cli_sees_it("session3_right")
-    ev = cal.evidence
-    assert "prior" in ev["focal_source"]
+    import topview.camera.calibrate as calibrate
+
     pairs = json.loads((DATA / "brnocompspeed" / "dataset" / "session3_right" / "gt_data.json").read_text())[
         "distanceMeasurement"]
     p1, p2 = (np.array([np.asarray(p[k], float)[:2] / p[k][2] for p in pairs]) for k in ("p1", "p2"))
     true = np.array([p["distance"] for p in pairs])
     along = np.array([bool(p["toVP1"]) for p in pairs])
-    measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
-    off_along, off_across = (abs(np.log(np.median(true[m] / measured[m]))) for m in (along, ~along))
+
+    def off(cal):
+        measured = np.linalg.norm(cal.to_ground(p1) - cal.to_ground(p2), axis=1)
+        return [abs(np.log(np.median(true[m] / measured[m]))) for m in (along, ~along)]
+
+    cal, _ = _brno_still_as_the_cli_sees_it("session3_right")
+    ev = cal.evidence
+    assert "45 deg field-of-view prior" == ev["focal_source"]
+    off_along, off_across = off(cal)
+    assert off_along < ev["along_road_rel_error"] and off_across < ev["across_road_rel_error"] * 1.2
+    monkeypatch.setattr(calibrate, "DEFAULT_HFOV_DEG", 60.0)
+    cal, _ = _brno_still_as_the_cli_sees_it("session3_right")
+    ev = cal.evidence
+    assert "60 deg field-of-view prior" == ev["focal_source"]
+    off_along, off_across = off(cal)
     assert off_along > 2 * ev["scale_rel_error"]
     assert off_along < ev["along_road_rel_error"] * 1.2
     assert off_across < ev["across_road_rel_error"] * 1.2

@@ -1,6 +1,6 @@
 """Metric camera from the road VP, the horizon, a second VP when there is one, and known object sizes.
 
-No hand tuning: focal length from the road VP and the vertical VP, else a second horizontal VP, else a 60-degree
+No hand tuning: focal length from the road VP and the vertical VP, else a second horizontal VP, else a 45-degree
 field-of-view prior; roll and tilt from the horizon; the scale (camera height) from class-sized 3D boxes (people
 0.3 x 0.5 x 1.7 m, cars 4.5 x 1.8 x 1.5 m, ...) fitted to the tracked boxes, from the 3.5 m lane width of the
 markings through the road VP, and from the period of broken lane lines where the road's marking standard is given
@@ -23,7 +23,12 @@ from topview.vp.lines import ground_candidates
 from topview.vp.types import SceneGeometry, is_far_vp
 
 LANE_WIDTH_M = 3.5  # the default lane width; set per camera where the road's standard is known
-DEFAULT_HFOV_DEG = 60.0
+#: the field of view a camera whose view fixes no focal length is taken to have. A view without a vertical VP or a
+#: second VP is mostly road, i.e. zoomed in: the JamCam views whose zenith gives one are 17-31 deg wide at
+#: 352 px (4 of the 12 real clips; Piccadilly Circus's fisheye 50-75 deg), BrnoCompSpeed's truth-fitted cameras
+#: 26-57 deg (median 36 deg). Until 2026-12-25 it was 60 deg, at which all of BrnoCompSpeed's views resampled to
+#: 352 px that take it are 1.07-2.2x short, and JamCam's four clips on it had their walkers slow (0.81-1.08 m/s)
+DEFAULT_HFOV_DEG = 45.0
 MIN_HEIGHT_M, MAX_HEIGHT_M, DEFAULT_HEIGHT_M = 2.0, 30.0, 8.0
 MAX_FIT_RMS = 0.15  # of the box height: a worse 3D box fit is a cut, hidden or mislabelled road user
 MIN_SIZED_TRACKS = 3  # road users of a class whose spread measures their estimate's error
@@ -47,10 +52,10 @@ PRIOR_BIAS = {"people": 0.03, "vehicles": 0.08, "lanes": 0.07, "dashes": 0.02}
 #: a lane width within this ratio of what the road users' sizes expect is theirs (see :func:`lane_period`): the
 #: lane widths of one country differ by up to about a fifth (3.0-3.75 m), the fleets' sizes by about a tenth
 LANES_NEAR_RATIO = 1.35
-#: relative error (of the log) of the field-of-view prior's focal length: traffic cameras are zoomed anywhere from
-#: about 30 to 80 deg wide, and over fields of view spread evenly on 30-75 deg (35-80 deg) the 60-deg prior's rms log
-#: error is 0.35 (0.29). BrnoCompSpeed's are zoomed in further (26-57 deg: 0.5), so read it as a lower bound
-FOCAL_PRIOR_ERROR = 0.3
+#: relative error (of the log) of the field-of-view prior's focal length: over fields of view spread evenly on
+#: 20-75 deg the 45-deg prior's rms log error is 0.41 (the 60-deg prior's 0.52); over BrnoCompSpeed's 12 truth-fitted
+#: cameras 0.31 (the 60-deg prior's 0.58, where it stated 0.3)
+FOCAL_PRIOR_ERROR = 0.4
 #: a road's grade (rise over run) that a focal length from the road VP and the vertical VP cannot see: it takes the
 #: road's direction as horizontal, and a grade g moves its estimate by g / (2 cos(yaw) cos(tilt) sin(tilt)) in log,
 #: i.e. ~4 g for a camera tilted 7 deg down, ~1.2 g at 30 deg. Most roads' grades are within 1-2% (UK motorways'

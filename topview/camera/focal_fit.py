@@ -5,8 +5,8 @@ whatever the focal length. A broken line's period is a length *along* the road, 
 with the focal length (about as its inverse, less where the road runs across the view). So where a view's broken
 lines and its other sizes disagree, the focal length is off, and the one that makes them agree, weighed against
 the focal length's own stated error (its prior), is a better one. It matters where the vertical VP is weak or
-missing: BrnoCompSpeed session3_right has no zenith and takes the 60-deg prior, 39% short of the truth-fitted
-focal length; its one person and its centre line's dashes then disagree by 1.4x.
+missing: BrnoCompSpeed session3_center's few vertical edges give a focal length 17% short of the truth-fitted
+one, and its one person and its centre line's dashes then disagree.
 
 Only with broken-line standards given (``geometry.lane_dashes_m``) and at least one other size; the calibration is
 redone at each tried focal length, so its broken lines, lanes and road users' sizes are measured under that
@@ -25,15 +25,15 @@ from topview.camera.dashes import DashedLine, under_camera
 from topview.camera.lanes import lane_marking_offsets
 
 #: focal lengths tried, as factors of the calibrated one: a coarse grid over 0.6-1.67x (BrnoCompSpeed's two views
-#: on the 60-deg prior are 1.07x and 1.65x short of their truth-fitted focal lengths, the vertical VP's within
-#: 0.83-1.13x), then the two halfway points either side of the best
+#: on the 45-deg prior have truth-fitted focal lengths 0.76x and 1.18x of it, those on the vertical VP
+#: 0.89-1.21x), then the two halfway points either side of the best
 COARSE_FACTORS = np.exp(np.linspace(np.log(0.6), np.log(1 / 0.6), 7))
 #: below this chi-square (one stated error) the broken lines agree with the other sizes: nothing to refine
 AGREE_CHI2 = 1.0
 #: two separate minima of the score this close (two stated errors) leave the focal length open: a country's
 #: patterns of one duty cycle (3 + 6 and 6 + 12 m) read one line at two lengths, so two focal lengths about
-#: 2.4x apart make it agree with the other sizes (a synthetic road of 6 + 12 m lines seen at 1300 px, from the
-#: 831 px prior: 612 px and 1300 px score 1.3 and 3.4)
+#: 2.4x apart make it agree with the other sizes (a synthetic road of 6 + 12 m lines seen at 1800 px, from the
+#: 1159 px prior: 824 px and 1932 px score 0.7 and 2.4)
 AMBIGUOUS_CHI2 = 4.0
 
 
