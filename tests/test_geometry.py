@@ -720,7 +720,8 @@ def test_one_person_and_one_car_in_a_still_set_the_scale():
 def test_a_box_fit_that_reaches_the_camera_plane_does_not_break_the_batch():
     """Seen on synthetic seed 509: one car's box, started at the unit-height camera's scale, passes through the
     camera's plane; its normal equations reach 1e23 and numpy called the batch singular, losing every box's fit.
-    That box is left to the rms check and its neighbour in the batch is still fitted exactly."""
+    That box is left to the rms check and its neighbour in the batch is still fitted exactly. Started at its own
+    size (the default since 2026-12-25), the same box converges, and so does its neighbour."""
     P = np.array([[396.02593050408149, 172.90334843106788, -32.901608103662298, 32.901608103662298],
                   [1.4435077007907835, 64.016861152360178, -416.50255595833141, 416.50255595833141],
                   [0.0, 0.98080616862035397, -0.19498528046050501, 0.19498528046050501]])
@@ -731,9 +732,12 @@ def test_a_box_fit_that_reaches_the_camera_plane_does_not_break_the_batch():
     px = project_corners(P, box_corners_world(good_xy, heading[1:], size[1:] * 0.1))[0]  # a car seen from 10 m
     boxes = np.vstack([bad, np.r_[px.min(0), px.max(0)]])
     start = np.array([[0.19880047988936195, 2.003534919254458], [0.45, 2.9]])
-    xy, k, rms = fit_boxes(P, boxes, heading, size, start, fit_scale=True)
+    xy, k, rms = fit_boxes(P, boxes, heading, size, start, fit_scale=True, start_scale=np.ones(2))
     assert k[1] == pytest.approx(0.1, rel=1e-3) and rms[1] < 0.01
     assert not rms[0] < 0.15 * (bad[3] - bad[1])  # the diverged box does not pass as a fit
+    xy, k, rms = fit_boxes(P, boxes, heading, size, start, fit_scale=True)
+    assert k[1] == pytest.approx(0.1, rel=1e-3) and rms[1] < 0.01
+    assert rms[0] < 0.02 * (bad[3] - bad[1]) and 0.025 < k[0] < 20  # within a pixel or two, inside the bounds
 
 
 def test_a_second_vp_far_outside_the_image_does_not_set_the_focal_length():

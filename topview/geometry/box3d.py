@@ -54,20 +54,38 @@ SIDE_WEIGHTS = np.array([1.0, 0.3, 1.0, 1.0])
 
 
 #: the range a fitted scale is held in; a fit that ends at either end has not converged (for a unit-height camera,
-#: 0.05 is a 20 m camera: on camera 07450's fisheye view vehicles' fits ran there and voted "20.00 m")
-SCALE_RANGE = (0.05, 20.0)
+#: 0.025 is a 40 m camera, beyond the 30 m a calibration accepts; at 0.05, 20 m, ETH's 26 m camera could not be
+#: fitted, and before fits started at the box's own size, camera 07450's fisheye view's vehicles ran to the bound)
+SCALE_RANGE = (0.025, 20.0)
+
+
+def _initial_scale(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.ndarray,
+                   xy0: np.ndarray) -> np.ndarray:
+    """The scale at which the class-sized box standing at ``xy0`` is as tall in the image as the 2D box: where
+    Gauss-Newton starts. From 1 (a unit-height camera's true size) it can run off where the truth is far from it:
+    ETH's plaza seen 68 deg down from 26 m (k about 0.05) under a focal length 1.2x its own went to the scale's
+    bound and the one person there was lost. A small object's image grows as its size for a fixed ground point, so
+    the box is measured at a small scale, well below the camera (at 1 a person reaches above a unit-height one)."""
+    small = 0.01
+    tall = np.ptp(project_corners(P, box_corners_world(xy0, heading, size * small))[..., 1], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = small * (xyxy[:, 3] - xyxy[:, 1]) / tall
+    return np.clip(np.where(np.isfinite(k) & (k > 0), k, 1.0), *SCALE_RANGE)
 
 
 def fit_boxes(P: np.ndarray, xyxy: np.ndarray, heading: np.ndarray, size: np.ndarray, xy0: np.ndarray,
-              fit_scale: bool, iterations: int = 12,
-              cut: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+              fit_scale: bool, iterations: int = 12, cut: np.ndarray | None = None,
+              start_scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched Gauss-Newton: ground (X, Y) and optionally a scale ``k`` on the size, so that the projected 3D box's
     bounds match ``xyxy``. ``cut`` (N, 4) bool: sides (x1, y1, x2, y2) cut by the frame's edge, which bound the
     object only one way (its projection reaches at least that far out): they count only when the fit falls
-    inside them. Returns xy (N, 2), k (N,), residual rms (px)."""
+    inside them. ``start_scale``: where each scale starts (default: the box's own size, :func:`_initial_scale`).
+    Returns xy (N, 2), k (N,), residual rms (px)."""
     n = len(xyxy)
     params = np.column_stack([xy0, np.ones(n)])
     m = 3 if fit_scale else 2
+    if fit_scale:
+        params[:, 2] = _initial_scale(P, xyxy, heading, size, xy0) if start_scale is None else start_scale
     outward = np.array([-1.0, -1.0, 1.0, 1.0])  # the direction each side leaves the frame in
 
     def residual(p):
