@@ -236,8 +236,9 @@ def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_de
 
 def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, yaw_deg: float, offset: float,
                  along: np.ndarray, duties: list[float], lens) -> tuple[float, float, int, np.ndarray, float] | None:
-    """(period, duty, clean pairs, the pairs' dash starts in canvas pixels, the period's relative error) of the dashes on the ground line at
-    ``offset`` on the axis ``yaw_deg``, or None when it is not a broken line of one of ``duties``."""
+    """(period, duty, clean pairs, the pairs' dash starts in canvas pixels, the period's relative error) of the
+    dashes on the ground line at ``offset`` on the axis ``yaw_deg``, or None when it is not a broken line of one
+    of ``duties``."""
     found = broken_line_in_profile(along, _profile(gray, valid, unit_cam, yaw_deg, offset, along, lens), duties)
     if found is None:
         return None
