@@ -43,7 +43,7 @@ import pandas as pd
 
 from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, state_distance_errors, unit_camera
 from topview.camera.dashes import dashed_lines, pattern_duties
-from topview.camera.focal_fit import calibrator, refine_focal
+from topview.camera.focal_fit import calibrator, other_focal_cameras, refine_focal
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
@@ -185,7 +185,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         cam1, ev = unit_camera(g.vp, g.horizon, w, h, vp2=vp2, zenith=zen)
         offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask)
         vehicles = road_users_in_still(img, manifest)
-        dashed = dashed_lines(img, cam1, g.vp, ev["road_yaw_deg"], pattern_duties(CZECH_DASHES_M), mask=mask)
+        dashed = dashed_lines(img, cam1, g.vp, ev["road_yaw_deg"], pattern_duties(CZECH_DASHES_M), mask=mask,
+                              also_under=other_focal_cameras(g.vp, g.horizon, w, h, cam1.focal_px))
         # ours from this frame's evidence, with the defaults or with what a user of these cameras would enter
         ours_with = partial(calibrate_metric, g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
                             lane_offsets_unit=offsets, zenith=zen)

@@ -12,7 +12,7 @@ from conftest import DATA, needs_data, needs_models
 from test_dashes import CZECH, _painted_road
 from topview.camera.calibrate import unit_camera
 from topview.camera.dashes import dashed_lines, pattern_duties, under_camera
-from topview.camera.focal_fit import REFINED_SOURCE, fit_focal
+from topview.camera.focal_fit import REFINED_SOURCE, fit_focal, other_focal_cameras
 from topview.camera.pinhole import PinholeCamera
 from topview.camera.select import calibrate_clip
 from topview.vp import estimate
@@ -79,6 +79,31 @@ def test_the_same_dashes_measured_under_another_camera():
         assert len(again) >= 1  # (under 600 px one of the two lines is missed: why the fit measures, not looks)
         for d in again:
             assert np.min(np.abs(moved / d.period - 1)) < 0.01, (focal, moved, d.period)
+
+
+def test_a_line_missed_under_one_focal_length_is_found_under_another():
+    """Under 600 px one of the road's two broken lines is missed (above); looked for also under 0.7x and 1.4x
+    that focal length (other_focal_cameras), both are found and measured under the 600 px camera: each period
+    within 1% of what its dashes measure there when found under 800 px, one line on each side of the camera. A
+    line found only elsewhere needs two clean pairs (dashes.MIN_PAIRS_ELSEWHERE)."""
+    cam = PinholeCamera(960, 540, 1000.0, 8.0, 14.0, 0.0, 0.5)
+    img = _painted_road({-5.25: None, -1.75: (3.0, 6.0), 1.75: (6.0, 12.0), 5.25: None}, camera=cam)
+    g = estimate(img, "lines")
+    duties = pattern_duties(CZECH)
+    short, ev = unit_camera(g.vp, g.horizon, 960, 540, focal_px=600.0)
+    alone = dashed_lines(img, short, g.vp, ev["road_yaw_deg"], duties)
+    assert len(alone) == 1
+    both = dashed_lines(img, short, g.vp, ev["road_yaw_deg"], duties,
+                        also_under=other_focal_cameras(g.vp, g.horizon, 960, 540, 600.0))
+    assert len(both) == 2 and min(d.pairs for d in both) >= 2
+    assert np.sign(both[0].offset) != np.sign(both[1].offset)
+    longer, ev_longer = unit_camera(g.vp, g.horizon, 960, 540, focal_px=800.0)
+    at_800 = [under_camera(d, short) for d in dashed_lines(img, longer, g.vp, ev_longer["road_yaw_deg"], duties)]
+    for d in both:
+        assert np.min([abs(o.period / d.period - 1) for o in at_800]) < 0.01
+    # the line found under 600 px keeps its place, with at least as many pairs as it had
+    kept = [d for d in both if abs(d.offset - alone[0].offset) < 0.1]
+    assert len(kept) == 1 and kept[0].pairs >= alone[0].pairs
 
 
 @pytest.mark.parametrize("true_focal, pattern", [(840.0, (6.0, 12.0)), (1400.0, (3.0, 6.0)), (1800.0, (3.0, 6.0))])

@@ -9,7 +9,8 @@ measured on the unit-height camera and the duty cycle tells the patterns apart.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -36,6 +37,10 @@ CONSENSUS_RATIO = 2.0  # agreeing lines outvote other size evidence this far off
 OWN_FIT_MAX_DEG = 1.5  # a painted line's own fit this far off the road direction is another line (or none)
 MAX_GAP_SHARE = 0.7  # a gap under this share of its dashes' mean contrast is bare road (broken_line_in_profile)
 MIN_FILL = 0.5  # share of the periods in view that clean pairs of dashes must fill
+#: clean pairs a line found only under another camera needs: each search more makes a chance pair likelier
+#: (BrnoCompSpeed session3_right: a stray pair under 0.7x its focal length outvoted its centre line's two)
+MIN_PAIRS_ELSEWHERE = 2
+SAME_LINE_UNIT = 0.1  # lines found under two cameras this close (1 m seen from 10 m) are one: lanes are 3 m apart
 #: how far a dash's start is found along its line, in pixels: the pairs' periods on BrnoCompSpeed's lines of
 #: three pairs or more scatter as 0.4 px would at 1080p (5 lines) and as 1.05 px would resampled to 352 px (6)
 START_ERROR_PX = 0.7
@@ -100,15 +105,17 @@ def period_error(pair_px: np.ndarray, unit_cam: PinholeCamera) -> float:
 
 
 def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
-                  mask: np.ndarray | None = None, lens=None) -> list[tuple[float, float, float]]:
+                  mask: np.ndarray | None = None, lens=None,
+                  segments: np.ndarray | None = None) -> list[tuple[float, float, float]]:
     """Each painted line through the road VP as (offset on the road's axis, its own yaw in degrees, its offset
     on its own axis), on the unit-height camera, from LSD segments as short as a far dash (the lane-width scale
     keeps only long ones); the two edges of a line merge into one.
 
     A line's own yaw is a straight fit to its segments: a profile sampled on the road VP's ray drifts off a thin
     line wherever the VP, the road's curve or the lens bends it away (BrnoCompSpeed session3: the centre line's
-    dashes near the bottom are 1.4-1.6 deg off the road VP's rays, a whole line width off the profile)."""
-    seg = detect_segments(image_bgr, mask, lens=lens, min_length_px=MIN_SEGMENT_PX)
+    dashes near the bottom are 1.4-1.6 deg off the road VP's rays, a whole line width off the profile).
+    ``segments``: :func:`marking_segments` of this image, where they were found already (under another camera)."""
+    seg = marking_segments(image_bgr, mask, lens) if segments is None else segments
     if not len(seg):
         return []
     seg = seg[angular_residual(seg, np.array([[vp[0], vp[1], 1.0]]))[0] < np.radians(THROUGH_VP_DEG)]
@@ -124,6 +131,12 @@ def marking_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_d
         offset = float(offsets[g].mean())
         lines.append((offset, *_own_axis(unit_cam, seg[g], road_yaw_deg, offset)))
     return lines
+
+
+def marking_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, lens=None) -> np.ndarray:
+    """The LSD segments painted lines are looked for among, as short as a far dash's edge; camera-free, so found
+    once for every camera a still is searched under."""
+    return detect_segments(image_bgr, mask, lens=lens, min_length_px=MIN_SEGMENT_PX)
 
 
 def _own_axis(unit_cam: PinholeCamera, seg: np.ndarray, road_yaw_deg: float, offset: float) -> tuple[float, float]:
@@ -212,16 +225,48 @@ def dashes_in_profile(along: np.ndarray, contrast: np.ndarray) -> tuple[np.ndarr
 
 def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_deg: float,
                  duties: list[float], mask: np.ndarray | None = None, lens=None,
-                 max_range: float = 12.0) -> list[DashedLine]:
+                 max_range: float = 12.0, also_under: Sequence[tuple[PinholeCamera, float]] = (),
+                 segments: np.ndarray | None = None) -> list[DashedLine]:
     """The broken lines through the road VP whose clean dash pairs have one of ``duties`` (line / period)
     within :data:`DUTY_TOLERANCE`, nearest first. ``max_range``: how far along the road to look (unit-height
-    camera: 12 = 120 m seen from 10 m)."""
+    camera: 12 = 120 m seen from 10 m).
+
+    ``also_under``: more unit-height cameras (with their road yaw) to look under, say at other focal lengths,
+    each line found there measured under ``unit_cam`` (:func:`under_camera`); of a line found under several
+    the reading with the most clean pairs is kept, and a line found only elsewhere needs
+    :data:`MIN_PAIRS_ELSEWHERE`. The search's steps, widths and range are ground lengths on the camera it runs
+    under, so where the focal length is off a thin or far line can slip between them (BrnoCompSpeed
+    session3_right's centre line is found under 1663 px and missed under 2000-2738 px)."""
+    segments = marking_segments(image_bgr, mask, lens) if segments is None else segments
+    found = _dashed_lines(image_bgr, unit_cam, vp, road_yaw_deg, duties, mask, lens, max_range, segments)
+    for cam, yaw in also_under:
+        for line in _dashed_lines(image_bgr, cam, vp, yaw, duties, mask, lens, max_range, segments):
+            line = under_camera(line, unit_cam)
+            offset = _offset_under(line, unit_cam, road_yaw_deg)
+            same = [i for i, d in enumerate(found) if abs(d.offset - offset) <= SAME_LINE_UNIT]
+            if not same:
+                if line.pairs >= MIN_PAIRS_ELSEWHERE:
+                    found.append(replace(line, offset=offset))
+            elif line.pairs > found[same[0]].pairs:
+                found[same[0]] = replace(line, offset=found[same[0]].offset)
+    return sorted(found, key=lambda d: abs(d.offset))
+
+
+def _offset_under(line: DashedLine, unit_cam: PinholeCamera, road_yaw_deg: float) -> float:
+    """A line's offset on the road's axis under ``unit_cam``: the median of its dash starts'."""
+    ground = unit_cam.ground_from_image(line.pair_px.reshape(-1, 2))
+    return float(np.nanmedian(ground @ _axes(road_yaw_deg)[0]))
+
+
+def _dashed_lines(image_bgr, unit_cam, vp, road_yaw_deg, duties, mask, lens, max_range, segments) -> list[DashedLine]:
+    """:func:`dashed_lines` under one camera, from the marking ``segments``."""
     gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
     gray = gray.astype(np.float32)
     valid = np.ones(gray.shape, bool) if mask is None else mask > 0
     along = np.arange(0.0, max_range, STEP_UNIT)
     found = []
-    for offset, own_yaw, own_offset in marking_lines(image_bgr, unit_cam, vp, road_yaw_deg, mask=mask, lens=lens):
+    for offset, own_yaw, own_offset in marking_lines(image_bgr, unit_cam, vp, road_yaw_deg, mask=mask, lens=lens,
+                                                     segments=segments):
         # the profile on the road VP's ray and on the line's own straight fit: whichever follows the paint
         # better (more clean pairs; the ray on a tie). On BrnoCompSpeed session3_right only the fit finds the
         # centre line's dashes, on session3_left only the ray does (its fit leans on the far, lens-bent dashes)
@@ -231,7 +276,7 @@ def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_de
         if tries:
             best = max(tries, key=lambda t: t[2])
             found.append(DashedLine(float(offset), *best))
-    return sorted(found, key=lambda d: abs(d.offset))
+    return found
 
 
 def _dashed_line(gray: np.ndarray, valid: np.ndarray, unit_cam: PinholeCamera, yaw_deg: float, offset: float,

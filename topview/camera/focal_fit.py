@@ -23,6 +23,7 @@ import numpy as np
 from topview.camera.calibrate import Calibration, calibrate_metric, state_distance_errors, unit_camera
 from topview.camera.dashes import DashedLine, under_camera
 from topview.camera.lanes import lane_marking_offsets
+from topview.camera.pinhole import PinholeCamera
 
 #: focal lengths tried, as factors of the calibrated one: a coarse grid over 0.6-1.67x (BrnoCompSpeed's two views
 #: on the 45-deg prior have truth-fitted focal lengths 0.76x and 1.18x of it, those on the vertical VP
@@ -35,6 +36,9 @@ AGREE_CHI2 = 1.0
 #: 2.4x apart make it agree with the other sizes (a synthetic road of 6 + 12 m lines seen at 1800 px, from the
 #: 1159 px prior: 824 px and 1932 px score 0.7 and 2.4)
 AMBIGUOUS_CHI2 = 4.0
+#: focal lengths, as factors of the calibrated one, the broken lines are also looked for under
+#: (:func:`other_focal_cameras`), since the search's steps and widths are ground lengths on its camera
+SEARCH_FACTORS = (0.7, 1.4)
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,17 @@ def _tried(tried: dict) -> tuple[tuple[float, float, bool], ...]:
 
 
 REFINED_SOURCE = "broken lines against the other sizes"
+
+
+def other_focal_cameras(vp, horizon, width: int, height: int, focal_px: float) -> list[tuple[PinholeCamera, float]]:
+    """Unit-height cameras of this view at :data:`SEARCH_FACTORS` times ``focal_px``, with their road yaw: for
+    :func:`topview.camera.dashes.dashed_lines`' ``also_under``, so that a broken line the calibrated camera's
+    search misses, as it can where the focal length is off, is found under another."""
+    cams = []
+    for k in SEARCH_FACTORS:
+        cam, ev = unit_camera(vp, horizon, width, height, focal_px=focal_px * k)
+        cams.append((cam, float(ev["road_yaw_deg"])))
+    return cams
 
 
 def calibrator(frame_bgr: np.ndarray, vp, horizon, width: int, height: int, dashed: list[DashedLine],
