@@ -238,9 +238,17 @@ def dashed_lines(image_bgr: np.ndarray, unit_cam: PinholeCamera, vp, road_yaw_de
     under, so where the focal length is off a thin or far line can slip between them (BrnoCompSpeed
     session3_right's centre line is found under 1663 px and missed under 2000-2738 px)."""
     segments = marking_segments(image_bgr, mask, lens) if segments is None else segments
-    found = _dashed_lines(image_bgr, unit_cam, vp, road_yaw_deg, duties, mask, lens, max_range, segments)
+    gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    gray = gray.astype(np.float32)
+    valid = np.ones(gray.shape, bool) if mask is None else mask > 0
+    along = np.arange(0.0, max_range, STEP_UNIT)
+
+    def under(cam: PinholeCamera, yaw: float) -> list[DashedLine]:
+        return _dashed_lines(image_bgr, gray, valid, along, cam, vp, yaw, duties, mask, lens, segments)
+
+    found = under(unit_cam, road_yaw_deg)
     for cam, yaw in also_under:
-        for line in _dashed_lines(image_bgr, cam, vp, yaw, duties, mask, lens, max_range, segments):
+        for line in under(cam, yaw):
             line = under_camera(line, unit_cam)
             offset = _offset_under(line, unit_cam, road_yaw_deg)
             same = [i for i, d in enumerate(found) if abs(d.offset - offset) <= SAME_LINE_UNIT]
@@ -258,12 +266,10 @@ def _offset_under(line: DashedLine, unit_cam: PinholeCamera, road_yaw_deg: float
     return float(np.nanmedian(ground @ _axes(road_yaw_deg)[0]))
 
 
-def _dashed_lines(image_bgr, unit_cam, vp, road_yaw_deg, duties, mask, lens, max_range, segments) -> list[DashedLine]:
-    """:func:`dashed_lines` under one camera, from the marking ``segments``."""
-    gray = image_bgr if image_bgr.ndim == 2 else cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
-    gray = gray.astype(np.float32)
-    valid = np.ones(gray.shape, bool) if mask is None else mask > 0
-    along = np.arange(0.0, max_range, STEP_UNIT)
+def _dashed_lines(image_bgr, gray, valid, along, unit_cam, vp, road_yaw_deg, duties, mask, lens,
+                  segments) -> list[DashedLine]:
+    """:func:`dashed_lines` under one camera, from the marking ``segments`` (``gray``: the image as float grey,
+    ``valid``: its pixels that count, ``along``: the profile's steps)."""
     found = []
     for offset, own_yaw, own_offset in marking_lines(image_bgr, unit_cam, vp, road_yaw_deg, mask=mask, lens=lens,
                                                      segments=segments):
