@@ -43,7 +43,7 @@ import pandas as pd
 
 from topview.camera.calibrate import calibrate_metric, focal_from_vps, pick_vp2, state_distance_errors, unit_camera
 from topview.camera.dashes import dashed_lines, pattern_duties
-from topview.camera.focal_fit import calibrator, other_focal_cameras, refine_focal
+from topview.camera.focal_fit import calibrator, find_dashed_lines, refine_focal
 from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
@@ -183,10 +183,10 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         vp2 = pick_vp2(g, w, h)
         zen = g.extra.get("zenith")
         cam1, ev = unit_camera(g.vp, g.horizon, w, h, vp2=vp2, zenith=zen)
-        offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask)
+        segments = detect_segments(img, mask)  # the lane markings' segments, under every camera tried below
+        offsets = lane_marking_offsets(img, cam1, g.vp, ev["road_yaw_deg"], mask=mask, segments=segments)
         vehicles = road_users_in_still(img, manifest)
-        dashed = dashed_lines(img, cam1, g.vp, ev["road_yaw_deg"], pattern_duties(CZECH_DASHES_M), mask=mask,
-                              also_under=other_focal_cameras(g.vp, g.horizon, w, h, cam1.focal_px))
+        dashed = find_dashed_lines(img, cam1, ev["road_yaw_deg"], g.vp, g.horizon, CZECH_DASHES_M, mask=mask)
         # ours from this frame's evidence, with the defaults or with what a user of these cameras would enter
         ours_with = partial(calibrate_metric, g.vp, g.horizon, w, h, tracks=vehicles, vp2=vp2,
                             lane_offsets_unit=offsets, zenith=zen)
@@ -205,7 +205,6 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         ours_lane = ground_distances(ours_with(lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
         ours_car = ground_distances(ours_with(class_sizes=local_cars), p1, p2)
         ours_both = ground_distances(ours_with(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
-        segments = detect_segments(img, mask)  # the lane markings' segments, for every focal length tried
 
         def czech(**given):
             """Ours with the Czech broken lines given, as the pipeline calibrates with them: where the lines and the
@@ -238,7 +237,7 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         opt = published[session]["dubska_optimal_calib"]
         f_opt = focal_from_vps(np.multiply(opt["vp1"], scale), np.multiply(opt["vp2"], scale), w, h)
         cam_f, ev_f = unit_camera(g.vp, g.horizon, w, h, focal_px=f_opt)
-        cal_f_offsets = lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask)
+        cal_f_offsets = lane_marking_offsets(img, cam_f, g.vp, ev_f["road_yaw_deg"], mask=mask, segments=segments)
         cal_f = calibrate_metric(g.vp, g.horizon, w, h, tracks=vehicles, focal_px=f_opt,
                                  lane_offsets_unit=cal_f_offsets)
         d_f = ground_distances(cal_f, p1, p2)

@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from topview.camera.calibrate import Calibration, calibrate_metric, state_distance_errors, unit_camera
-from topview.camera.dashes import DashedLine, under_camera
+from topview.camera.dashes import DashedLine, dashed_lines, pattern_duties, under_camera
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.pinhole import PinholeCamera
 
@@ -127,6 +127,15 @@ def _tried(tried: dict) -> tuple[tuple[float, float, bool], ...]:
 
 
 REFINED_SOURCE = "broken lines against the other sizes"
+
+
+def find_dashed_lines(frame_bgr: np.ndarray, unit_cam: PinholeCamera, road_yaw_deg: float, vp, horizon,
+                      dash_patterns, mask: np.ndarray | None = None, lens=None) -> list[DashedLine]:
+    """The view's broken lines of ``dash_patterns`` as the calibration measures them: looked for under its
+    calibrated unit-height camera and under :func:`other_focal_cameras`, and measured under the calibrated one."""
+    return dashed_lines(frame_bgr, unit_cam, vp, road_yaw_deg, pattern_duties(dash_patterns), mask=mask, lens=lens,
+                        also_under=other_focal_cameras(vp, horizon, unit_cam.width, unit_cam.height,
+                                                       unit_cam.focal_px))
 
 
 def other_focal_cameras(vp, horizon, width: int, height: int, focal_px: float) -> list[tuple[PinholeCamera, float]]:

@@ -7,8 +7,8 @@ import pandas as pd
 
 from topview.camera.calibrate import calibrate_metric, distance_rel_errors, pick_vp2, state_distance_errors
 from topview.camera.homography import explicit_homography, paper_homography
-from topview.camera.dashes import DashPatterns, dashed_lines, pattern_duties
-from topview.camera.focal_fit import calibrator, other_focal_cameras, refine_focal
+from topview.camera.dashes import DashPatterns
+from topview.camera.focal_fit import calibrator, find_dashed_lines, refine_focal
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.stability import focal_stability
 from topview.frame_edge import EDGE_PX, whole_boxes
@@ -223,10 +223,8 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     segments = detect_segments(frame_bgr, mask, lens=lens)  # the lane markings', under any camera
     offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask, lens=lens,
                                    segments=segments)
-    dashed = dashed_lines(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], pattern_duties(dash_patterns),
-                          mask=mask, lens=lens,
-                          also_under=other_focal_cameras(geometry.vp, geometry.horizon, w, h, cam1.focal_px)
-                          ) if dash_patterns else None
+    dashed = find_dashed_lines(frame_bgr, cam1, ev["road_yaw_deg"], geometry.vp, geometry.horizon, dash_patterns,
+                               mask=mask, lens=lens) if dash_patterns else None
     # lane widths set the scale of a still (no trajectories; its detected road users add theirs); on clips the
     # tracked road users do, seen at many depths. Broken lines of a given standard count on both (their period is
     # a painted length, whatever the traffic)
