@@ -411,6 +411,43 @@ def test_a_brnocompspeed_still_without_its_mask_takes_the_lane_width_its_vehicle
     assert error < 0.10
 
 
+def test_a_scale_from_lane_markings_alone_is_warned_of_where_its_gaps_do_not_all_fit():
+    """Four 3.5 m lanes seen from 8 m, and the same with a kerb's edge 1.2 m beyond the last line: the lanes alone
+    explain every gap and are not warned of; with the kerb one gap is left unexplained, and with nothing else to
+    check it the warning names it. Beside a road user's size (which checks it) no warning."""
+    from topview.camera.calibrate import calibrate_metric, scale_warnings
+
+    vp = CAM.vanishing_point([0.0, 1.0, 0.0])
+    lanes = np.array([-7.0, -3.5, 0.0, 3.5, 7.0]) / 8
+
+    def warned(offsets, **given):
+        cal = calibrate_metric(vp, CAM.horizon(), 352, 288, focal_px=CAM.focal_px, lane_offsets_unit=offsets,
+                               **given)
+        return [w for w in scale_warnings(cal.evidence) if "lane markings alone" in w]
+
+    assert warned(lanes) == []
+    kerb = np.append(lanes, 8.2 / 8)
+    assert len(warned(kerb)) == 1 and "explains 4 of the 5 gaps" in warned(kerb)[0]
+    assert "--to-ground" in warned(kerb)[0]
+    person = CAM.project(np.array([[0.3, 12.0, 0.0], [0.3, 12.0, 1.7]]))[0]
+    tracks = pd.DataFrame({"frame": [0], "track_id": [0], "class": ["person"], "x1": [person[0, 0] - 4],
+                           "x2": [person[0, 0] + 4], "y1": [person[1, 1]], "y2": [person[0, 1]]})
+    assert warned(kerb, tracks=tracks) == []
+
+
+@needs_data
+@needs_models
+def test_a_brnocompspeed_still_scaled_by_a_half_lane_is_warned_of(caplog):
+    """session1_right as ``topview camera`` sees it (no road user in view, no mask): its lane markings include the
+    guard rails' and the verge's edges, a lane width explains 3 of its 6 gaps, and the half lane it reads puts the
+    surveyed pairs 46.6% off, with 7% stated. Nothing else in view can check it, so it is warned of."""
+    from topview.camera.calibrate import scale_warnings
+
+    cal, _ = _brno_still_as_the_cli_sees_it("session1_right")
+    warned = [w for w in scale_warnings(cal.evidence) if "lane markings alone" in w]
+    assert len(warned) == 1, cal.evidence["scale_source"]
+
+
 @needs_data
 @needs_models
 def test_a_few_agreeing_cars_do_not_outvote_a_stills_lane_markings():

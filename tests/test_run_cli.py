@@ -150,7 +150,7 @@ def test_a_clip_whose_size_evidence_disagrees_is_warned_of(tmp_path, monkeypatch
     run = tmp_path / "o" / "00001.03601" / CLIP_03601.stem
     error = json.loads((run / "calibration.json").read_text())["scale_rel_error"]
     warned = [w for w in json.loads((run / "run.json").read_text())["warnings"] if "size evidence disagrees" in w]
-    assert len(warned) == 1 and f"a {error:.0%} error on this clip's scale" in warned[0] and "--pool" in warned[0]
+    assert len(warned) == 1 and f"a {error:.0%} error on the camera's scale" in warned[0] and "--pool" in warned[0]
 
 
 @needs_data

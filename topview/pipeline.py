@@ -149,12 +149,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                            "(calibration.image_points / ground_points) fix it"))
     if cal_evidence.get("focal_fit_ambiguous"):  # (metric cameras only)
         warnings.append(focal_fit_warning(cal_evidence, calibration.camera.focal_px))
-    scale_error = cal_evidence.get("scale_rel_error")
-    if scale_error is not None and scale_error >= calibrate.SCALE_ERROR_WARN:
-        warnings.append(f"the size evidence disagrees ({cal_evidence.get('scale_source')}): a "
-                        f"{scale_error:.0%} error on this clip's scale (calibration.json's scale_rel_error), so on "
-                        "its distances and 2 m contacts; pooling the camera's clips (topview camera CLIP --pool ... "
-                        "--save) or four or more surveyed points fix it")
+    warnings += calibrate.scale_warnings(cal_evidence)
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes,
                              view_frames=view_frames)
     speeds = speed_check(obs)

@@ -372,6 +372,30 @@ def state_distance_errors(cal: "Calibration", focal_ratio: float = 1.0) -> None:
                                   ev.get("along_road_share", 0.0)))
 
 
+def scale_warnings(evidence: dict) -> list[str]:
+    """What an automatic metric scale gives cause to doubt, for ``run.json`` and ``topview camera``: size
+    evidence that disagrees (``scale_rel_error`` of :data:`SCALE_ERROR_WARN` or more), and a still's scale from
+    its lane markings alone whose gaps one lane width explains only in part, which nothing else checks
+    (BrnoCompSpeed session1_right without its mask: 3 of 6 gaps, a half lane read as a lane, 46.6% distance
+    error under a stated 7%)."""
+    warnings = []
+    error = evidence.get("scale_rel_error")
+    if error is not None and error >= SCALE_ERROR_WARN:
+        warnings.append(f"the size evidence disagrees ({evidence.get('scale_source')}): a {error:.0%} error on the "
+                        "camera's scale (calibration.json's scale_rel_error), and so on its distances and 2 m "
+                        "contacts; pooling the camera's clips (topview camera CLIP --pool ... --save) or four or "
+                        "more surveyed points fix it")
+    lanes = evidence.get("lane_gaps")
+    if lanes and len(evidence.get("height_estimates_m") or []) == 1 and lanes["explained"] < lanes["gaps"]:
+        warnings.append(f"the scale rests on the lane markings alone, and one lane width explains {lanes['explained']}"
+                        f" of the {lanes['gaps']} gaps between them: a kerb, a barrier, a worn line or the far "
+                        "carriageway's markings can turn it into a half or a double lane, and every distance with "
+                        "it; check one known distance (topview camera --to-ground), give the road's lane width "
+                        "(calibration.lane_width_m, --lane-width) or broken-line standards (geometry.lane_dashes_m, "
+                        "--lane-dashes), or calibrate from a clip with traffic")
+    return warnings
+
+
 def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame | None = None, vp2=None,
                      focal_px: float | None = None, lane_offsets_unit: np.ndarray | None = None,
                      zenith=None, lane_width_m: float | None = None,
@@ -407,6 +431,7 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
             errors.append(PRIOR_BIAS["lanes"] * lane_h)
             sources.append(f"lane width {lane_m:g} m ({explained} of {len(lane_offsets_unit) - 1} gaps: "
                            f"{lane_h:.2f} +- {errors[-1]:.2f} m)")
+            ev["lane_gaps"] = {"explained": int(explained), "gaps": int(len(lane_offsets_unit) - 1)}
     dash_at = None  # which estimate, if any, is a length along the road
     if dashed_lines and dash_patterns:
         found = height_from_dashes(dashed_lines, dash_patterns,

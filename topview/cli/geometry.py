@@ -72,6 +72,7 @@ def cmd_camera(args: argparse.Namespace) -> int:
     import numpy as np
     import pandas as pd
 
+    from topview.camera.calibrate import scale_warnings
     from topview.camera.select import calibrate_clip
     from topview.camera.focal_fit import focal_fit_warning
     from topview.camera.stability import focal_copies
@@ -129,6 +130,8 @@ def cmd_camera(args: argparse.Namespace) -> int:
                     "; --save keeps it all the same" if args.save else "")
     if out.get("focal_fit_ambiguous"):  # (metric cameras only)
         log.warning(focal_fit_warning(out, calibration.camera.focal_px))
+    for warning in scale_warnings(calibration.evidence if out["mode"] == "metric" else {}):
+        log.warning(warning)
     if out["mode"] == "metric":
         from topview.vp.auto import evidence_disagreement
 
