@@ -437,15 +437,20 @@ def test_a_scale_from_lane_markings_alone_is_warned_of_where_its_gaps_do_not_all
 
 @needs_data
 @needs_models
-def test_a_brnocompspeed_still_scaled_by_a_half_lane_is_warned_of(caplog):
-    """session1_right as ``topview camera`` sees it (no road user in view, no mask): its lane markings include the
-    guard rails' and the verge's edges, a lane width explains 3 of its 6 gaps, and the half lane it reads puts the
-    surveyed pairs 46.6% off, with 7% stated. Nothing else in view can check it, so it is warned of."""
-    from topview.camera.calibrate import scale_warnings
+def test_a_brnocompspeed_still_scaled_by_a_half_lane_is_warned_of(capsys):
+    """session1_right through ``topview camera STILL --json`` (no road user in view, no mask): its lane markings
+    include the guard rails' and the verge's edges, a lane width explains 3 of its 6 gaps, and the half lane it
+    reads put the surveyed pairs 46.6% off, with 7% stated. Nothing else in view can check it: the JSON's
+    warnings say so (and the log)."""
+    import json
 
-    cal, _ = _brno_still_as_the_cli_sees_it("session1_right")
-    warned = [w for w in scale_warnings(cal.evidence) if "lane markings alone" in w]
-    assert len(warned) == 1, cal.evidence["scale_source"]
+    from topview.cli import main
+
+    still = DATA / "brnocompspeed" / "dataset" / "session1_right" / "screen.png"
+    assert main(["camera", str(still), "--json", "--manifest", str(ROOT / "data_manifest.yaml")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["scale_source"].startswith("lane width")
+    assert [w for w in out["warnings"] if "lane markings alone" in w], out["warnings"]
 
 
 @needs_data
@@ -559,6 +564,7 @@ def test_camera_cli_on_a_real_still_measures_the_surveyed_distances(capsys):
                  "--to-ground", *[f"{x},{y}" for x, y in pts]]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["mode"] == "metric" and "lane width" in out["scale_source"] and "vehicle" in out["scale_source"]
+    assert not [w for w in out["warnings"] if "lane markings alone" in w]  # its vehicles check the lanes
     ground = np.array(out["ground"], float).reshape(-1, 2, 2)
     err = np.abs(np.linalg.norm(ground[:, 0] - ground[:, 1], axis=1) / [p["distance"] for p in pairs] - 1)
     assert err.mean() < 0.15, err

@@ -119,25 +119,28 @@ def cmd_camera(args: argparse.Namespace) -> int:
         from topview.camera.visible import scale_m_per_px
 
         out["scale_m_per_px"] = scale_m_per_px(calibration, frame.shape[1], frame.shape[0])
+    warnings = []  # logged, and kept in the JSON for whoever reads it rather than the terminal
     stability = out.get("stability")
     if stability is not None and not stability["stable"] and out.get("focal_fit"):
-        log.warning("the vertical VP's focal length moves %.2fx when this view is resampled by half a pixel (%s): "
-                    "the broken lines against the other sizes set it instead, %.0f px (focal_fit)",
-                    stability["focal_ratio"], focal_copies(stability), calibration.camera.focal_px)
+        warnings.append(f"the vertical VP's focal length moves {stability['focal_ratio']:.2f}x when this view is "
+                        f"resampled by half a pixel ({focal_copies(stability)}): the broken lines against the other "
+                        f"sizes set it instead, {calibration.camera.focal_px:.0f} px (focal_fit)")
     elif stability is not None and not stability["stable"]:
-        log.warning("the focal length moves %.2fx when this view is resampled by half a pixel (%s): its distances "
-                    "are uncertain%s", stability["focal_ratio"], focal_copies(stability),
-                    "; --save keeps it all the same" if args.save else "")
+        warnings.append(f"the focal length moves {stability['focal_ratio']:.2f}x when this view is resampled by half "
+                        f"a pixel ({focal_copies(stability)}): its distances are uncertain"
+                        + ("; --save keeps it all the same" if args.save else ""))
     if out.get("focal_fit_ambiguous"):  # (metric cameras only)
-        log.warning(focal_fit_warning(out, calibration.camera.focal_px))
-    for warning in scale_warnings(calibration.evidence if out["mode"] == "metric" else {}):
-        log.warning(warning)
+        warnings.append(focal_fit_warning(out, calibration.camera.focal_px))
     if out["mode"] == "metric":
         from topview.vp.auto import evidence_disagreement
 
+        warnings += scale_warnings(calibration.evidence)
         doubt = evidence_disagreement(geometry, frame.shape[1], frame.shape[0])
         if doubt:
-            log.warning(doubt)
+            warnings.append(doubt)
+    for warning in warnings:
+        log.warning(warning)
+    out["warnings"] = warnings
     if args.to_ground:
         try:
             pts = np.array([[float(v) for v in p.split(",")] for p in args.to_ground])
