@@ -113,7 +113,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     view's): only their road users calibrate it and are placed.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
-    from topview.camera import calibrate  # (its SCALE_ERROR_WARN looked up at run time)
+    from topview.camera.calibrate import scale_warnings
     from topview.camera.select import calibrate_clip
     from topview.camera.steady import rows_in_view
     from topview.camera.view import clip_background
@@ -149,7 +149,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
                            "(calibration.image_points / ground_points) fix it"))
     if cal_evidence.get("focal_fit_ambiguous"):  # (metric cameras only)
         warnings.append(focal_fit_warning(cal_evidence, calibration.camera.focal_px))
-    warnings += calibrate.scale_warnings(cal_evidence)
+    warnings += scale_warnings(cal_evidence)
     obs = build_observations(tracks, calibration, fps, float(geometry.vp[0]), class_sizes=class_sizes,
                              view_frames=view_frames)
     speeds = speed_check(obs)

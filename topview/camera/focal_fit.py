@@ -103,6 +103,7 @@ def fit_focal(calibrate_at: Callable[[float], object], base, focal_rel_error: fl
     step = np.log(factors[1] / factors[0]) / 2
     for k in (factors[best] * np.exp(-step), factors[best] * np.exp(step)):
         score(float(k))
+
     def best_tried() -> tuple[np.ndarray, np.ndarray, int]:
         ks = np.array(sorted(tried))
         values = np.array([tried[k][0] for k in ks])
