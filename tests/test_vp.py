@@ -565,3 +565,44 @@ def test_a_road_vp_far_from_where_the_traffic_points_is_warned_of():
     tracked = {"vp": [226.0, 51.0], "confidence": 0.5}
     assert "trajectories" in evidence_disagreement(chosen(cross, tracks=tracked), 352, 288)
     assert evidence_disagreement(chosen(cross), 352, 288) is None  # no traffic evidence: nothing to hold it to
+
+
+def _line_angle_deg(line) -> float:
+    """Direction of the image line a*x + b*y + c = 0, in degrees in [-90, 90)."""
+    return (np.degrees(np.arctan2(-line[0], line[1])) + 90) % 180 - 90
+
+
+
+_PERTURBED = {"blurred 0.5 px": lambda img: cv2.GaussianBlur(img, (0, 0), 0.5),
+              "shifted 0.5 px": lambda img: cv2.warpAffine(img, np.float32([[1, 0, 0.5], [0, 1, 0.5]]),
+                                                           img.shape[1::-1], flags=cv2.INTER_LINEAR,
+                                                           borderMode=cv2.BORDER_REPLICATE)}
+
+
+@needs_data
+@pytest.mark.parametrize("session, perturbed", [("session3_center", "shifted 0.5 px"),
+                                                ("session3_center", "blurred 0.5 px"),
+                                                ("session3_left", "blurred 0.5 px"),
+                                                ("session3_right", "shifted 0.5 px"),
+                                                ("session3_right", "blurred 0.5 px"),
+                                                ("session0_center", None)])
+def test_a_zenith_that_would_roll_a_street_camera_is_refused(session, perturbed):
+    """Half a pixel of shift or of blur turned up near-vertical families in these BrnoCompSpeed stills (branches,
+    lens-bent kerbs) that, taken as the zenith, rolled the horizon 8.4-18.3 deg where the truth-fitted cameras roll
+    1.1-1.9 deg. Such a zenith is refused, and recorded: the horizon is then within 3 deg of the truth-fitted one's
+    direction (it was 8-20 deg off). session0_center's own still, the most rolled zenith kept (5.1 deg; its
+    truth-fitted camera 2.8 deg), keeps its zenith."""
+    from topview.vp.lines import MAX_ZENITH_ROLL_DEG, estimate_lines
+
+    opt = json.loads((DATA / "brnocompspeed" / "results_camera_calibrations.json").read_text())[session][
+        "dubska_optimal_calib"]
+    truth = np.cross([*opt["vp1"][:2], 1.0], [*opt["vp2"][:2], 1.0])  # the horizon through the two VPs
+    img = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / session / "screen.png"))
+    g = estimate_lines(_PERTURBED[perturbed](img) if perturbed else img)
+    refused = g.extra["zenith_refused"]
+    if perturbed is None:
+        assert refused is None and g.extra["zenith"] is not None
+        return
+    assert refused is not None and refused["roll_deg"] > MAX_ZENITH_ROLL_DEG and g.extra["zenith"] is None
+    off = abs((_line_angle_deg(g.horizon) - _line_angle_deg(truth) + 90) % 180 - 90)
+    assert off < 3.0, (off, refused)

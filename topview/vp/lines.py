@@ -35,6 +35,12 @@ ON_HORIZON_DEG = 3.0
 #: 0.2 on both halves. A street camera's focal length is anything from 0.9 to 2.1 image widths
 #: (BrnoCompSpeed), so there the VPs alone set the height
 PHOTO_ZENITH_WEIGHT = 0.2
+#: a street camera is mounted with its horizon within a few degrees of level (BrnoCompSpeed's truth-fitted cameras
+#: roll 0.6-3.1 deg, the real JamCam night's zeniths 0-2.8 deg). A "zenith" that would roll the camera more is
+#: another near-vertical family (branches, a lens-bent kerb) and is refused: half a pixel of shift or blur took
+#: BrnoCompSpeed zeniths to rolls of 8.4-18.3 deg (focal lengths 0.5-1.9x the truth-fitted ones), where the
+#: zeniths kept roll them at most 5.1 deg. Only for a camera looking obliquely down (:func:`_oblique`)
+MAX_ZENITH_ROLL_DEG = 6.0
 
 
 def detect_segments(image_bgr: np.ndarray, mask: np.ndarray | None = None, min_vertical_px: float | None = None,
@@ -157,6 +163,22 @@ def _above_centre(v: np.ndarray, centre: np.ndarray) -> bool:
     return abs(v[2]) > 1e-12 and v[1] / v[2] < centre[1]
 
 
+def _zenith_roll_deg(zen: np.ndarray, centre: np.ndarray) -> float:
+    """How far (deg) the direction from the principal point to a zenith (homogeneous) is off the image's
+    vertical: the camera's roll, were it the zenith."""
+    d = zen[:2] - centre * zen[2]
+    return float(np.degrees(np.arctan2(abs(d[0]), abs(d[1]))))
+
+
+def _oblique(zen: np.ndarray, centre: np.ndarray, width: int) -> bool:
+    """Is a zenith (homogeneous) that of a camera looking obliquely down, over an image width from the principal
+    point (tilted under about 45 deg)? A steeper camera's zenith is near the centre, its horizon far out of view,
+    and its turn about the optical axis is how the ground was framed (ETH/BIWI Hotel: 6.5 deg at a tilt of about
+    68 deg), not a level to keep."""
+    d = zen[:2] - centre * zen[2]
+    return bool(np.linalg.norm(d) > width * abs(zen[2]))
+
+
 def _euclid(v: np.ndarray) -> np.ndarray:
     w = v[2] if abs(v[2]) > 1e-12 else 1e-12
     return v[:2] / w
@@ -238,6 +260,11 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
         zen, zen_in, zen_len = _zenith_without_ground_lines(seg[zenith_pool], zen, zen_in, zen_len,
                                                             [(v, s) for v, s, _ in vps], centre, rng, iterations,
                                                             threshold_deg)
+    refused = None
+    if (looks_down and zen is not None and _oblique(zen, centre, w)
+            and _zenith_roll_deg(zen, centre) > MAX_ZENITH_ROLL_DEG):
+        refused = {"zenith": _euclid(zen).tolist(), "roll_deg": _zenith_roll_deg(zen, centre)}
+        zen, zen_in, zen_len = None, None, 0.0
     # zenith direction (from the principal point); vertical when no zenith was found
     if zen is not None and zen_in.sum() >= 3:
         zdir = zen[:2] - centre * zen[2]
@@ -291,6 +318,7 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                              {"vps": [_euclid(v).tolist() for v in cands], "support": [s for _, s, _ in vps],
                               "on_horizon": on_horizon,
                               "total_length": total, "zenith": None if zen is None else _euclid(zen).tolist(),
+                              "zenith_refused": refused,
                               "segments": int(len(seg)), "diagonal": float(np.hypot(w, h)),
                               "horizon_offsets_px": {"horizontal_vps": vp_offset, "zenith_polar": polar,
                                                      "zenith_weight": float(zenith_share),
