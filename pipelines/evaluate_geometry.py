@@ -149,6 +149,11 @@ PERTURBATIONS = {
 }
 
 
+def _pct(x) -> str:
+    """A stated error as a percentage, or "none" where the calibration states none (no size evidence)."""
+    return "none" if x is None else f"{x:.1%}"
+
+
 def _refined(cal) -> str:
     """", the broken lines against the other sizes take f to 2638 px": where topview.camera.focal_fit moved it."""
     fit = cal.evidence.get("focal_fit")
@@ -255,17 +260,20 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         def log_fit(d, pick=slice(None)):
             return abs(np.log(np.median(true[pick] / d[pick])))
 
+        def in_stated(d, c, key, pick=slice(None)):
+            """The log of the scale that fits the truth in units of the stated error ``key`` (NaN where the
+            calibration states none: a view with no size evidence)"""
+            return log_fit(d, pick) / c.evidence[key] if c.evidence.get(key) else np.nan
+
         coverage.append({"session": session,
-                         "defaults: scale_rel_error": log_fit(ours) / cal.evidence["scale_rel_error"],
-                         "defaults: along_road_rel_error": log_fit(ours, along) / cal.evidence["along_road_rel_error"],
-                         "defaults: across_road_rel_error": log_fit(ours, ~along)
-                         / cal.evidence["across_road_rel_error"],
-                         "Czech lane dashes: scale_rel_error": log_fit(ours_dash)
-                         / cal_dash.evidence["scale_rel_error"],
-                         "Czech lane dashes: along_road_rel_error": log_fit(ours_dash, along)
-                         / cal_dash.evidence["along_road_rel_error"],
-                         "Czech lane dashes: across_road_rel_error": log_fit(ours_dash, ~along)
-                         / cal_dash.evidence["across_road_rel_error"]})
+                         "defaults: scale_rel_error": in_stated(ours, cal, "scale_rel_error"),
+                         "defaults: along_road_rel_error": in_stated(ours, cal, "along_road_rel_error", along),
+                         "defaults: across_road_rel_error": in_stated(ours, cal, "across_road_rel_error", ~along),
+                         "Czech lane dashes: scale_rel_error": in_stated(ours_dash, cal_dash, "scale_rel_error"),
+                         "Czech lane dashes: along_road_rel_error": in_stated(ours_dash, cal_dash,
+                                                                              "along_road_rel_error", along),
+                         "Czech lane dashes: across_road_rel_error": in_stated(ours_dash, cal_dash,
+                                                                               "across_road_rel_error", ~along)})
         for name, est in (("topview metric (auto)", ours),
                           (f"topview metric (auto), lane width {CZECH_LANE_WIDTH_M:g} m", ours_lane),
                           ("topview metric (auto), KITTI car size", ours_car),
@@ -293,8 +301,8 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
               f"{relative_errors(ours_cli, true).mean():.1%} (with the dashes "
               f"{relative_errors(ours_cli_dash, true).mean():.1%}); the scale that fits the truth is "
               f"{best_scale:.2f}x ours (with it {relative_errors(shape_only, true).mean():.1%}; our scale's stated "
-              f"error {cal.evidence['scale_rel_error']:.1%}, along / across the road "
-              f"{cal.evidence['along_road_rel_error']:.1%} / {cal.evidence['across_road_rel_error']:.1%}); "
+              f"error {_pct(cal.evidence['scale_rel_error'])}, along / across the road "
+              f"{_pct(cal.evidence['along_road_rel_error'])} / {_pct(cal.evidence['across_road_rel_error'])}); "
               f"{stability.describe()}")
     df = pd.concat(rows, ignore_index=True)
     z = pd.DataFrame(coverage).set_index("session")
