@@ -79,16 +79,18 @@ analytics:
 # Sizes the metric scale and the 3D boxes assume (length, width, height in m) over the defaults (car 4.5 x 1.8 x 1.5,
 # bus 11 x 2.55 x 4.2, person 0.3 x 0.5 x 1.7, ...). A fleet's own means, where known, e.g. KITTI's cars:
 #   class_sizes_m: {car: [3.88, 1.63, 1.53]}
+# road_standards: the roads' country, whose marking standards (topview/camera/standards.py) fill in lane_dashes_m
+# and lane_width_m where they are not given: GB (Traffic Signs Manual ch. 5: centre, lane and warning lines; used on
+# 1 of the 12 352x288 JamCam clips; the lane width stays 3.5 m) or CZ (BrnoCompSpeed: 3 + 6, 6 + 12, 1.5 + 1.5 m
+# lines, 3.75 m lanes). None by default, as countries differ. An explicit list wins, an empty one too:
+#   road_standards: GB
 # lane_dashes_m: the road's broken-line standards, (line, gap) in m, whose period scales the camera along the road
-# (topview/camera/dashes.py); none by default, as countries differ. Czech roads (BrnoCompSpeed):
-#   lane_dashes_m: [[3, 6], [6, 12], [1.5, 1.5]]
-# and UK roads (Traffic Signs Manual ch. 5: centre, lane and warning lines; used on 1 of the 12 352x288 JamCam clips):
-#   lane_dashes_m: [[2, 4], [3, 6], [1, 5], [2, 7], [4, 2], [6, 3]]
+# (topview/camera/dashes.py), e.g. [[3, 6], [6, 12], [1.5, 1.5]]; lane_width_m: the roads' lane width (a camera's
+# calibration.lane_width_m wins), 2-5 m; 3.5 m by default.
 # motion_vp: follow corner features on the detected vehicles while tracking (optical flow), for the motion VP
 # (topview/vp/motion.py); about 1.3 ms a 352x288 frame.
 geometry:
   class_sizes_m: {}
-  lane_dashes_m: []
   motion_vp: true
 
 # VP training data (pipelines/train_vp.py): our synthetic frames, real JamCam clips labelled by the geometric

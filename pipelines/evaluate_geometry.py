@@ -48,6 +48,7 @@ from topview.camera.homography import paper_homography
 from topview.camera.lanes import lane_marking_offsets
 from topview.camera.lens import bounds, estimate_lens
 from topview.camera.stability import focal_stability
+from topview.camera.standards import ROAD_STANDARDS
 from topview.frame_edge import cut_sides
 from topview.vp.lines import detect_segments, estimate_lines
 from topview.vp.types import ray_angle_deg
@@ -79,20 +80,19 @@ def published_distances(calibration: dict, p1: np.ndarray, p2: np.ndarray) -> np
     return np.array([calibration["scale"] * np.linalg.norm(project(a) - project(b)) for a, b in zip(p1, p2)])
 
 
-#: lanes of Czech motorways and expressways (CSN 73 6101; quoted from memory, the standard is not available
-#: offline). Under the calibration fitted to the ground truth, neighbouring markings of sessions 0-3 are
-#: 3.46-4.25 m apart (median 3.84 m), so the 3.5 m default is short on these roads.
-CZECH_LANE_WIDTH_M = 3.75
+#: the Czech road-marking standards (topview.camera.standards; `topview camera --road-standards CZ`,
+#: geometry.road_standards: CZ): motorway lanes of 3.75 m (under the calibration fitted to the ground truth,
+#: neighbouring markings of sessions 0-3 are 3.46-4.25 m apart, median 3.84 m, so the 3.5 m default is short on
+#: these roads) and broken lines of 3 + 6, 6 + 12 and 1.5 + 1.5 m (there the dashes of sessions 0-2 measure 9.1, 3.1
+#: and 17.5-17.8 m from start to start; not fitted here)
+CZECH = ROAD_STANDARDS["CZ"]
+CZECH_LANE_WIDTH_M = CZECH.lane_width_m
+CZECH_DASHES_M = [tuple(p) for p in CZECH.dashes_m]
 #: mean tight 3D box of KITTI's "Car" labels (Karlsruhe, 2011; length, width, height in m, as computed from its
 #: training labels in public code), a European fleet's size: what a user of the Brno cameras would enter as
 #: geometry.class_sizes_m. Under the truth-fitted camera the 18 cars our detector finds in the 12 frames fit the
 #: default 4.5 x 1.8 x 1.5 m box at 0.89 x its size (median)
 KITTI_CAR_M = (3.88, 1.63, 1.53)
-#: broken lines of Czech roads, (line, gap) m: 3 + 6 (lane lines), 6 + 12 (motorway lane lines), 1.5 + 1.5 (the
-#: guide line beside slip lanes), quoted from the Czech and German practice from memory (the standard, TP 133, is
-#: not available offline). Not fitted here: under the truth-fitted calibration the dashes of sessions 0-2 measure
-#: 9.1 m (3 + 6), 3.1 m (1.5 + 1.5) and 17.5-17.8 m (6 + 12) from start to start
-CZECH_DASHES_M = [(3.0, 6.0), (6.0, 12.0), (1.5, 1.5)]
 #: the synthetic scenes' broken lines (topview/synth/render.py): lane lines 3 + 6 m, the centre line 4 + 5 m
 SYNTH_DASHES_M = [(3.0, 6.0), (4.0, 5.0)]
 
@@ -222,11 +222,14 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
         cal_dash = czech()
         ours_dash = ground_distances(cal_dash, p1, p2)
         ours_local = ground_distances(czech(class_sizes=local_cars, lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)
+        ours_cz = ground_distances(czech(lane_width_m=CZECH_LANE_WIDTH_M), p1, p2)  # geometry.road_standards: CZ
         # what `topview camera screen.png` gives: the pipeline's own calibration (auto VP, lens check), with the
         # still's road users but without the dataset's mask, which no camera of ours comes with
         cli, _ = calibrate_clip(img, vehicles, None, mode="metric")
         cli_dash, _ = calibrate_clip(img, vehicles, None, mode="metric", dash_patterns=CZECH_DASHES_M)
-        ours_cli, ours_cli_dash = (ground_distances(c, p1, p2) for c in (cli, cli_dash))
+        cli_cz, _ = calibrate_clip(img, vehicles, None, mode="metric", dash_patterns=CZECH_DASHES_M,
+                                   lane_width_m=CZECH_LANE_WIDTH_M)  # `topview camera --road-standards CZ`
+        ours_cli, ours_cli_dash, ours_cli_cz = (ground_distances(c, p1, p2) for c in (cli, cli_dash, cli_cz))
         theirs = published_distances(dub, p1_gt, p2_gt)
         # the bounds the issue quotes: the calibration fitted to the ground truth (VPs and scale), and the published
         # VPs with only the scale fitted (beside our shape-only diagnostic below)
@@ -283,6 +286,9 @@ def brno(still_input_size: int | None = None, perturb: str | None = None, width:
                           (f"topview metric (auto), KITTI car size + lane width {CZECH_LANE_WIDTH_M:g} m", ours_both),
                           ("topview camera STILL (no mask)", ours_cli),
                           ("topview camera STILL (no mask), Czech lane dashes", ours_cli_dash),
+                          ("topview camera STILL (no mask), --road-standards CZ", ours_cli_cz),
+                          ("topview metric (auto), road_standards CZ (Czech lane dashes + lane width "
+                           f"{CZECH_LANE_WIDTH_M:g} m)", ours_cz),
                           ("dubska_bmvc14 (published)", theirs),
                           ("dubska_optimal_calib (fitted to the ground truth, published)", fitted),
                           ("dubska_optimal_scale (their VPs, the scale fitted to the ground truth)", their_shape),

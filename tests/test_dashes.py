@@ -11,10 +11,11 @@ from conftest import DATA, ROOT, needs_data, needs_models
 from topview.camera.dashes import (broken_line_in_profile, dashed_lines, dashes_in_profile, height_from_dashes,
                                    pattern_duties)
 from topview.camera.pinhole import PinholeCamera
+from topview.camera.standards import ROAD_STANDARDS
 
 CAM = PinholeCamera(960, 540, 900.0, 8.0, 14.0, 0.0, 0.5)
 UNIT = PinholeCamera(960, 540, 900.0, 1.0, 14.0, 0.0, 0.5)
-CZECH = [(3.0, 6.0), (6.0, 12.0), (1.5, 1.5)]
+CZECH = [tuple(p) for p in ROAD_STANDARDS["CZ"].dashes_m]  # topview.camera.standards
 
 
 def _painted_road(lines: dict[float, tuple[float, float] | None], camera=CAM, seed=0) -> np.ndarray:
@@ -184,6 +185,41 @@ def test_a_still_without_its_mask_is_scaled_by_the_lines_that_agree():
     pairs come within 10% (measured 6.8%)."""
     errors, _ = _still_errors("session0_left")
     assert errors["default"] > 0.3 and errors["czech"] < 0.10, errors
+
+
+def test_a_manifests_road_standards_fill_in_only_what_it_does_not_give():
+    """geometry.road_standards names a country's marking standards: its broken lines and lane width where the
+    manifest gives none of its own; a pattern list or a width given, even an empty list, is kept."""
+    from topview.io.manifest import Geometry
+
+    cz = Geometry(road_standards="cz")
+    assert cz.road_standards == "CZ" and cz.lane_width_m == 3.75
+    assert cz.lane_dashes_m == [(3.0, 6.0), (6.0, 12.0), (1.5, 1.5)]
+    assert Geometry(road_standards="GB").lane_width_m is None  # towns' lanes are narrower than trunk roads'
+    assert (3.0, 6.0) in Geometry(road_standards="GB").lane_dashes_m
+    own = Geometry(road_standards="CZ", lane_dashes_m=[[3, 9]], lane_width_m=3.5)
+    assert own.lane_dashes_m == [(3.0, 9.0)] and own.lane_width_m == 3.5
+    assert Geometry(road_standards="CZ", lane_dashes_m=[]).lane_dashes_m == []
+
+
+@needs_data
+@needs_models
+def test_camera_cli_reads_a_still_against_its_countrys_standards(capsys):
+    """`topview camera STILL --road-standards CZ` on BrnoCompSpeed session2_right (no road users in its frame):
+    the Czech motorway's 3.75 m lanes and its 6 + 12 m dashes set the scale, and the surveyed pairs come within 5%
+    (11% from the 3.5 m default lane width alone, test_a_roads_marking_standard_fixes_a_brnocompspeed_scale)."""
+    from topview.cli import main
+
+    session = DATA / "brnocompspeed" / "dataset" / "session2_right"
+    p1, p2, true = _brno_pairs("session2_right")
+    points = [f"{x},{y}" for a, b in zip(p1, p2) for x, y in (a, b)]
+    assert main(["camera", str(session / "screen.png"), "--json", "--manifest", str(ROOT / "data_manifest.yaml"),
+                 "--road-standards", "cz", "--to-ground", *points]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert "lane width 3.75 m" in out["scale_source"] and "lane dashes" in out["scale_source"], out["scale_source"]
+    ground = np.array(out["ground"], float).reshape(-1, 2, 2)
+    err = np.abs(np.linalg.norm(ground[:, 0] - ground[:, 1], axis=1) / true - 1)
+    assert err.mean() < 0.05, err
 
 
 def test_the_manifest_refuses_dashes_in_the_wrong_unit():

@@ -32,6 +32,8 @@ GOOD_CAMERA = {"id": "00001.03601", "name": "x", "lat": 51.5, "lon": -0.1}
     ({"detector": {"input_size": 600}}, "detector.input_size", "multiple of 32"),
     ({"geometry": {"class_sizes_m": {"car": [450, 180, 150]}}}, "geometry.class_sizes_m", "not feet or centimetres"),
     ({"geometry": {"class_sizes_m": {"van": [5, 2, 2]}}}, "geometry.class_sizes_m", "'person', 'bicycle'"),
+    ({"geometry": {"road_standards": "FR"}}, "geometry.road_standards", "known: CZ, GB"),
+    ({"geometry": {"lane_width_m": 12}}, "geometry.lane_width_m", "less than or equal to 5"),
     ({"tracker": {"class_score_scale": {"pedestrian": 0.5}}}, "tracker.class_score_scale", "unknown class 'pedestrian'"),
     ({"tracker": {"class_score_scale": {"person": 2}}}, "tracker.class_score_scale", "not a factor in (0, 1]"),
 ])

@@ -101,14 +101,14 @@ def detect_and_track(reader: ClipReader, detector: Detector, tracker, max_frames
 def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mode: str | None = None,
                    background: np.ndarray | None = None, class_sizes: dict | None = None,
                    motion: pd.DataFrame | None = None,
-                   dash_patterns: list[tuple[float, float]] | None = None,
+                   dash_patterns: list[tuple[float, float]] | None = None, lane_width_m: float | None = None,
                    view_frames: list[tuple[int, int]] | None = None) -> tuple[pd.DataFrame, dict, list[str]]:
     """VP -> camera model -> Observations (3D boxes, BEV metres, speed, map coordinates) for one clip.
 
     ``background``: the clip's :func:`~topview.camera.view.clip_background` when the caller has it already;
     ``class_sizes``: the manifest's ``geometry.class_sizes_m``; ``motion``: the clip's feature tracks
     (:class:`~topview.vp.motion.FeatureTracer`), for the road VP; ``dash_patterns``: the manifest's
-    ``geometry.lane_dashes_m``; ``view_frames`` ((first, last) spans): where the camera moved during the clip, the
+    ``geometry.lane_dashes_m``; ``lane_width_m``: its ``geometry.lane_width_m``; ``view_frames`` ((first, last) spans): where the camera moved during the clip, the
     frames of the view to calibrate (:func:`~topview.camera.steady.steady_view`; ``background`` is then that
     view's): only their road users calibrate it and are placed.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
@@ -131,7 +131,7 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     override = camera.calibration if camera is not None else None
     calibration, geometry = calibrate_clip(frame, rows_in_view(tracks, view_frames), override, mode,
                                            class_sizes=class_sizes, motion=rows_in_view(motion, view_frames),
-                                           dash_patterns=dash_patterns)
+                                           dash_patterns=dash_patterns, lane_width_m=lane_width_m)
     cal_evidence = getattr(calibration, "evidence", {})  # what the calibration rests on (a homography camera: none)
     camera_fit = cal_evidence.get("camera_fit")
     if camera_fit:  # a survey no camera fits: its points need a look
@@ -406,7 +406,7 @@ def run_clip(clip: Path | str, manifest: Manifest | None = None, out_root: Path 
                 tracks, calibration, geo_warnings = geometry_stage(
                     info.path, tracks, info.fps, camera, background=background,
                     class_sizes=manifest.geometry.class_sizes_m, dash_patterns=manifest.geometry.lane_dashes_m,
-                    motion=tracer.points() if tracer else None,
+                    lane_width_m=manifest.geometry.lane_width_m, motion=tracer.points() if tracer else None,
                     view_frames=steady.spans if steady.interrupted else None)
                 warnings += geo_warnings
                 if steady.interrupted:

@@ -392,7 +392,8 @@ def scale_warnings(evidence: dict) -> list[str]:
                         "carriageway's markings can turn it into a half or a double lane, and every distance with "
                         "it; check one known distance (topview camera --to-ground), give the road's lane width "
                         "(calibration.lane_width_m, --lane-width) or broken-line standards (geometry.lane_dashes_m, "
-                        "--lane-dashes), or calibrate from a clip with traffic")
+                        "--lane-dashes), or its country's (geometry.road_standards, --road-standards), or calibrate "
+                        "from a clip with traffic")
     return warnings
 
 

@@ -127,24 +127,28 @@ def camera_mode(override=None, mode: str | None = None) -> str:
 
 def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
                    vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto",
-                   motion: pd.DataFrame | None = None, dash_patterns: DashPatterns | None = None):
+                   motion: pd.DataFrame | None = None, dash_patterns: DashPatterns | None = None,
+                   lane_width_m: float | None = None):
     """The clip's camera and the scene geometry it came from.
 
     ``override`` is the manifest camera's ``calibration`` section (or None); ``mode`` forces a mode;
     ``class_sizes``: the manifest's ``geometry.class_sizes_m`` (the local fleet's sizes); ``lens``: "auto"
     estimates the lens distortion of a metric camera (and corrects it when it is clear), "off" takes a pinhole;
     ``motion``: the clip's feature tracks (:meth:`topview.vp.motion.FeatureTracer.points`), for the road VP;
-    ``dash_patterns``: the manifest's ``geometry.lane_dashes_m`` (the road's broken-line standards).
+    ``dash_patterns``: the manifest's ``geometry.lane_dashes_m`` (the road's broken-line standards);
+    ``lane_width_m``: the manifest's ``geometry.lane_width_m``, where the camera's ``calibration`` sets none.
     """
     h, w = frame_bgr.shape[:2]
     mode = camera_mode(override, mode)
     if mode == "metric" and override is not None and override.has_metric_camera:
         return saved_camera(override, w, h)
     if mode == "metric" and lens != "off":
-        return _metric_through_lens(frame_bgr, tracks, override, vp_method, class_sizes, motion, dash_patterns)
+        return _metric_through_lens(frame_bgr, tracks, override, vp_method, class_sizes, motion, dash_patterns,
+                                    lane_width_m)
     geometry = estimate(frame_bgr, vp_method, tracks=tracks, motion=motion)
     if mode == "metric":
-        return _metric(frame_bgr, tracks, geometry, override, class_sizes, dash_patterns=dash_patterns)
+        return _metric(frame_bgr, tracks, geometry, override, class_sizes, dash_patterns=dash_patterns,
+                       lane_width_m=lane_width_m)
     if mode == "explicit":
         if override is None or not (override.homography or override.image_points):
             raise ValueError("explicit mode needs calibration.homography or image_points/ground_points in the "
@@ -159,7 +163,7 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
 
 def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, vp_method: str,
                          class_sizes: dict | None, motion: pd.DataFrame | None = None,
-                         dash_patterns: DashPatterns | None = None):
+                         dash_patterns: DashPatterns | None = None, lane_width_m: float | None = None):
     """The metric camera, on the undistorted canvas when the frame shows lens distortion
     (:func:`~topview.camera.lens.estimate_lens`, or the camera's ``calibration.lens_k`` in the manifest: 0 is a
     pinhole); the returned geometry (VP, horizon) is in canvas pixels then."""
@@ -179,7 +183,8 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
         motion = points_on_canvas(motion, lens)
         mask = dark_surround_mask(frame_bgr)
     geometry = estimate(frame_bgr, vp_method, tracks=tracks, lens=lens, mask=mask, motion=motion)
-    cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, lens, mask, dash_patterns)
+    cal, geometry = _metric(frame_bgr, tracks, geometry, override, class_sizes, lens, mask, dash_patterns,
+                            lane_width_m)
     cal.lens = lens
     cal.evidence["lens_estimate"] = found
     return cal, geometry
@@ -209,9 +214,11 @@ def points_on_canvas(points: pd.DataFrame | None, lens) -> pd.DataFrame | None:
 
 def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry, override,
             class_sizes: dict | None, lens=None, mask: np.ndarray | None = None,
-            dash_patterns: DashPatterns | None = None):
+            dash_patterns: DashPatterns | None = None, lane_width_m: float | None = None):
     """The metric camera from the scene geometry; with a ``lens``, on its undistorted canvas (``mask``: the
-    frame's pixels whose line segments count)."""
+    frame's pixels whose line segments count); ``lane_width_m``: the manifest's, where the camera sets none."""
+    if override is not None and override.lane_width_m:
+        lane_width_m = override.lane_width_m
     h, w = frame_bgr.shape[:2] if lens is None else lens.canvas_size[::-1]
     lines = geometry.extra.get("lines_result") or (geometry if geometry.method == "lines"
                                                    else estimate(frame_bgr, "lines", lens=lens, mask=mask))
@@ -231,8 +238,8 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     still = len(tracks) == 0 or tracks["frame"].nunique() == 1
     cal = calibrate_metric(geometry.vp, geometry.horizon, w, h, tracks=tracks, vp2=vp2, zenith=zenith,
                            lane_offsets_unit=offsets if still else None,
-                           lane_width_m=override.lane_width_m if override is not None else None,
-                           class_sizes=class_sizes, dashed_lines=dashed, dash_patterns=dash_patterns)
+                           lane_width_m=lane_width_m, class_sizes=class_sizes, dashed_lines=dashed,
+                           dash_patterns=dash_patterns)
     stability = focal_stability(frame_bgr, geometry.vp, cal.camera.focal_px, cal.camera.tilt_deg,
                                 cal.evidence["focal_source"], lens=lens, mask=mask)
     cal.evidence["stability"] = stability.as_json()
@@ -240,8 +247,7 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     if dashed:
         cal = refine_focal(cal, calibrator(frame_bgr, geometry.vp, geometry.horizon, w, h, dashed, dash_patterns,
                                            tracks, lane_segments=segments if still else None, mask=mask, lens=lens,
-                                           lane_width_m=override.lane_width_m if override is not None else None,
-                                           class_sizes=class_sizes))
+                                           lane_width_m=lane_width_m, class_sizes=class_sizes))
     cal.confidence *= stability.confidence_factor
     cal.confidence = float(cal.confidence * max(geometry.confidence, 0.2))
     cal.evidence["vp_method"] = geometry.method

@@ -11,6 +11,7 @@ from pathlib import Path
 from topview import __version__
 from topview.cli.analytics import cmd_analytics, cmd_report
 from topview.cli.batch import cmd_archive, cmd_nightly, cmd_run, cmd_synth
+from topview.camera.standards import ROAD_STANDARDS
 from topview.cli.geometry import cmd_calibrate, cmd_camera, cmd_vp
 
 EPILOG = """examples:
@@ -89,8 +90,14 @@ def build_parser() -> argparse.ArgumentParser:
                      help="image points to map to ground metres (the BEV; a surveyed camera: the survey's frame, "
                           "the national grid for one with calibration.ground_crs)")
     cam.add_argument("--lane-width", type=float, default=None, metavar="M",
-                     help="lane width of the road in metres where its standard is known (default: the manifest's "
-                          "calibration.lane_width_m, else 3.5); it scales a still's lane markings")
+                     help="lane width of the road in metres where its standard is known (default: the camera's "
+                          "calibration.lane_width_m, else the manifest's geometry.lane_width_m or its road "
+                          "standards', else 3.5); it scales a still's lane markings")
+    cam.add_argument("--road-standards", default=None, metavar="COUNTRY", type=str.upper,
+                     choices=sorted(ROAD_STANDARDS),
+                     help="the road's country, whose marking standards (broken lines, lane width) the still is read "
+                          f"against: {', '.join(sorted(ROAD_STANDARDS))} (default: the manifest's "
+                          "geometry.road_standards, else none); --lane-dashes and --lane-width win over it")
     cam.add_argument("--lane-dashes", nargs="+", metavar="LINE,GAP", default=None,
                      help="the road's broken-line standards in metres, e.g. 3,6 6,12 1.5,1.5 on Czech roads "
                           "(default: the manifest's geometry.lane_dashes_m, else none); their period scales the "

@@ -66,6 +66,15 @@ def _lane_dashes(values: list[str] | None) -> list[tuple[float, float]] | None:
         raise ValueError("; ".join(e["msg"].removeprefix("Value error, ") for e in err.errors())) from None
 
 
+def _with_road_standards(geometry, code: str):
+    """The manifest's ``geometry`` with a country's road-marking standards instead of its own dashes and lane
+    width (``--road-standards``; ``--lane-dashes`` and ``--lane-width`` still win)."""
+    from topview.io.manifest import Geometry
+
+    return Geometry.model_validate({**geometry.model_dump(exclude={"lane_dashes_m", "lane_width_m",
+                                                                   "road_standards"}), "road_standards": code})
+
+
 def cmd_camera(args: argparse.Namespace) -> int:
     import json
 
@@ -93,6 +102,9 @@ def cmd_camera(args: argparse.Namespace) -> int:
         return 2
     try:
         manifest = load_manifest_or_default(args.manifest)
+        if args.road_standards is not None:  # this road's country: its sizes over the manifest's
+            manifest = manifest.model_copy(update={"geometry": _with_road_standards(manifest.geometry,
+                                                                                    args.road_standards)})
         if dashes is not None:
             manifest = manifest.model_copy(update={"geometry": manifest.geometry.model_copy(
                 update={"lane_dashes_m": dashes})})
@@ -102,14 +114,16 @@ def cmd_camera(args: argparse.Namespace) -> int:
         if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
-        afresh = args.pool or args.save or args.lane_width is not None or dashes is not None
+        afresh = (args.pool or args.save or args.lane_width is not None or dashes is not None
+                  or args.road_standards is not None)
         if afresh and override is not None:  # estimate afresh, not from a camera saved earlier
             override = override.without_saved_camera()
         if args.lane_width is not None:  # in range: checked above
             override = (override or CalibrationOverride()).model_copy(update={"lane_width_m": args.lane_width})
         calibration, geometry = calibrate_clip(frame, tracks, override, args.mode,
                                                class_sizes=manifest.geometry.class_sizes_m, motion=motion,
-                                               dash_patterns=manifest.geometry.lane_dashes_m)
+                                               dash_patterns=manifest.geometry.lane_dashes_m,
+                                               lane_width_m=manifest.geometry.lane_width_m)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
@@ -228,7 +242,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
                                           "x": args.x if args.x is not None else (old.x or 0.0)}) if manual else old
         calibration, geometry = calibrate_clip(frame, tracks, override, "paper" if manual else None,
                                                class_sizes=manifest.geometry.class_sizes_m, motion=motion,
-                                               dash_patterns=manifest.geometry.lane_dashes_m)
+                                               dash_patterns=manifest.geometry.lane_dashes_m,
+                                               lane_width_m=manifest.geometry.lane_width_m)
     except (ManifestError, ClipError, ModelNotFoundError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

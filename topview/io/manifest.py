@@ -16,6 +16,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
+from topview.camera.standards import ROAD_STANDARDS
 from topview.io.video import CAMERA_ID_RE, camera_id_from_name, start_time_from_name
 
 CAMERA_ID_PATTERN = r"^\d{5}\.\d{5}$"
@@ -285,9 +286,37 @@ class Geometry(_Strict):
                                           "[[3, 6], [6, 12], [1.5, 1.5]] on Czech roads: their period scales "
                                           "the camera along the road (topview.camera.dashes); none by default, "
                                           "as countries differ")
+    road_standards: str | None = Field(
+        None, description="the country whose road-marking standards the roads follow (topview.camera.standards: "
+                          "GB, CZ): its broken lines where lane_dashes_m is not given, its lane width where "
+                          "lane_width_m is not")
+    lane_width_m: float | None = Field(None, ge=LANE_WIDTH_RANGE_M[0], le=LANE_WIDTH_RANGE_M[1],
+                                       description="the roads' lane width (a camera's calibration.lane_width_m "
+                                                   "wins); default: road_standards' width, else 3.5 m")
     motion_vp: bool = Field(True, description="follow corner features on the detected vehicles while tracking "
                                               "(optical flow), for the road VP (topview.vp.motion); costs about "
                                               "1.3 ms a 352x288 frame")
+
+    @field_validator("road_standards")
+    @classmethod
+    def _known_standards(cls, code: str | None) -> str | None:
+        if code is not None and code.upper() not in ROAD_STANDARDS:
+            raise ValueError(f"{code!r}: no road-marking standards known for it; known: "
+                             f"{', '.join(sorted(ROAD_STANDARDS))} (or give lane_dashes_m and lane_width_m "
+                             "yourself)")
+        return None if code is None else code.upper()
+
+    @model_validator(mode="after")
+    def _standards_fill_in(self) -> "Geometry":
+        """The named country's sizes where the manifest gives none of its own (an explicit empty
+        ``lane_dashes_m`` stays empty)."""
+        if self.road_standards is not None:
+            standards = ROAD_STANDARDS[self.road_standards]
+            if "lane_dashes_m" not in self.model_fields_set:
+                self.lane_dashes_m = [tuple(p) for p in standards.dashes_m]
+            if self.lane_width_m is None:
+                self.lane_width_m = standards.lane_width_m
+        return self
 
     @field_validator("class_sizes_m")
     @classmethod
