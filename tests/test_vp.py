@@ -606,3 +606,19 @@ def test_a_zenith_that_would_roll_a_street_camera_is_refused(session, perturbed)
     assert refused is not None and refused["roll_deg"] > MAX_ZENITH_ROLL_DEG and g.extra["zenith"] is None
     off = abs((_line_angle_deg(g.horizon) - _line_angle_deg(truth) + 90) % 180 - 90)
     assert off < 3.0, (off, refused)
+
+
+@needs_data
+def test_calibration_json_says_which_zenith_was_refused():
+    """The camera of a still whose zenith was refused says so: `zenith_refused` in calibration.json, and its focal
+    length then comes from another cue (here the field-of-view prior), not the rolled family's."""
+    from topview.camera.select import calibrate_clip
+
+    img = cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session3_right" / "screen.png"))
+    none = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
+    cal, _ = calibrate_clip(_PERTURBED["shifted 0.5 px"](img), none, None, lens="off")
+    record = cal.as_json()
+    assert record["zenith_refused"]["roll_deg"] > 6 and "vertical VP" not in record["focal_source"], record
+    cal, _ = calibrate_clip(cv2.imread(str(DATA / "brnocompspeed" / "dataset" / "session0_center" / "screen.png")),
+                            none, None, lens="off")
+    assert cal.as_json()["zenith_refused"] is None

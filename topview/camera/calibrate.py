@@ -108,7 +108,7 @@ class Calibration:
                 **({} if self.ground_frame is None else {"ground_frame": self.ground_frame.as_json()}),
                 **{k: v for k, v in self.evidence.items() if k in ("vp", "vp2", "horizon", "focal_source", "lens_estimate",
                                                          "stability", "focal_fit", "focal_fit_ambiguous",
-                                                         "survey", "map_pose",
+                                                         "zenith_refused", "survey", "map_pose",
                                                          "scale_rel_error", "focal_rel_error",
                                                          "along_road_rel_error", "across_road_rel_error")}}
 

@@ -243,6 +243,7 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
     stability = focal_stability(frame_bgr, geometry.vp, cal.camera.focal_px, cal.camera.tilt_deg,
                                 cal.evidence["focal_source"], lens=lens, mask=mask)
     cal.evidence["stability"] = stability.as_json()
+    cal.evidence["zenith_refused"] = lines.extra.get("zenith_refused")  # a rolled "zenith" not taken (vp.lines)
     state_distance_errors(cal, stability.ratio)  # the focal length's spread over the copies widens its error
     if dashed:
         cal = refine_focal(cal, calibrator(frame_bgr, geometry.vp, geometry.horizon, w, h, dashed, dash_patterns,
