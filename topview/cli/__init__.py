@@ -9,9 +9,9 @@ import logging
 from pathlib import Path
 
 from topview import __version__
+from topview.camera.standards import ROAD_STANDARDS
 from topview.cli.analytics import cmd_analytics, cmd_report
 from topview.cli.batch import cmd_archive, cmd_nightly, cmd_run, cmd_synth
-from topview.camera.standards import ROAD_STANDARDS
 from topview.cli.geometry import cmd_calibrate, cmd_camera, cmd_vp
 
 EPILOG = """examples:
