@@ -435,6 +435,32 @@ def test_a_scale_from_lane_markings_alone_is_warned_of_where_its_gaps_do_not_all
     assert warned(kerb, tracks=tracks) == []
 
 
+def test_one_gap_between_markings_that_disagrees_with_the_road_users_is_not_taken():
+    """Three markings 1.6 m and 5.2 m apart seen from 8 m, and a person (whose box, a little loose, reads 9.8 m):
+    no lane width explains two gaps, so the best "lane" is the one 5.2 m gap (a camera 5.4 m high), 1.8x off the
+    person; a lone gap is no repeated width and could be a lane, two or a shoulder, so it is not taken and the
+    person alone sets the height (before, the two averaged to 6.0 m). A lone gap of 3.5 m, which agrees with the
+    person within 1.35x, is taken."""
+    from topview.camera.calibrate import calibrate_metric
+
+    vp = CAM.vanishing_point([0.0, 1.0, 0.0])
+    person = CAM.project(np.array([[0.3, 12.0, 0.0], [0.3, 12.0, 1.7]]))[0]
+    tracks = pd.DataFrame({"frame": [0], "track_id": [0], "class": ["person"], "x1": [person[0, 0] - 4],
+                           "x2": [person[0, 0] + 4], "y1": [person[1, 1]], "y2": [person[0, 1]]})
+
+    def calibrated(ground_offsets_m):
+        return calibrate_metric(vp, CAM.horizon(), 352, 288, focal_px=CAM.focal_px, tracks=tracks,
+                                lane_offsets_unit=np.array(ground_offsets_m) / CAM.height_m)
+
+    alone = calibrate_metric(vp, CAM.horizon(), 352, 288, focal_px=CAM.focal_px, tracks=tracks).camera.height_m
+    lone = calibrated([0.0, 1.6, 6.8])
+    assert lone.camera.height_m == pytest.approx(alone), lone.evidence["scale_source"]
+    assert "not taken" in lone.evidence["scale_source"] and len(lone.evidence["height_estimates_m"]) == 1
+    agreeing = calibrated([0.0, 3.5])
+    assert len(agreeing.evidence["height_estimates_m"]) == 2, agreeing.evidence["scale_source"]
+    assert 8.0 < agreeing.camera.height_m < alone
+
+
 @needs_data
 @needs_models
 def test_a_brnocompspeed_still_scaled_by_a_half_lane_is_warned_of(capsys):

@@ -426,6 +426,13 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
         lane_m = lane_width_m or LANE_WIDTH_M
         near = lane_m / combine_heights(estimates, errors) if estimates else None  # the road users' lane width
         period, explained = lane_period(lane_offsets_unit, near=near)
+        if period and near is not None and explained < 2 and abs(np.log(period / near)) > np.log(LANES_NEAR_RATIO):
+            # one gap between two markings, no repeat, against the road users' sizes: it may be a lane, two, a
+            # shoulder (BrnoCompSpeed session3_left at 352 px: 4.6 m against its vehicles' 10.5 m, 53.7% distance
+            # error; 12.3% without it)
+            sources.append(f"lane width {lane_m:g} m not taken (one of {len(lane_offsets_unit) - 1} gaps: "
+                           f"{lane_m / period:.2f} m, against the road users' {lane_m / near:.2f} m)")
+            period = None
         lane_h = lane_m / period if period else None
         if lane_h is not None and MIN_HEIGHT_M <= lane_h <= MAX_HEIGHT_M:
             estimates.append(lane_h)
