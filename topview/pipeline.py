@@ -108,9 +108,10 @@ def geometry_stage(clip: Path, tracks: pd.DataFrame, fps: float, camera=None, mo
     ``background``: the clip's :func:`~topview.camera.view.clip_background` when the caller has it already;
     ``class_sizes``: the manifest's ``geometry.class_sizes_m``; ``motion``: the clip's feature tracks
     (:class:`~topview.vp.motion.FeatureTracer`), for the road VP; ``dash_patterns``: the manifest's
-    ``geometry.lane_dashes_m``; ``lane_width_m``: its ``geometry.lane_width_m``; ``view_frames`` ((first, last) spans): where the camera moved during the clip, the
-    frames of the view to calibrate (:func:`~topview.camera.steady.steady_view`; ``background`` is then that
-    view's): only their road users calibrate it and are placed.
+    ``geometry.lane_dashes_m``; ``lane_width_m``: its ``geometry.lane_width_m``; ``view_frames`` ((first, last)
+    spans): where the camera moved during the clip, the frames of the view to calibrate
+    (:func:`~topview.camera.steady.steady_view`; ``background`` is then that view's): only their road users
+    calibrate it and are placed.
     Returns the Observations table, the calibration record (saved as ``calibration.json``) and warnings.
     """
     from topview.camera.calibrate import scale_warnings

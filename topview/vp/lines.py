@@ -261,10 +261,11 @@ def estimate_lines(image_bgr: np.ndarray, mask: np.ndarray | None = None, seed: 
                                                             [(v, s) for v, s, _ in vps], centre, rng, iterations,
                                                             threshold_deg)
     refused = None
-    if (looks_down and zen is not None and _oblique(zen, centre, w)
-            and _zenith_roll_deg(zen, centre) > MAX_ZENITH_ROLL_DEG):
-        refused = {"zenith": _euclid(zen).tolist(), "roll_deg": _zenith_roll_deg(zen, centre)}
-        zen, zen_in, zen_len = None, None, 0.0
+    if looks_down and zen is not None and _oblique(zen, centre, w):
+        roll = _zenith_roll_deg(zen, centre)
+        if roll > MAX_ZENITH_ROLL_DEG:
+            refused = {"zenith": _euclid(zen).tolist(), "roll_deg": roll}
+            zen, zen_in, zen_len = None, None, 0.0
     # zenith direction (from the principal point); vertical when no zenith was found
     if zen is not None and zen_in.sum() >= 3:
         zdir = zen[:2] - centre * zen[2]
