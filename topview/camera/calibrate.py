@@ -430,8 +430,9 @@ def calibrate_metric(vp, horizon, width: int, height: int, tracks: pd.DataFrame 
             # one gap between two markings, no repeat, against the road users' sizes: it may be a lane, two, a
             # shoulder (BrnoCompSpeed session3_left at 352 px: 4.6 m against its vehicles' 10.5 m, 53.7% distance
             # error; 12.3% without it)
-            sources.append(f"lane width {lane_m:g} m not taken (one of {len(lane_offsets_unit) - 1} gaps: "
-                           f"{lane_m / period:.2f} m, against the road users' {lane_m / near:.2f} m)")
+            sources.append(f"lane width {lane_m:g} m not taken (it explains {explained} of the "
+                           f"{len(lane_offsets_unit) - 1} gaps, for a camera {lane_m / period:.2f} m up against "
+                           f"the road users' {lane_m / near:.2f} m)")
             period = None
         lane_h = lane_m / period if period else None
         if lane_h is not None and MIN_HEIGHT_M <= lane_h <= MAX_HEIGHT_M:
