@@ -5,12 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from topview.camera.calibrate import calibrate_metric, distance_rel_errors, pick_vp2, state_distance_errors
-from topview.camera.homography import explicit_homography, paper_homography
+from topview.camera.calibrate import (Calibration, _angles, calibrate_metric, distance_rel_errors, pick_vp2,
+                                      state_distance_errors, unit_camera)
 from topview.camera.dashes import DashPatterns
 from topview.camera.focal_fit import calibrator, find_dashed_lines, refine_focal
+from topview.camera.homography import explicit_homography, paper_homography
 from topview.camera.lanes import lane_marking_offsets
+from topview.camera.lens import DivisionLens, dark_surround_mask, estimate_lens
+from topview.camera.pinhole import PinholeCamera
 from topview.camera.stability import focal_stability
+from topview.camera.survey import (MAX_REPROJECTION_SHARE, fit_survey, odd_point_out, reprojection_px,
+                                   survey_points_of_homography)
 from topview.frame_edge import EDGE_PX, whole_boxes
 from topview.vp import estimate
 from topview.vp.lines import detect_segments
@@ -19,16 +24,10 @@ from topview.vp.types import SceneGeometry
 
 def saved_camera(override, width: int, height: int):
     """The metric camera saved in the manifest (e.g. pooled over several clips), at this frame's size."""
-    from topview.camera.calibrate import Calibration
-    from topview.camera.pinhole import PinholeCamera
-    from topview.vp.types import SceneGeometry
-
     w0, h0 = override.image_size
     if abs(width / height - w0 / h0) > 0.01:
         raise ValueError(f"the saved camera was estimated on {w0}x{h0} frames, this clip is {width}x{height} "
                          f"(another aspect ratio: the view has changed; re-run `topview camera ... --save`)")
-    from topview.camera.lens import DivisionLens
-
     k = width / w0
     lens = DivisionLens(float(override.lens_k), width, height) if override.lens_k else None
     # a camera saved through a lens lives on that lens' canvas (of the frame size it was saved at, scaled)
@@ -53,7 +52,6 @@ def survey_pairs(override, width: int, height: int) -> tuple[np.ndarray, np.ndar
     """The manifest survey's image <-> ground point pairs (a homography's own, sampled: see
     :func:`~topview.camera.survey.survey_points_of_homography`); the ground in the national grid (EPSG:27700)
     when the survey gives its ``ground_crs``."""
-    from topview.camera.survey import survey_points_of_homography
     from topview.geo.transform import crs_to_bng
 
     if override.image_points:
@@ -70,8 +68,6 @@ def surveyed_camera(override, width: int, height: int, geometry: SceneGeometry):
     that road users get 3D boxes and ground-contact points as in metric mode, in its BEV, and their place in the
     survey's frame (``to_ground``); the bare homography (box bottom centres) where no camera above the ground fits
     the survey. A survey in a map CRS (``ground_crs``) places the camera itself: ``evidence["map_pose"]``."""
-    from topview.camera.calibrate import Calibration, _angles
-    from topview.camera.survey import MAX_REPROJECTION_SHARE, fit_survey, odd_point_out, reprojection_px
     from topview.geo.transform import map_pose
 
     image_points, ground_points = survey_pairs(override, width, height)
@@ -167,8 +163,6 @@ def _metric_through_lens(frame_bgr: np.ndarray, tracks: pd.DataFrame, override, 
     """The metric camera, on the undistorted canvas when the frame shows lens distortion
     (:func:`~topview.camera.lens.estimate_lens`, or the camera's ``calibration.lens_k`` in the manifest: 0 is a
     pinhole); the returned geometry (VP, horizon) is in canvas pixels then."""
-    from topview.camera.lens import DivisionLens, dark_surround_mask, estimate_lens
-
     h, w = frame_bgr.shape[:2]
     fixed = override.lens_k if override is not None else None
     if fixed is not None:
@@ -224,8 +218,6 @@ def _metric(frame_bgr: np.ndarray, tracks: pd.DataFrame, geometry: SceneGeometry
                                                    else estimate(frame_bgr, "lines", lens=lens, mask=mask))
     vp2 = pick_vp2(lines, w, h)
     zenith = lines.extra.get("zenith")
-    from topview.camera.calibrate import unit_camera
-
     cam1, ev = unit_camera(geometry.vp, geometry.horizon, w, h, vp2=vp2, zenith=zenith)
     segments = detect_segments(frame_bgr, mask, lens=lens)  # the lane markings', under any camera
     offsets = lane_marking_offsets(frame_bgr, cam1, geometry.vp, ev["road_yaw_deg"], mask=mask, lens=lens,
