@@ -35,6 +35,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_still_counts.py
 	$(BIN)/python pipelines/evaluate_people.py
 	$(BIN)/python pipelines/evaluate_heading.py
+	$(BIN)/python pipelines/evaluate_size_agreement.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py
