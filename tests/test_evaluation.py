@@ -2,7 +2,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import needs_data
+from conftest import needs_data, needs_models
 from topview.evaluation.detection import average_precision
 from topview.evaluation.tracking import combine, mot_metrics
 
@@ -109,3 +109,53 @@ def test_the_judged_people_lie_on_frames_of_their_clips():
         assert (boxes["frame"] < n).all(), clip
         assert ((boxes["x1"] >= -1) & (boxes["x2"] <= w + 1) & (boxes["y1"] >= -1) & (boxes["y2"] <= h + 1)).all()
         assert ((boxes["x2"] > boxes["x1"]) & (boxes["y2"] > boxes["y1"])).all()
+
+
+def test_size_agreement_measures_the_pipelines_heights_and_true_sizes_agree(tmp_path):
+    """``pipelines/evaluate_size_agreement.py`` refits a run's road users under its saved camera: at the clip's own
+    focal length it must give the people's and the vehicles' heights that the pipeline's calibration used (its
+    ``scale_source``), and on a synthetic street, whose road users have the sizes the fits assume, the two agree
+    (0.96-0.99 on the seeds tried; on the real night 0.52-1.59, median 1.34)."""
+    import json
+    import re
+    from datetime import datetime, timezone
+
+    from conftest import pipeline_module
+    from topview.cli import main
+    from topview.synth import GeoPose, make_scene, render_clip
+
+    esa = pipeline_module("evaluate_size_agreement")
+    clip = render_clip(make_scene(33, frames=100), tmp_path / "archive",
+                       GeoPose("90000.00031", "Synthetic: Whitehall", 51.5040, -0.1265, 10.0),
+                       datetime(2026, 6, 1, 9, 15, tzinfo=timezone.utc))
+    runs = tmp_path / "runs"
+    assert main(["run", str(clip.video), "--detector", "replay:auto?noise=0.02&seed=2", "--out", str(runs),
+                 "--no-rerun", "-q"]) == 0
+    table = esa.nightly_runs(runs)
+    assert len(table) == 1
+    row = table.iloc[0]
+    source = json.loads(next(runs.glob("*/*/calibration.json")).read_text())["scale_source"]
+    people = float(re.search(r"pedestrian height \((\d+) people: ([\d.]+)", source).group(2))
+    vehicles = float(re.search(r"vehicle sizes \((\d+) vehicles: ([\d.]+)", source).group(2))
+    assert row["h people (m)"] == pytest.approx(people, abs=0.006)
+    assert row["h vehicles (m)"] == pytest.approx(vehicles, abs=0.006)
+    assert 0.85 < row["vehicles/people at 1f"] < 1.15
+    ratios = row.filter(like="vehicles/people").to_numpy(float)
+    assert np.isfinite(ratios).all() and len(ratios) == len(esa.FOCAL_FACTORS)
+
+
+@needs_data
+@needs_models
+def test_yolox_vehicle_boxes_match_the_annotators_in_size():
+    """On the labelled JamCam clips YOLOX's vehicle boxes are as large as the annotators' (measured 0.97 / 1.00x as
+    wide, 1.00 / 0.96x as tall in the median) and give the camera heights the annotated boxes give within 4%
+    (15.50 / 11.87 m against 15.38 / 11.45 m): the vehicles' disagreement with the people on the real night is not
+    the detector's."""
+    from conftest import LABELLED, ROOT, pipeline_module
+
+    table = pipeline_module("evaluate_size_agreement").labelled_clips(LABELLED, ROOT / "data_manifest.yaml")
+    assert len(table) == 2 and (table["matched boxes"] > 1000).all()
+    for side in ("width", "height"):
+        assert table[f"{side} ours/annotated"].between(0.93, 1.05).all(), table
+    ratio = table["camera height from ours (m)"] / table["camera height from annotated (m)"]
+    assert ratio.between(0.94, 1.08).all(), table
