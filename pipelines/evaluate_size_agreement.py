@@ -70,8 +70,9 @@ def labelled_clips(data: Path, manifest: Path) -> pd.DataFrame:
             ours = pd.read_parquet(run / "tracks.parquet")
             ours = ours[~ours["interpolated"]]
             a = pd.read_csv(gt_path)
-            truth = pd.DataFrame({"frame": a["frame"] - 1, "track_id": a["id"], "class": a["type"].map(ANNOTATION_TYPE_TO_CLASS),
-                                  "x1": a["x"], "y1": a["y"], "x2": a["x"] + a["w"], "y2": a["y"] + a["h"]})
+            truth = pd.DataFrame({"frame": a["frame"] - 1, "track_id": a["id"],
+                                  "class": a["type"].map(ANNOTATION_TYPE_TO_CLASS), "x1": a["x"], "y1": a["y"],
+                                  "x2": a["x"] + a["w"], "y2": a["y"] + a["h"]})
             width, height = (round(2 * c) for c in calibration["principal_point"])
             vehicles = whole_boxes(ours[ours["class"].isin(VEHICLES)], width, height, EDGE_PX)
             pairs = match_boxes(vehicles[["frame", "x1", "y1", "x2", "y2"]],
