@@ -87,7 +87,7 @@ def published_distances(calibration: dict, p1: np.ndarray, p2: np.ndarray) -> np
 #: and 17.5-17.8 m from start to start; not fitted here)
 CZECH = ROAD_STANDARDS["CZ"]
 CZECH_LANE_WIDTH_M = CZECH.lane_width_m
-CZECH_DASHES_M = [tuple(p) for p in CZECH.dashes_m]
+CZECH_DASHES_M = list(CZECH.dashes_m)
 #: mean tight 3D box of KITTI's "Car" labels (Karlsruhe, 2011; length, width, height in m, as computed from its
 #: training labels in public code), a European fleet's size: what a user of the Brno cameras would enter as
 #: geometry.class_sizes_m. Under the truth-fitted camera the 18 cars our detector finds in the 12 frames fit the

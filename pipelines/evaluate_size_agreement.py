@@ -33,12 +33,18 @@ VEHICLES, PEOPLE = ("car", "bus", "truck"), ("person",)
 FOCAL_FACTORS = (0.6, 0.8, 1.0, 1.25, 1.6)
 
 
+def frame_size(calibration: dict) -> tuple[int, int]:
+    """The clip's frame (width, height) from its ``calibration.json`` (the principal point is the centre)."""
+    width, height = (round(2 * c) for c in calibration["principal_point"])
+    return width, height
+
+
 def unit_camera_of(calibration: dict) -> PinholeCamera | None:
     """The clip's camera at unit height from its ``calibration.json``; None through a lens (its boxes are on the
     frame, the camera on the undistorted canvas) and for a survey or the paper's mode."""
     if calibration.get("mode") != "metric" or calibration.get("lens"):
         return None
-    width, height = (round(2 * c) for c in calibration["principal_point"])
+    width, height = frame_size(calibration)
     return PinholeCamera(width, height, calibration["focal_px"], 1.0, calibration["tilt_deg"], 0.0,
                          calibration["roll_deg"])
 
@@ -73,7 +79,7 @@ def labelled_clips(data: Path, manifest: Path) -> pd.DataFrame:
             truth = pd.DataFrame({"frame": a["frame"] - 1, "track_id": a["id"],
                                   "class": a["type"].map(ANNOTATION_TYPE_TO_CLASS), "x1": a["x"], "y1": a["y"],
                                   "x2": a["x"] + a["w"], "y2": a["y"] + a["h"]})
-            width, height = (round(2 * c) for c in calibration["principal_point"])
+            width, height = frame_size(calibration)
             vehicles = whole_boxes(ours[ours["class"].isin(VEHICLES)], width, height, EDGE_PX)
             pairs = match_boxes(vehicles[["frame", "x1", "y1", "x2", "y2"]],
                                 whole_boxes(truth, width, height, EDGE_PX))

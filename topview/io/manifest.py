@@ -313,7 +313,7 @@ class Geometry(_Strict):
         if self.road_standards is not None:
             standards = ROAD_STANDARDS[self.road_standards]
             if "lane_dashes_m" not in self.model_fields_set:
-                self.lane_dashes_m = [tuple(p) for p in standards.dashes_m]
+                self.lane_dashes_m = list(standards.dashes_m)
             if self.lane_width_m is None:
                 self.lane_width_m = standards.lane_width_m
         return self
