@@ -36,6 +36,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_people.py
 	$(BIN)/python pipelines/evaluate_heading.py
 	$(BIN)/python pipelines/evaluate_size_agreement.py
+	$(BIN)/python pipelines/evaluate_still_pooling.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py

@@ -159,3 +159,19 @@ def test_yolox_vehicle_boxes_match_the_annotators_in_size():
         assert table[f"{side} ours/annotated"].between(0.93, 1.05).all(), table
     ratio = table["camera height from ours (m)"] / table["camera height from annotated (m)"]
     assert ratio.between(0.94, 1.08).all(), table
+
+
+def test_still_pooling_evaluation_places_road_users_of_one_synthetic_scene():
+    """pipelines/evaluate_still_pooling.py, check 1, on one short scene: every calibration it compares is scored
+    against the truth, and nine stills pooled place the clip's road users about as well as the clip's own camera
+    (on seed 500, 0.54 m against 0.36 m over 200 frames)."""
+    from conftest import pipeline_module
+
+    df, summary = pipeline_module("evaluate_still_pooling").synthetic(seeds=1, frames=60)
+    assert set(summary.index) == {"1 still", "3 stills pooled", "9 stills pooled", "the clip (background and tracks)"}
+    assert df.groupby("calibration").size().to_dict() == {"1 still": 9, "3 stills pooled": 3, "9 stills pooled": 1,
+                                                          "the clip (background and tracks)": 1}
+    clip = summary.loc["the clip (background and tracks)", "median_error_within_40m"]
+    pooled = summary.loc["9 stills pooled", "median_error_within_40m"]
+    assert pooled < 1.0 and pooled < 2 * clip + 0.3, summary
+    assert summary.loc["9 stills pooled", "height_log_error"] < 0.1  # within 10% of the true camera height

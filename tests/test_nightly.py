@@ -455,7 +455,7 @@ def test_plan_names_each_way_a_camera_is_placed_and_calibrated():
          "automatic metric"),
         ({**pos, "calibration": {"focal_px": 400, "camera_height_m": 8, "tilt_deg": 10, "roll_deg": 0,
                                  "image_size": [352, 288], "pooled_clips": 3}},
-         "off the map: counted in its own BEV metres (no heading)", "saved metric camera (3 clips pooled; other views alone)"),
+         "off the map: counted in its own BEV metres (no heading)", "saved metric camera (pooled over 3 clips; other views alone)"),
     ]
     for entry, placement, calibration in cases:
         camera = Camera.model_validate(entry)

@@ -58,7 +58,7 @@ def calibration_source(camera: Camera | None) -> str:
     if mode == "paper":
         return f"paper (z {cal.z or 1.0:g}, x {cal.x or 0.0:g})"
     if cal is not None and cal.has_metric_camera:
-        return f"saved metric camera ({cal.pooled_clips or 1} clips pooled; other views alone)"
+        return f"saved metric camera ({cal.pooled_over() or 'pooled over 1 clip'}; other views alone)"
     return "automatic metric"
 
 

@@ -36,8 +36,7 @@ def saved_camera(override, width: int, height: int):
                         override.roll_deg)
     yaw = np.radians(override.road_yaw_deg or 0.0)
     vp = cam.vanishing_point([np.sin(yaw), np.cos(yaw), 0.0])
-    source = f"saved in the manifest (pooled over {override.pooled_clips} clips)" if override.pooled_clips \
-        else "saved in the manifest"
+    source = f"saved in the manifest ({override.pooled_over()})" if override.pooled_over() else "saved in the manifest"
     confidence = override.confidence if override.confidence is not None else 1.0  # 1.0: set by hand
     # the stated errors as estimated (none for a camera set by hand); the distances' as if lateral sizes set the scale
     errors = {"scale_rel_error": override.scale_rel_error, "focal_rel_error": override.focal_rel_error,

@@ -69,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"))
     vp.add_argument("--max-frames", type=int, default=None, help="frames to track for tracks/motion/auto")
     vp.add_argument("--pool", nargs="+", metavar="CLIP", default=None,
-                    help="more clips of the same camera (same view): their trajectories are pooled with the input's")
+                    help="more clips of the same camera (same view): their trajectories are pooled with the input's; "
+                         "for a still, more stills of its view: their lined-up median is estimated on")
     vp.add_argument("--photo", action="store_true",
                     help="a handheld photograph, not a street camera: no looking-down prior (near-vertical lines "
                          "meeting above the centre are a zenith, the horizon may lie below the centre) and the "
@@ -103,7 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default: the manifest's geometry.lane_dashes_m, else none); their period scales the "
                           "camera along the road")
     cam.add_argument("--pool", nargs="+", metavar="CLIP", default=None,
-                     help="more clips of the same camera (same view): trajectories and road-user sizes pooled")
+                     help="more clips of the same camera (same view): trajectories and road-user sizes pooled; for "
+                          "a still, more stills of its view (TfL's JamCam images): their lined-up median and the "
+                          "road users of each")
     cam.add_argument("--save", action="store_true",
                      help="write the metric camera into the camera's manifest entry; later runs of the camera use "
                           "it instead of calibrating each clip alone")

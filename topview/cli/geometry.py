@@ -7,7 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
-from topview.cli.inputs import (clip_signature, frame_and_pooled_tracks, frame_and_tracks,
+from topview.cli.inputs import (frame_and_pooled_tracks, frame_and_tracks,
                                 load_manifest_or_default)
 
 log = logging.getLogger("topview")
@@ -171,7 +171,7 @@ def cmd_camera(args: argparse.Namespace) -> int:
             out["ground_crs"] = "EPSG:27700"
         out["ground"] = [[None if not np.isfinite(v) else float(v) for v in g] for g in ground]
     if args.save:
-        error = _save_pooled_camera(args, camera, calibration, frame.shape, out)
+        error = _save_pooled_camera(args, camera, calibration, frame, out)
         if error:
             print(f"error: {error}", file=sys.stderr)
             return 1
@@ -179,9 +179,13 @@ def cmd_camera(args: argparse.Namespace) -> int:
     return 0
 
 
-def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | None:
-    """Write the estimated metric camera into the camera's manifest entry (and the view it belongs to beside
-    the manifest, so that clips of another view are not forced into it); an error message, or None."""
+def _save_pooled_camera(args, camera, calibration, frame, out: dict) -> str | None:
+    """Write the estimated metric camera into the camera's manifest entry (and the view it belongs to, the
+    signature of the ``frame`` calibrated on, beside the manifest, so that clips of another view are not forced
+    into it); an error message, or None."""
+    import numpy as np
+
+    from topview.camera.view import background_signature
     from topview.io.manifest import ManifestError
     from topview.io.manifest_edit import save_camera_overrides
     from topview.io.video import STILL_SUFFIXES
@@ -196,19 +200,19 @@ def _save_pooled_camera(args, camera, calibration, shape, out: dict) -> str | No
     c = calibration.camera
     values = {"mode": "metric", "focal_px": c.focal_px, "camera_height_m": c.height_m, "tilt_deg": c.tilt_deg,
               "roll_deg": c.roll_deg, "road_yaw_deg": calibration.evidence.get("road_yaw_deg") or 0.0,
-              "image_size": [int(shape[1]), int(shape[0])], "pooled_clips": 1 + len(args.pool or []),
+              "image_size": [int(frame.shape[1]), int(frame.shape[0])],
               "confidence": float(calibration.confidence),
               "scale_rel_error": calibration.evidence.get("scale_rel_error"),
               "focal_rel_error": calibration.evidence.get("focal_rel_error"),
               "lens_k": None if calibration.lens is None else float(calibration.lens.k)}
+    stills = Path(args.input).suffix.lower() in STILL_SUFFIXES  # (None drops an earlier save's other count)
+    values.update({"pooled_clips": None if stills else 1 + len(args.pool or []),
+                   "pooled_stills": 1 + len(args.pool or []) if stills else None})
     defaults = _entry_defaults(camera)
-    if Path(args.input).suffix.lower() not in STILL_SUFFIXES:
-        import numpy as np
-
-        rel = Path("calibration_views") / f"{cam_id}.npy"
-        (args.manifest.parent / rel.parent).mkdir(exist_ok=True)
-        np.save(args.manifest.parent / rel, clip_signature(str(args.input)).astype(np.float16))
-        values["view_signature"] = rel.as_posix()
+    rel = Path("calibration_views") / f"{cam_id}.npy"
+    (args.manifest.parent / rel.parent).mkdir(exist_ok=True)
+    np.save(args.manifest.parent / rel, background_signature(frame).astype(np.float16))
+    values["view_signature"] = rel.as_posix()
     try:
         save_camera_overrides(args.manifest, cam_id, values, defaults=defaults)
     except ManifestError as err:

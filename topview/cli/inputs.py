@@ -144,7 +144,10 @@ def frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: boo
 
     pool = getattr(args, "pool", None) or []
     if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
-        raise ValueError(f"--pool pools the trajectories of clips; {args.input} is a still")
+        return pooled_stills([args.input, *pool], manifest, with_tracks and detect_still)
+    if pool and (still := next((p for p in pool if Path(p).suffix.lower() in STILL_SUFFIXES), None)):
+        raise ValueError(f"--pool: {still} is a still and {args.input} a clip; pool clips with clips and stills "
+                         "with stills")
     frame, tracks, motion = frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
                                               detect_still=detect_still, with_motion=with_motion)
     if not pool or not with_tracks:
@@ -169,6 +172,34 @@ def frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: boo
             motions.append(more_motion)
     pooled_motion = pool_motion(tables, motions) if motion is not None else None
     return frame, pool_tracks(tables), pooled_motion
+
+
+def pooled_stills(paths: list[str], manifest, detect: bool):
+    """Several stills of one camera's view as one (:mod:`topview.camera.stills`): their lined-up median and,
+    with ``detect``, the road users of every still. No motion: stills have none."""
+    from topview.camera.stills import pool_stills, view_problem
+    from topview.io.images import read_image
+    from topview.io.video import STILL_SUFFIXES
+
+    clips = [p for p in paths[1:] if Path(p).suffix.lower() not in STILL_SUFFIXES]
+    if clips:
+        raise ValueError(f"--pool: {clips[0]} is a clip and {paths[0]} a still; pool clips with clips and stills "
+                         "with stills")
+    images = [read_image(p, allow_greyscale=True) for p in paths]
+    for path, image in zip(paths[1:], images[1:]):
+        problem = view_problem(images[0], image)
+        if problem:
+            raise ValueError(f"--pool: {path} against {paths[0]}: {problem}")
+    if len(images) == 2:
+        log.warning("two stills pooled: their per-pixel median is their mean, so a road user in either stays in the "
+                    "background, half-transparent; pool three or more")
+    road_users = None
+    if detect:
+        from topview.detect.still import road_users_in_still
+
+        road_users = [road_users_in_still(image, manifest) for image in images]
+    background, tracks = pool_stills(images, road_users)
+    return background, tracks, None
 
 
 def manifest_and_day(args: argparse.Namespace):

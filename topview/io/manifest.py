@@ -34,8 +34,8 @@ class _Strict(BaseModel):
 LANE_WIDTH_RANGE_M = (2.0, 5.0)  # narrow urban lanes to wide bus lanes; outside it, a wrong unit
 #: the fields of a metric camera saved by `topview camera ... --save`
 SAVED_CAMERA_FIELDS = ("focal_px", "camera_height_m", "tilt_deg", "roll_deg", "road_yaw_deg", "image_size",
-                       "pooled_clips", "confidence", "scale_rel_error", "focal_rel_error", "view_signature",
-                       "lens_k")
+                       "pooled_clips", "pooled_stills", "confidence", "scale_rel_error", "focal_rel_error",
+                       "view_signature", "lens_k")
 
 
 class CalibrationOverride(_Strict):
@@ -73,6 +73,7 @@ class CalibrationOverride(_Strict):
     image_size: tuple[int, int] | None = Field(None, description="metric mode: width, height the camera was "
                                                                  "estimated at")
     pooled_clips: int | None = Field(None, ge=1, description="clips the saved camera was pooled over")
+    pooled_stills: int | None = Field(None, ge=1, description="stills of one view the saved camera was pooled over")
     confidence: float | None = Field(None, ge=0, le=1, description="the saved camera's confidence when estimated")
     scale_rel_error: float | None = Field(None, ge=0, description="the saved camera's stated relative error of "
                                           "its scale when estimated (calibration.json's scale_rel_error)")
@@ -116,6 +117,14 @@ class CalibrationOverride(_Strict):
     @property
     def has_metric_camera(self) -> bool:
         return self.focal_px is not None
+
+    def pooled_over(self) -> str | None:
+        """What the saved camera was pooled over ("3 clips", "4 stills"), or None where that is not recorded."""
+        if self.pooled_stills:
+            return f"pooled over {self.pooled_stills} still{'s' * (self.pooled_stills > 1)}"
+        if self.pooled_clips:
+            return f"pooled over {self.pooled_clips} clip{'s' * (self.pooled_clips > 1)}"
+        return None
 
     def without_saved_camera(self) -> "CalibrationOverride":
         """The same override with the saved metric camera left out (the clip is calibrated afresh)."""

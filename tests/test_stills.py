@@ -1,0 +1,100 @@
+"""Several stills of one view pooled into one input (topview/camera/stills.py, `topview camera STILL --pool ...`)."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import DATA, needs_data, needs_models
+from topview.camera.stills import pool_stills, shifted, view_offset, view_problem
+from topview.cli import main
+
+SERIES = DATA / "stills" / "time_series"
+STILLS_08750 = [SERIES / f"TfL-images-20200501-{t}-00001.08750.jpg" for t in ("1330", "1340", "1350")]
+
+
+def scene(seed: int = 0, size=(288, 352)) -> np.ndarray:
+    """A textured view with straight edges (smoothed noise and a few lines)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    img = cv2.GaussianBlur(rng.uniform(0, 255, size).astype(np.float32), (0, 0), 3)
+    img = cv2.normalize(img, None, 30, 200, cv2.NORM_MINMAX).astype(np.uint8)
+    for k in range(6):
+        cv2.line(img, (20 + 50 * k, size[0] - 1), (176, 40), 255, 2)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+
+def test_stills_are_lined_up_the_traffic_dropped_and_their_road_users_moved_onto_the_first():
+    base = scene()
+    offsets = [(0, 0), (2, -1), (-3, 2)]  # each still's scene against the first's
+    cars = [(60, 200), (150, 220), (250, 180)]  # (x, y) of a 20 px "car" in the base view, one per still
+    stills, users = [], []
+    for k, ((dx, dy), (x, y)) in enumerate(zip(offsets, cars)):
+        view = base.copy()
+        view[y:y + 20, x:x + 20] = 255
+        still = shifted(view, -dx, -dy)  # the camera's preset came back (dx, dy) px off
+        stills.append(still)
+        users.append(pd.DataFrame({"frame": [0], "t_s": [0.0], "track_id": [0], "class": ["car"],
+                                   "x1": [x + dx], "y1": [y + dy], "x2": [x + dx + 20], "y2": [y + dy + 20],
+                                   "score": [0.9]}))
+    assert [view_offset(stills[0], s) for s in stills] == offsets
+    background, tracks = pool_stills(stills, users)
+    inner = np.s_[8:-8, 8:-8]  # away from the repeated border
+    assert np.array_equal(background[inner], base[inner])  # every car was in one still of three: gone
+    assert tracks[["x1", "y1"]].to_numpy().tolist() == [list(c) for c in cars]  # the first still's pixels
+    assert tracks["track_id"].nunique() == 3 and tracks["frame"].nunique() == 3  # kept apart
+
+
+def test_a_still_of_another_size_or_view_is_named():
+    base = scene()
+    assert view_problem(base, base) is None
+    assert "must share one view" in view_problem(base, base[:200])
+    assert "another view" in view_problem(base, np.ascontiguousarray(scene(seed=5)[::-1]))  # turned away
+
+
+def _road_users(record: dict) -> int:
+    return sum(int(n) for n in re.findall(r"\((\d+) (?:people|vehicles):", record["scale_source"]))
+
+
+@needs_data
+@needs_models
+def test_three_real_stills_of_one_view_pool_into_one_camera(tmp_path, capsys):
+    from topview.vp.auto import ray_angle_deg
+
+    alone = []
+    for path in STILLS_08750:
+        assert main(["camera", str(path), "--json"]) == 0
+        alone.append(json.loads(capsys.readouterr().out))
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text("cameras: []\n")
+    assert main(["camera", str(STILLS_08750[0]), "--pool", *map(str, STILLS_08750[1:]), "--manifest", str(manifest),
+                 "--camera", "00001.08750", "--save", "--json"]) == 0
+    pooled = json.loads(capsys.readouterr().out)
+    # the stills are 1-2 px apart: lined up, their median keeps the road's VP that the first still alone shows
+    assert ray_angle_deg(pooled["vp"], alone[0]["vp"], 352, 288) < 2.0, (pooled["vp"], alone[0]["vp"])
+    assert _road_users(pooled) > max(_road_users(a) for a in alone), pooled["scale_source"]
+    assert 2.0 <= pooled["camera_height_m"] <= 30.0
+    from topview.io.manifest import load_manifest
+
+    saved = load_manifest(manifest).camera_table()["00001.08750"].calibration
+    assert saved.pooled_stills == 3 and saved.pooled_clips is None
+    assert (tmp_path / saved.view_signature).is_file()
+    assert saved.camera_height_m == pytest.approx(pooled["camera_height_m"], abs=1e-4)
+
+
+@needs_data
+def test_pooling_a_clip_with_stills_or_another_view_is_refused(capsys):
+    clip = DATA / "jamcam_clips" / "00001.06592-clip3.mp4"
+    assert main(["camera", str(STILLS_08750[0]), "--pool", str(clip), "--json"]) == 1
+    assert "pool clips with clips and stills with stills" in capsys.readouterr().err
+    assert main(["camera", str(clip), "--pool", str(STILLS_08750[0]), "--json"]) == 1
+    assert "pool clips with clips and stills with stills" in capsys.readouterr().err
+    other = SERIES / "TfL-images_20200502_0500_00001.06592.jpg"
+    assert main(["camera", str(STILLS_08750[0]), "--pool", str(other), "--json"]) == 1
+    err = capsys.readouterr().err
+    assert "another view" in err and other.name in err

@@ -1,0 +1,68 @@
+"""Several stills of one camera's view (TfL's JamCam images, minutes apart) pooled into one input to calibrate.
+
+A single 352x288 still's camera rests on a few road users and a few short edges: over three stills of one view,
+camera 06592's height read 2.8, 9.6 and 10.6 m (``pipelines/evaluate_still_pooling.py``). Pooled, the stills'
+per-pixel median is their background, as a clip's is (the traffic, which moves between stills, is removed and
+the markings it hid come back), and the road users of every still size the camera together.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from topview.camera.view import SAME_VIEW_MIN, background_signature, view_similarity
+
+#: the largest shift (px) between stills of one view that is lined up: a PTZ preset comes back to within a pixel
+#: or two (three of TfL's time series here: 0.9-1.7 px); a larger move is another view
+MAX_VIEW_OFFSET_PX = 16
+
+
+def view_offset(reference: np.ndarray, image: np.ndarray) -> tuple[int, int]:
+    """The whole-pixel shift (dx, dy) of ``image``'s scene against ``reference``'s (phase correlation of their
+    grey levels). Whole pixels, as a resampled still loses the sharpness the line VPs need: three stills of
+    camera 08750 (shifted 1.0 and 1.7 px) have a median in which no road VP is found; lined up to the pixel,
+    the road VP comes back (0.6 deg from the first still's)."""
+    def grey(a):
+        return np.float32(cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.ndim == 3 else a)
+
+    ref = grey(reference)
+    (dx, dy), _ = cv2.phaseCorrelate(ref, grey(image), cv2.createHanningWindow(ref.shape[::-1], cv2.CV_32F))
+    return int(round(dx)), int(round(dy))
+
+
+def shifted(image: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``image`` moved by (-dx, -dy) whole pixels (onto the view it was offset from), its new border repeated."""
+    m = np.float32([[1, 0, -dx], [0, 1, -dy]])
+    return cv2.warpAffine(image, m, image.shape[1::-1], flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
+
+
+def view_problem(reference: np.ndarray, image: np.ndarray) -> str | None:
+    """Why ``image`` cannot be pooled with ``reference`` (another size, another view, a shifted one), or None."""
+    if image.shape != reference.shape:
+        return (f"{image.shape[1]}x{image.shape[0]} against {reference.shape[1]}x{reference.shape[0]}: pooled stills "
+                "must share one view")
+    similarity = view_similarity(background_signature(reference), background_signature(image))
+    if similarity < SAME_VIEW_MIN:
+        return (f"another view (similarity {similarity:.2f} < {SAME_VIEW_MIN}: the camera was turned or zoomed); "
+                "pool only stills of one view")
+    dx, dy = view_offset(reference, image)
+    if max(abs(dx), abs(dy)) > MAX_VIEW_OFFSET_PX:
+        return (f"the view is {dx:+d}, {dy:+d} px off (more than {MAX_VIEW_OFFSET_PX} px: the camera was turned); "
+                "pool only stills of one view")
+    return None
+
+
+def pool_stills(images: list[np.ndarray], road_users: list[pd.DataFrame | None] | None = None
+                ) -> tuple[np.ndarray, pd.DataFrame | None]:
+    """The stills' background (each lined up on the first to the pixel, then their per-pixel median) and their
+    road users (one-frame Tracks tables, one per still, or None where a still has none found) moved onto the
+    first still's pixels and kept apart (:func:`~topview.vp.tracks.pool_tracks`), or None without any."""
+    from topview.vp.tracks import pool_tracks
+
+    offsets = [(0, 0)] + [view_offset(images[0], image) for image in images[1:]]
+    background = np.median(np.stack([shifted(im, *off) for im, off in zip(images, offsets)]), axis=0)
+    tables = [t.assign(x1=t["x1"] - dx, x2=t["x2"] - dx, y1=t["y1"] - dy, y2=t["y2"] - dy)
+              for t, (dx, dy) in zip(road_users or [], offsets) if t is not None]
+    return background.astype(np.uint8), (pool_tracks(tables) if tables else None)
