@@ -47,4 +47,3 @@ def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES) -> np.n
 
 def view_similarity(a: np.ndarray, b: np.ndarray) -> float:
     return float((a * b).sum())
-
