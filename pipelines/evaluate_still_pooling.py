@@ -111,10 +111,17 @@ def tfl(folder: Path) -> pd.DataFrame:
     from topview.camera.select import calibrate_clip
     from topview.camera.stills import pool_stills, view_problem
     from topview.cli.inputs import load_manifest_or_default
+    from topview.detect import make_detector
     from topview.detect.still import road_users_in_still
     from topview.io.images import read_image
+    from topview.io.models import ModelNotFoundError
 
     manifest = load_manifest_or_default(HERE.parent / "data_manifest.yaml")
+    try:  # the real stills' road users are half of what is pooled: without a detector, nothing to measure
+        make_detector(manifest.detector.model, manifest)
+    except ModelNotFoundError as err:
+        print(f"  skipped: {err}")
+        return pd.DataFrame()
     rows = []
     for camera, paths in tfl_groups(folder).items():
         images = [read_image(p, allow_greyscale=True) for p in paths]
@@ -140,7 +147,7 @@ def tfl(folder: Path) -> pd.DataFrame:
                          "height_m": cal.camera.height_m, "focal_px": cal.camera.focal_px,
                          "along_m": float(np.hypot(*(g_along[1] - g_along[0]))),
                          "across_m": float(np.hypot(*(g_across[1] - g_across[0]))),
-                         "road_users": 0 if pooled is None else len(pooled)})
+                         "boxes": len(pooled), "road_users": pooled["track_id"].nunique() if len(pooled) else 0})
     return pd.DataFrame(rows)
 
 
@@ -178,8 +185,9 @@ def main() -> None:
         print("== TfL time series (real JamCam stills of one view, minutes apart; no ground truth): the cameras' "
               "spread ==")
         df = tfl(args.stills)
-        print(df.round(2).to_string(index=False))
-        print(tfl_spread(df).round(2).to_string())
+        if len(df):
+            print(df.round(2).to_string(index=False))
+            print(tfl_spread(df).round(2).to_string())
 
 
 if __name__ == "__main__":

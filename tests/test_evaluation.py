@@ -164,7 +164,7 @@ def test_yolox_vehicle_boxes_match_the_annotators_in_size():
 def test_still_pooling_evaluation_places_road_users_of_one_synthetic_scene():
     """pipelines/evaluate_still_pooling.py, check 1, on one short scene: every calibration it compares is scored
     against the truth, and nine stills pooled place the clip's road users about as well as the clip's own camera
-    (on seed 500, 0.54 m against 0.36 m over 200 frames)."""
+    (on seed 500, 0.22 m against 0.36 m over 200 frames)."""
     from conftest import pipeline_module
 
     df, summary = pipeline_module("evaluate_still_pooling").synthetic(seeds=1, frames=60)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from conftest import DATA, needs_data, needs_models
-from topview.camera.stills import pool_stills, shifted, view_offset, view_problem
+from topview.camera.stills import link_stayers, pool_stills, shifted, view_offset, view_problem
 from topview.cli import main
 
 SERIES = DATA / "stills" / "time_series"
@@ -48,6 +48,22 @@ def test_stills_are_lined_up_the_traffic_dropped_and_their_road_users_moved_onto
     assert np.array_equal(background[inner], base[inner])  # every car was in one still of three: gone
     assert tracks[["x1", "y1"]].to_numpy().tolist() == [list(c) for c in cars]  # the first still's pixels
     assert tracks["track_id"].nunique() == 3 and tracks["frame"].nunique() == 3  # kept apart
+
+
+def test_a_road_user_that_stayed_through_the_stills_is_one_track():
+    box = {"t_s": 0.0, "score": 0.9, "y1": 100.0, "y2": 130.0}
+    parked = dict(box, **{"class": "car", "x1": 40.0, "x2": 90.0})
+    stills = [pd.DataFrame([parked, dict(box, **{"class": "car", "x1": 200.0 + 40 * k, "x2": 250.0 + 40 * k}),
+                            dict(parked, **{"class": "person"})]).assign(frame=0, track_id=[0, 1, 2])
+              for k in range(3)]
+    stills[1].loc[0, ["x1", "x2"]] += 3  # the parked car's box, 3 px wider on one side: still the same car
+    tracks = link_stayers(stills)
+    assert len(tracks) == 9 and tracks["frame"].tolist() == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+    ids = tracks.groupby("class")["track_id"].agg(lambda v: sorted(set(v)))
+    parked_ids = tracks.loc[tracks["x1"] < 100, "track_id"].groupby(tracks["class"]).nunique()
+    assert parked_ids.to_dict() == {"car": 1, "person": 1}  # the same car and "person" through all three
+    assert len(ids["car"]) == 4  # the parked car and three passing ones
+    assert link_stayers([None, stills[0], None, stills[1]])["track_id"].nunique() == 6  # no still between: no link
 
 
 def test_a_still_of_another_size_or_view_is_named():

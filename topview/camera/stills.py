@@ -14,6 +14,8 @@ import pandas as pd
 
 from topview.camera.view import SAME_VIEW_MIN, background_signature, view_similarity
 
+#: boxes of one class in consecutive stills that overlap this much (IoU, lined up) are one road user that stayed
+SAME_ROAD_USER_IOU = 0.5
 #: the largest shift (px) between stills of one view that is lined up: a PTZ preset comes back to within a pixel
 #: or two (three of TfL's time series here: 0.9-1.7 px); a larger move is another view
 MAX_VIEW_OFFSET_PX = 16
@@ -58,11 +60,32 @@ def pool_stills(images: list[np.ndarray], road_users: list[pd.DataFrame | None] 
                 ) -> tuple[np.ndarray, pd.DataFrame | None]:
     """The stills' background (each lined up on the first to the pixel, then their per-pixel median) and their
     road users (one-frame Tracks tables, one per still, or None where a still has none found) moved onto the
-    first still's pixels and kept apart (:func:`~topview.vp.tracks.pool_tracks`), or None without any."""
-    from topview.vp.tracks import pool_tracks
-
+    first still's pixels, or None without any (:func:`link_stayers`)."""
     offsets = [(0, 0)] + [view_offset(images[0], image) for image in images[1:]]
     background = np.median(np.stack([shifted(im, *off) for im, off in zip(images, offsets)]), axis=0)
-    tables = [t.assign(x1=t["x1"] - dx, x2=t["x2"] - dx, y1=t["y1"] - dy, y2=t["y2"] - dy)
-              for t, (dx, dy) in zip(road_users or [], offsets) if t is not None]
-    return background.astype(np.uint8), (pool_tracks(tables) if tables else None)
+    tables = [None if t is None else t.assign(x1=t["x1"] - dx, x2=t["x2"] - dx, y1=t["y1"] - dy, y2=t["y2"] - dy)
+              for t, (dx, dy) in zip(road_users or [], offsets)]
+    return background.astype(np.uint8), link_stayers(tables)
+
+
+def link_stayers(tables: list[pd.DataFrame | None]) -> pd.DataFrame | None:
+    """The stills' road users as one Tracks table, still k as frame k: a box of one class at the place of one in
+    the still before (IoU >= :data:`SAME_ROAD_USER_IOU`, matched one to one) keeps its track id, so a car parked
+    through three stills is one road user and one vote on the camera's height, as in a clip, not three."""
+    from topview.track.matching import assign, iou_matrix
+
+    out, previous, next_id = [], None, 0
+    for k, t in enumerate(tables):
+        if t is None or t.empty:
+            previous = None
+            continue
+        ids = np.arange(next_id, next_id + len(t))
+        next_id += len(t)
+        if previous is not None:
+            iou = iou_matrix(t[["x1", "y1", "x2", "y2"]].to_numpy(), previous[["x1", "y1", "x2", "y2"]].to_numpy())
+            iou[t["class"].to_numpy()[:, None] != previous["class"].to_numpy()[None, :]] = 0.0
+            matches, _, _ = assign(1.0 - iou, 1.0 - SAME_ROAD_USER_IOU)
+            ids[matches[:, 0]] = previous["track_id"].to_numpy()[matches[:, 1]]
+        previous = t.assign(frame=k, track_id=ids)
+        out.append(previous)
+    return pd.concat(out, ignore_index=True) if out else None
