@@ -114,3 +114,35 @@ def test_pooling_a_clip_with_stills_or_another_view_is_refused(capsys):
     assert main(["camera", str(STILLS_08750[0]), "--pool", str(other), "--json"]) == 1
     err = capsys.readouterr().err
     assert "another view" in err and other.name in err
+
+
+def test_a_camera_saved_from_stills_is_used_by_a_clip_of_their_view(tmp_path, capsys):
+    """Three frames of a synthetic clip as stills: pooled and saved, then `topview run` of the clip takes that
+    camera (the view's signature, saved from the stills' background, matches the clip's)."""
+    import cv2
+
+    from topview.io.manifest import load_manifest
+    from topview.io.video import ClipReader
+    from topview.synth import GeoPose, make_scene, render_clip
+
+    pose = GeoPose("90000.00302", "Synthetic: Strand", 51.5113, -0.1196, 80.0)
+
+    clip = render_clip(make_scene(11, frames=60), tmp_path / "archive", pose)
+    with ClipReader(clip.video) as reader:
+        frames = [f.image_bgr for f in reader.frames() if f.index in (0, 30, 59)]
+    stills = [tmp_path / f"still{k}.png" for k in range(3)]
+    for path, image in zip(stills, frames):
+        cv2.imwrite(str(path), image)
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(f'cameras:\n  - id: "{pose.camera_id}"\n    lat: {pose.lat}\n    lon: {pose.lon}\n'
+                        'detector:\n  model: "replay:auto?noise=0.02&seed=2"\n')
+    assert main(["camera", str(stills[0]), "--pool", str(stills[1]), str(stills[2]), "--manifest", str(manifest),
+                 "--camera", pose.camera_id, "--save", "--json"]) == 0
+    pooled = json.loads(capsys.readouterr().out)
+    saved = load_manifest(manifest).camera_table()[pose.camera_id].calibration
+    assert saved.pooled_stills == 3 and saved.focal_px == pytest.approx(pooled["focal_px"], abs=1e-3)
+    assert main(["run", str(clip.video), "--manifest", str(manifest), "--out", str(tmp_path / "out"), "--max-frames",
+                 "20", "--no-rerun"]) == 0
+    record = json.loads(next((tmp_path / "out" / pose.camera_id).glob("*/calibration.json")).read_text())
+    assert "saved in the manifest (pooled over 3 stills)" in record["scale_source"], record["scale_source"]
+    assert record["focal_px"] == pytest.approx(saved.focal_px, rel=1e-3)
