@@ -24,6 +24,10 @@ def fake_tfl(tmp_path_factory):
     clip = render_clip(make_scene(12, frames=20), tmp_path_factory.mktemp("src"),
                        GeoPose("90000.00201", "x", 51.5, -0.12, 0.0)).video.read_bytes()
     md5 = hashlib.md5(clip).hexdigest()
+    import cv2
+    import numpy as np
+
+    still = cv2.imencode(".jpg", np.full((288, 352, 3), 90, np.uint8))[1].tobytes()
     hits: dict[str, int] = {}
 
     class Handler(http.server.BaseHTTPRequestHandler):
@@ -45,6 +49,7 @@ def fake_tfl(tmp_path_factory):
             if self.path == "/Place/Type/JamCam":
                 places = [{"id": f"JamCams_{cid}", "commonName": f"Road {cid}", "lat": 51.5, "lon": -0.1,
                            "additionalProperties": [{"key": "videoUrl", "value": f"{base}/jamcams/{cid}.mp4"},
+                                                    {"key": "imageUrl", "value": f"{base}/jamcams/{cid}.jpg"},
                                                     {"key": "available", "value": "false" if cid.endswith("6") else "true"}]}
                           for cid in ("00001.00001", "00001.00002", "00001.00003", "00001.00004", "00001.00005",
                                       "00001.00006")]
@@ -60,6 +65,10 @@ def fake_tfl(tmp_path_factory):
                     self.send_error(503, "Slow Down")
                 else:
                     self.send_clip(clip, md5)
+            elif self.path == "/jamcams/00001.00001.jpg":
+                self.send_clip(still, hashlib.md5(still).hexdigest())
+            elif self.path == "/jamcams/00001.00002.jpg":  # a 200 that is not an image
+                self.send_clip(b"<html>camera offline</html>", hashlib.md5(b"<html>camera offline</html>").hexdigest())
             elif self.path == "/jamcams/00001.00003.mp4":  # corrupted in transit: the ETag says otherwise
                 self.send_clip(clip[:-100] + b"\0" * 100, md5)
             elif self.path == "/jamcams/00001.00005.mp4":  # the connection drops halfway
@@ -69,12 +78,12 @@ def fake_tfl(tmp_path_factory):
 
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
     threading.Thread(target=server.serve_forever, daemon=True).start()
-    yield f"http://127.0.0.1:{server.server_port}", clip, hits
+    yield f"http://127.0.0.1:{server.server_port}", clip, hits, still
     server.shutdown()
 
 
 def test_archive_fetches_retries_and_checks(fake_tfl, tmp_path, capsys):
-    base, clip, hits = fake_tfl
+    base, clip, hits, _ = fake_tfl
     manifest = tmp_path / "m.yaml"
     manifest.write_text(yaml.safe_dump({"tfl": {"metadata_url": f"{base}/Place/Type/JamCam",
                                                 "video_url": f"{base}/jamcams/{{camera_id}}.mp4",
@@ -113,7 +122,7 @@ def test_archived_clips_are_found_by_the_nightly_layout(fake_tfl, tmp_path):
     from topview.batch.nightly import clips_for_day
     from topview.io.manifest import parse_manifest
 
-    base, _, _ = fake_tfl
+    base, _, _, _ = fake_tfl
     manifest = tmp_path / "m.yaml"
     manifest.write_text(yaml.safe_dump({"tfl": {"metadata_url": f"{base}/Place/Type/JamCam", "retries": 0,
                                                 "backoff_s": 0}}))
@@ -122,3 +131,34 @@ def test_archived_clips_are_found_by_the_nightly_layout(fake_tfl, tmp_path):
     m = parse_manifest({"clips": {"archive_root": str(archive)}})
     found = clips_for_day(m, date(2026, 6, 3))
     assert [Path(p).name for p in found] == ["2026-06-03_14-05-07.000000_00001.00001.mp4"]
+
+
+def test_archive_keeps_stills_apart_from_the_clips(fake_tfl, tmp_path, capsys):
+    from datetime import date
+
+    from topview.batch.nightly import clips_for_day
+    from topview.io.manifest import parse_manifest
+
+    base, clip, _, still = fake_tfl
+    manifest = tmp_path / "m.yaml"
+    manifest.write_text(yaml.safe_dump({"tfl": {"metadata_url": f"{base}/Place/Type/JamCam", "retries": 2,
+                                                "backoff_s": 0}}))  # (00001.00002's clip: busy twice at first)
+    archive = tmp_path / "archive"
+    args = ["archive", "--cameras", "00001.00001", "00001.00002", "--stills", "--out", str(archive), "--manifest",
+            str(manifest)]
+    assert main(args) == 1  # 00001.00002's image is not one
+    out = capsys.readouterr()
+    assert json.loads(out.out.strip().splitlines()[-1]) == {"fetched": 3, "unchanged": 0, "failed": 1}
+    assert "00001.00002  still" in out.err and "not a JPEG image" in out.err
+    day = archive / "2026-06-03"
+    kept = sorted(p.relative_to(day).as_posix() for p in day.rglob("*.jpg"))
+    assert kept == ["00001.00001/stills/2026-06-03_14-05-07.000000_00001.00001.jpg"]
+    assert (day / kept[0]).read_bytes() == still
+    side = json.loads((day / kept[0]).with_suffix(".json").read_text())
+    assert side["kind"] == "still" and side["sha256"] == hashlib.sha256(still).hexdigest()
+    found = clips_for_day(parse_manifest({"clips": {"archive_root": str(archive)}}), date(2026, 6, 3))
+    assert [Path(p).name for p in found] == ["2026-06-03_14-05-07.000000_00001.00001.mp4",
+                                             "2026-06-03_14-05-07.000000_00001.00002.mp4"]  # no still among them
+    main(args)  # again: the same clip and still are not written twice
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["unchanged"] == 3
+    assert len(list(day.rglob("*.jpg"))) == 1 and len(list(day.glob("00001.00001/*.mp4"))) == 1

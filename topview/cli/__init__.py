@@ -170,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     arc.add_argument("--cameras", nargs="+", metavar="ID", help="camera ids, e.g. 00001.03601")
     arc.add_argument("--all", action="store_true", help="every camera in TfL's metadata")
     arc.add_argument("--out", type=Path, required=True, help="archive root: <date>/<camera>/<time>_<camera>.mp4")
+    arc.add_argument("--stills", action="store_true",
+                     help="also each camera's current JamCam image, into <date>/<camera>/stills/ (several stills of "
+                          "one view calibrate a camera together: topview camera STILL --pool STILL2 ...)")
     arc.add_argument("--manifest", type=Path, default=Path("data_manifest.yaml"),
                      help="the tfl: section holds the endpoints, timeout and retries")
     arc.set_defaults(func=cmd_archive)

@@ -149,13 +149,13 @@ def cmd_archive(args: argparse.Namespace) -> int:
     if problem := unwritable(args.out):
         print(f"error: {problem}", file=sys.stderr)
         return 2
-    result = ingest(manifest.tfl, None if args.all else args.cameras, args.out)
+    result = ingest(manifest.tfl, None if args.all else args.cameras, args.out, stills=args.stills)
     for r in result.fetched:
-        print(f"  fetched   {r['camera_id']}  {r['bytes']:,} bytes -> {r['path']}")
+        print(f"  fetched   {r['camera_id']}  {r['kind']}  {r['bytes']:,} bytes -> {r['path']}")
     for r in result.unchanged:
-        print(f"  unchanged {r['camera_id']}  (already archived, sha256 {r['sha256'][:12]})")
+        print(f"  unchanged {r['camera_id']}  {r['kind']}  (already archived, sha256 {r['sha256'][:12]})")
     for r in result.failed:
-        print(f"  failed    {r['camera_id']}  {r['error']}", file=sys.stderr)
+        print(f"  failed    {r['camera_id']}  {r.get('kind', '')}  {r['error']}", file=sys.stderr)
     print(json.dumps({"fetched": len(result.fetched), "unchanged": len(result.unchanged),
                       "failed": len(result.failed)}))
     return result.exit_code

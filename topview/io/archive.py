@@ -4,8 +4,10 @@
 ``Last-Modified``, else the fetch time, UTC), a ``.json`` beside each clip (URL, sha256, size, ETag, times), and
 ``ARCHIVE/<date>/jamcams.json`` (the metadata as fetched). Every download has a timeout, is retried with backoff on
 network errors and 5xx answers, and is checked: HTTP 200, the ``Content-Length`` received in full, the MD5 against
-an S3-style ``ETag``, an MP4 ``ftyp`` box at the start. A clip already archived with the same sha256 is not
-written twice. One camera's failure is reported and the others go on.
+an S3-style ``ETag``, an MP4 ``ftyp`` box (a JPEG's start of image) at the start. A clip already archived with the
+same sha256 is not written twice. One camera's failure is reported and the others go on. With ``stills``, each
+camera's current JamCam image too, into ``ARCHIVE/<date>/<camera id>/stills/`` (its own folder: the nightly run
+reads clips, and several stills of one view are calibrated together, ``topview camera STILL --pool ...``).
 """
 
 from __future__ import annotations
@@ -52,20 +54,23 @@ class IngestResult:
         return 0 if not self.failed else 1
 
 
-def _check(body: bytes, headers: dict, url: str, expect_mp4: bool) -> None:
+def _check(body: bytes, headers: dict, url: str, expect: str | None) -> None:
     length = headers.get("content-length")
     if length is not None and int(length) != len(body):
         raise FetchError(f"{url}: received {len(body)} of {length} bytes (connection cut short)")
     etag = (headers.get("etag") or "").strip('"')
     if re.fullmatch(r"[0-9a-f]{32}", etag) and hashlib.md5(body).hexdigest() != etag:
         raise FetchError(f"{url}: MD5 {hashlib.md5(body).hexdigest()} does not match the ETag {etag} (corrupt download)")
-    if expect_mp4 and (len(body) < 12 or body[4:8] != b"ftyp"):
+    if expect == "mp4" and (len(body) < 12 or body[4:8] != b"ftyp"):
         raise FetchError(f"{url}: not an MP4 file ({len(body)} bytes, no ftyp box)")
+    if expect == "jpeg" and body[:3] != b"\xff\xd8\xff":
+        raise FetchError(f"{url}: not a JPEG image ({len(body)} bytes, starts {body[:4]!r})")
 
 
 def fetch(url: str, timeout_s: float = 20.0, retries: int = 3, backoff_s: float = 1.0,
-          expect_mp4: bool = False) -> Fetched:
-    """GET ``url`` with a timeout, retrying network errors, 5xx answers and failed checks; 4xx fails at once."""
+          expect: str | None = None) -> Fetched:
+    """GET ``url`` with a timeout, retrying network errors, 5xx answers and failed checks (``expect``: "mp4" or
+    "jpeg", the body's format); 4xx fails at once."""
     last = ""
     for attempt in range(retries + 1):
         if attempt:
@@ -75,7 +80,7 @@ def fetch(url: str, timeout_s: float = 20.0, retries: int = 3, backoff_s: float 
             with urllib.request.urlopen(req, timeout=timeout_s) as resp:
                 body = resp.read()
                 headers = {k.lower(): v for k, v in resp.headers.items()}
-            _check(body, headers, url, expect_mp4)
+            _check(body, headers, url, expect)
             return Fetched(body, headers, url, attempt + 1)
         except urllib.error.HTTPError as err:
             last = f"HTTP {err.code} {err.reason}"
@@ -101,8 +106,10 @@ def camera_urls(metadata: list[dict]) -> dict[str, dict]:
     return out
 
 
-def ingest(endpoints, cameras: list[str] | None, archive: Path | str, now: datetime | None = None) -> IngestResult:
-    """Fetch metadata, then each camera's current clip (``cameras`` None: every camera in the metadata)."""
+def ingest(endpoints, cameras: list[str] | None, archive: Path | str, now: datetime | None = None,
+           stills: bool = False) -> IngestResult:
+    """Fetch metadata, then each camera's current clip (``cameras`` None: every camera in the metadata) and, with
+    ``stills``, its current image."""
     archive = Path(archive)
     now = now or datetime.now(timezone.utc)
     result = IngestResult()
@@ -120,37 +127,47 @@ def ingest(endpoints, cameras: list[str] | None, archive: Path | str, now: datet
         with atomic_path(archive / f"{now:%Y-%m-%d}" / "jamcams.json") as tmp:
             tmp.write_bytes(meta.body)
     known = camera_urls(metadata)
+    kinds = [("clip", "videoUrl", endpoints.video_url, "mp4", "")]
+    if stills:
+        kinds.append(("still", "imageUrl", endpoints.image_url, "jpeg", "stills"))
     for cid in (cameras if cameras else sorted(known)):
         info = known.get(cid, {})
-        url = info.get("videoUrl") or endpoints.video_url.format(camera_id=cid)
-        record = {"camera_id": cid, "url": url}
-        if info and not info.get("available", True):
-            result.failed.append(record | {"error": "TfL marks this camera unavailable"})
-            continue
-        try:
-            got = fetch(url, expect_mp4=True, **opts)
-        except FetchError as err:
-            result.failed.append(record | {"error": str(err)})
-            continue
-        captured = now
-        if got.headers.get("last-modified"):
+        for kind, key, template, expect, subfolder in kinds:
+            record = {"camera_id": cid, "kind": kind, "url": info.get(key) or template.format(camera_id=cid)}
+            if info and not info.get("available", True):
+                result.failed.append(record | {"error": "TfL marks this camera unavailable"})
+                continue
             try:
-                captured = parsedate_to_datetime(got.headers["last-modified"]).astimezone(timezone.utc)
-            except (TypeError, ValueError):
-                pass
-        sha = hashlib.sha256(got.body).hexdigest()
-        folder = archive / f"{captured:%Y-%m-%d}" / cid
-        existing = [json.loads(p.read_text()).get("sha256") for p in folder.glob("*.json")] if folder.exists() else []
-        record |= {"sha256": sha, "bytes": len(got.body), "tries": got.tries, "captured_utc": captured.isoformat()}
-        if sha in existing:
-            result.unchanged.append(record)
-            continue
-        clip = folder / f"{captured:%Y-%m-%d_%H-%M-%S.%f}_{cid}.mp4"
-        with atomic_path(clip) as tmp:
-            tmp.write_bytes(got.body)
-        with atomic_path(clip.with_suffix(".json")) as tmp:
-            tmp.write_text(json.dumps(record | {"etag": got.headers.get("etag"), "fetched_utc": now.isoformat(),
-                                                "name": info.get("name", ""), "lat": info.get("lat"),
-                                                "lon": info.get("lon")}, indent=1))
-        result.fetched.append(record | {"path": str(clip)})
+                got = fetch(record["url"], expect=expect, **opts)
+            except FetchError as err:
+                result.failed.append(record | {"error": str(err)})
+                continue
+            _keep(got, record, archive, subfolder, expect, info, now, result)
     return result
+
+
+def _keep(got: Fetched, record: dict, archive: Path, subfolder: str, suffix: str, info: dict, now: datetime,
+          result: IngestResult) -> None:
+    """Write one fetched file (and its ``.json``) under its capture date, unless the same bytes are there already."""
+    cid = record["camera_id"]
+    captured = now
+    if got.headers.get("last-modified"):
+        try:
+            captured = parsedate_to_datetime(got.headers["last-modified"]).astimezone(timezone.utc)
+        except (TypeError, ValueError):
+            pass
+    sha = hashlib.sha256(got.body).hexdigest()
+    folder = archive / f"{captured:%Y-%m-%d}" / cid / subfolder
+    existing = [json.loads(p.read_text()).get("sha256") for p in folder.glob("*.json")] if folder.exists() else []
+    record |= {"sha256": sha, "bytes": len(got.body), "tries": got.tries, "captured_utc": captured.isoformat()}
+    if sha in existing:
+        result.unchanged.append(record)
+        return
+    path = folder / f"{captured:%Y-%m-%d_%H-%M-%S.%f}_{cid}.{'jpg' if suffix == 'jpeg' else suffix}"
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(got.body)
+    with atomic_path(path.with_suffix(".json")) as tmp:
+        tmp.write_text(json.dumps(record | {"etag": got.headers.get("etag"), "fetched_utc": now.isoformat(),
+                                            "name": info.get("name", ""), "lat": info.get("lat"),
+                                            "lon": info.get("lon")}, indent=1))
+    result.fetched.append(record | {"path": str(path)})

@@ -367,6 +367,8 @@ class TflEndpoints(_Strict):
     metadata_url: str = "https://api.tfl.gov.uk/Place/Type/JamCam"
     video_url: str = Field("https://s3-eu-west-1.amazonaws.com/jamcams.tfl.gov.uk/{camera_id}.mp4",
                            description="used when the metadata gives no videoUrl for a camera")
+    image_url: str = Field("https://s3-eu-west-1.amazonaws.com/jamcams.tfl.gov.uk/{camera_id}.jpg",
+                           description="used by `topview archive --stills` when the metadata gives no imageUrl")
     timeout_s: float = Field(20.0, gt=0)
     retries: int = Field(3, ge=0)
     backoff_s: float = Field(1.0, ge=0)
