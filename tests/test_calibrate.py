@@ -134,10 +134,19 @@ def test_pooled_camera_is_saved_and_used_only_for_its_view(views, capsys):
         assert any("the view differs" in w for w in warnings) is not saved, warnings
 
 
-def test_pooling_refuses_a_clip_of_another_view(views, capsys):
-    root, a, _, other = views
-    code = main(["camera", str(a.video), "--pool", str(other.video), "--manifest", str(root / "m.yaml"), "--json"])
-    assert code == 1 and "does not show the view" in capsys.readouterr().err
+def test_pooling_leaves_out_a_clip_of_another_view_and_says_so(views, capsys, caplog):
+    root, a, b, other = views
+    broken = root / "broken.mp4"
+    broken.write_bytes(b"\0" * 100)
+    code = main(["camera", str(a.video), "--pool", str(other.video), str(broken), str(b.video), "--manifest",
+                 str(root / "m.yaml"), "--json"])
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert code == 0 and out["pooled"]["inputs"] == 2  # the input and b, the clip of its view
+    assert set(out["pooled"]["left_out"]) == {str(other.video), str(broken)}
+    assert "does not show the view" in out["pooled"]["left_out"][str(other.video)]
+    assert f"--pool: {other.video} left out" in caplog.text and f"--pool: {broken} left out" in caplog.text
+    assert any(w.startswith(f"--pool: {broken} left out") for w in out["warnings"])
 
 
 def test_vp_pools_the_trajectories_of_several_clips(views, capsys):

@@ -104,16 +104,21 @@ def test_three_real_stills_of_one_view_pool_into_one_camera(tmp_path, capsys):
 
 
 @needs_data
-def test_pooling_a_clip_with_stills_or_another_view_is_refused(capsys):
+def test_a_clip_or_a_still_of_another_view_is_left_out_of_a_pool_and_named(tmp_path, capsys, caplog):
     clip = DATA / "jamcam_clips" / "00001.06592-clip3.mp4"
-    assert main(["camera", str(STILLS_08750[0]), "--pool", str(clip), "--json"]) == 1
-    assert "pool clips with clips and stills with stills" in capsys.readouterr().err
-    assert main(["camera", str(clip), "--pool", str(STILLS_08750[0]), "--json"]) == 1
-    assert "pool clips with clips and stills with stills" in capsys.readouterr().err
     other = SERIES / "TfL-images_20200502_0500_00001.06592.jpg"
-    assert main(["camera", str(STILLS_08750[0]), "--pool", str(other), "--json"]) == 1
-    err = capsys.readouterr().err
-    assert "another view" in err and other.name in err
+    empty = tmp_path / "empty.jpg"
+    empty.write_bytes(b"")
+    assert main(["camera", str(STILLS_08750[0]), "--pool", str(clip), str(other), str(empty), str(STILLS_08750[1]),
+                 str(STILLS_08750[2]), "--json"]) == 0
+    captured = capsys.readouterr()
+    pooled = json.loads(captured.out)["pooled"]
+    assert pooled["inputs"] == 3 and set(pooled["left_out"]) == {str(clip), str(other), str(empty)}
+    assert "pool clips with clips and stills with stills" in pooled["left_out"][str(clip)]
+    assert "another view" in pooled["left_out"][str(other)] and "empty" in pooled["left_out"][str(empty)]
+    assert all(f"--pool: {p} left out" in caplog.text for p in (clip, other, empty))
+    assert main(["camera", str(clip), "--pool", str(STILLS_08750[0]), "--json"]) == 0  # a still among clips
+    assert "pool clips with clips and stills with stills" in json.loads(capsys.readouterr().out)["warnings"][0]
 
 
 def test_a_camera_saved_from_stills_is_used_by_a_clip_of_their_view(tmp_path, capsys):

@@ -7,7 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
-from topview.cli.inputs import (frame_and_pooled_tracks, frame_and_tracks,
+from topview.cli.inputs import (frame_and_pooled_tracks, frame_and_tracks, left_out_warnings,
                                 load_manifest_or_default)
 
 log = logging.getLogger("topview")
@@ -30,8 +30,10 @@ def cmd_vp(args: argparse.Namespace) -> int:
         manifest = load_manifest_or_default(args.manifest) if with_tracks else None
         # asked for by name, the motion is traced whatever the manifest says; for auto, as the pipeline does
         with_motion = args.method == "motion" or (args.method == "auto" and manifest.geometry.motion_vp)
-        image, tracks, motion = frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks,
-                                                         with_motion=with_motion)
+        image, tracks, motion, left_out = frame_and_pooled_tracks(args, manifest, with_tracks=with_tracks,
+                                                                   with_motion=with_motion)
+        for warning in left_out_warnings(left_out):
+            log.warning(warning)
         geometry = estimate(image, args.method, tracks=tracks, motion=motion, looks_down=not args.photo)
     except (ImageError, ClipError, ManifestError, ModelNotFoundError, FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -109,8 +111,9 @@ def cmd_camera(args: argparse.Namespace) -> int:
             manifest = manifest.model_copy(update={"geometry": manifest.geometry.model_copy(
                 update={"lane_dashes_m": dashes})})
         camera = manifest.camera_table().get(args.camera or manifest.clip_camera_id(args.input) or "")
-        frame, tracks, motion = frame_and_pooled_tracks(args, manifest, with_tracks=True, detect_still=True,
-                                                         with_motion=manifest.geometry.motion_vp)
+        frame, tracks, motion, left_out = frame_and_pooled_tracks(args, manifest, with_tracks=True,
+                                                                   detect_still=True,
+                                                                   with_motion=manifest.geometry.motion_vp)
         if tracks is None:
             tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
@@ -133,7 +136,10 @@ def cmd_camera(args: argparse.Namespace) -> int:
         from topview.camera.visible import scale_m_per_px
 
         out["scale_m_per_px"] = scale_m_per_px(calibration, frame.shape[1], frame.shape[0])
-    warnings = []  # logged, and kept in the JSON for whoever reads it rather than the terminal
+    if args.pool:
+        out["pooled"] = {"inputs": 1 + len(args.pool) - len(left_out), "left_out": left_out}
+    # logged, and kept in the JSON for whoever reads it rather than the terminal
+    warnings = left_out_warnings(left_out)
     stability = out.get("stability")
     if stability is not None and not stability["stable"] and out.get("focal_fit"):
         warnings.append(f"the vertical VP's focal length moves {stability['focal_ratio']:.2f}x when this view is "
@@ -206,8 +212,8 @@ def _save_pooled_camera(args, camera, calibration, frame, out: dict) -> str | No
               "focal_rel_error": calibration.evidence.get("focal_rel_error"),
               "lens_k": None if calibration.lens is None else float(calibration.lens.k)}
     stills = Path(args.input).suffix.lower() in STILL_SUFFIXES  # (None drops an earlier save's other count)
-    values.update({"pooled_clips": None if stills else 1 + len(args.pool or []),
-                   "pooled_stills": 1 + len(args.pool or []) if stills else None})
+    pooled = out.get("pooled", {}).get("inputs", 1)
+    values.update({"pooled_clips": None if stills else pooled, "pooled_stills": pooled if stills else None})
     defaults = _entry_defaults(camera)
     rel = Path("calibration_views") / f"{cam_id}.npy"
     (args.manifest.parent / rel.parent).mkdir(exist_ok=True)

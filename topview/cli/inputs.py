@@ -136,60 +136,87 @@ def clip_signature(path: str):
 
 def frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False,
                              with_motion: bool = True):
-    """The first input's frame (a clip's median background), and the tracks and feature tracks of it and of
-    every ``--pool`` clip (one camera), ids kept apart."""
+    """The first input's frame (a clip's median background), the tracks and feature tracks of it and of every
+    ``--pool`` clip (one camera), ids kept apart, or, for a still, of the ``--pool`` stills
+    (:func:`pooled_stills`); and ``{path: why}`` of the pooled inputs left out. A pooled input that is unreadable,
+    of another kind (a still among clips), size or view is left out with a warning naming it, not the whole
+    command: an archive folder of a pan-tilt-zoom camera holds several views (the caller says which,
+    :func:`left_out_warnings`)."""
     from topview.io.video import STILL_SUFFIXES
-    from topview.vp.motion import pool_motion
-    from topview.vp.tracks import pool_tracks
 
     pool = getattr(args, "pool", None) or []
-    if pool and Path(args.input).suffix.lower() in STILL_SUFFIXES:
+    if Path(args.input).suffix.lower() in STILL_SUFFIXES:
+        if not pool:
+            return (*frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
+                                      detect_still=detect_still, with_motion=with_motion), {})
         return pooled_stills([args.input, *pool], manifest, with_tracks and detect_still)
-    if pool and (still := next((p for p in pool if Path(p).suffix.lower() in STILL_SUFFIXES), None)):
-        raise ValueError(f"--pool: {still} is a still and {args.input} a clip; pool clips with clips and stills "
-                         "with stills")
+    skipped = {p: "a still among clips; pool clips with clips and stills with stills"
+               for p in pool if Path(p).suffix.lower() in STILL_SUFFIXES}
     frame, tracks, motion = frame_and_tracks(args.input, manifest, args.max_frames, with_tracks=with_tracks,
                                               detect_still=detect_still, with_motion=with_motion)
-    if not pool or not with_tracks:
-        return frame, tracks, motion
+    if not pool or not with_tracks:  # (a clip's VP from its lines or the CNN: only its own background counts)
+        return frame, tracks, motion, {}
     from topview.camera.view import SAME_VIEW_MIN, view_similarity
+    from topview.io.video import ClipError
+    from topview.vp.motion import pool_motion
+    from topview.vp.tracks import pool_tracks
 
     tables = [] if tracks is None else [tracks]
     motions = [] if tracks is None else [motion]
     reference = clip_signature(str(args.input))
-    for clip in pool:
-        other, more, more_motion = frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True,
-                                                     with_motion=with_motion)
+    for clip in (p for p in pool if p not in skipped):
+        try:
+            other = clip_background_once(str(clip))
+        except (ClipError, ValueError, OSError) as err:
+            skipped[clip] = str(err)
+            continue
         if other.shape != frame.shape:
-            raise ValueError(f"{clip}: {other.shape[1]}x{other.shape[0]} frames, but {args.input} is "
-                             f"{frame.shape[1]}x{frame.shape[0]}: pooled clips must share one view")
+            skipped[clip] = (f"{other.shape[1]}x{other.shape[0]} frames against {frame.shape[1]}x{frame.shape[0]}: "
+                             "pooled clips must share one view")
+            continue
         similarity = view_similarity(reference, clip_signature(str(clip)))
         if similarity < SAME_VIEW_MIN:
-            raise ValueError(f"{clip} does not show the view of {args.input} (view similarity {similarity:.2f} < "
-                             f"{SAME_VIEW_MIN}: the camera was turned or zoomed); pool only clips of one view")
+            skipped[clip] = (f"it does not show the view of {args.input} (view similarity {similarity:.2f} < "
+                             f"{SAME_VIEW_MIN}: the camera was turned or zoomed)")
+            continue
+        _, more, more_motion = frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True,
+                                                with_motion=with_motion)
         if more is not None:
             tables.append(more)
             motions.append(more_motion)
     pooled_motion = pool_motion(tables, motions) if motion is not None else None
-    return frame, pool_tracks(tables), pooled_motion
+    return frame, pool_tracks(tables), pooled_motion, skipped
+
+
+def left_out_warnings(skipped: dict) -> list[str]:
+    """The warnings that name each pooled input left out (:func:`frame_and_pooled_tracks`) and why."""
+    return [f"--pool: {path} left out: {why}" for path, why in skipped.items()]
 
 
 def pooled_stills(paths: list[str], manifest, detect: bool):
     """Several stills of one camera's view as one (:mod:`topview.camera.stills`): their lined-up median and,
-    with ``detect``, the road users of every still. No motion: stills have none."""
+    with ``detect``, the road users of every still; no motion (stills have none); and ``{path: why}`` of the
+    stills after the first left out (unreadable, a clip, another size or view)."""
     from topview.camera.stills import pool_stills, view_problem
-    from topview.io.images import read_image
+    from topview.io.images import ImageError, read_image
     from topview.io.video import STILL_SUFFIXES
 
-    clips = [p for p in paths[1:] if Path(p).suffix.lower() not in STILL_SUFFIXES]
-    if clips:
-        raise ValueError(f"--pool: {clips[0]} is a clip and {paths[0]} a still; pool clips with clips and stills "
-                         "with stills")
-    images = [read_image(p, allow_greyscale=True) for p in paths]
-    for path, image in zip(paths[1:], images[1:]):
-        problem = view_problem(images[0], image)
+    first = read_image(paths[0], allow_greyscale=True)
+    images, skipped = [first], {}
+    for path in paths[1:]:
+        if Path(path).suffix.lower() not in STILL_SUFFIXES:
+            skipped[path] = "a clip among stills; pool clips with clips and stills with stills"
+            continue
+        try:
+            image = read_image(path, allow_greyscale=True)
+        except ImageError as err:
+            skipped[path] = str(err)
+            continue
+        problem = view_problem(first, image)
         if problem:
-            raise ValueError(f"--pool: {path} against {paths[0]}: {problem}")
+            skipped[path] = f"against {paths[0]}: {problem}"
+        else:
+            images.append(image)
     if len(images) == 2:
         log.warning("two stills pooled: their per-pixel median is their mean, so a road user in either stays in the "
                     "background, half-transparent; pool three or more")
@@ -199,7 +226,7 @@ def pooled_stills(paths: list[str], manifest, detect: bool):
 
         road_users = [road_users_in_still(image, manifest) for image in images]
     background, tracks = pool_stills(images, road_users)
-    return background, tracks, None
+    return background, tracks, None, skipped
 
 
 def manifest_and_day(args: argparse.Namespace):
