@@ -383,8 +383,8 @@ def scale_warnings(evidence: dict) -> list[str]:
     if error is not None and error >= SCALE_ERROR_WARN:
         warnings.append(f"the size evidence disagrees ({evidence.get('scale_source')}): a {error:.0%} error on the "
                         "camera's scale (calibration.json's scale_rel_error), and so on its distances and 2 m "
-                        "contacts; pooling the camera's clips (topview camera CLIP --pool ... --save) or four or "
-                        "more surveyed points fix it")
+                        "contacts; pooling more of the camera's clips or stills (topview camera CLIP --pool ... "
+                        "--save) narrows it where its road users were few, four or more surveyed points fix it")
     lanes = evidence.get("lane_gaps")
     if lanes and len(evidence.get("height_estimates_m") or []) == 1 and lanes["explained"] < lanes["gaps"]:
         warnings.append(f"the scale rests on the lane markings alone, and one lane width explains {lanes['explained']}"
