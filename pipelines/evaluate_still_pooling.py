@@ -112,7 +112,7 @@ def tfl(folder: Path) -> pd.DataFrame:
     from topview.camera.stills import pool_stills, view_problem
     from topview.cli.inputs import load_manifest_or_default
     from topview.detect import make_detector
-    from topview.detect.still import road_users_in_still
+    from topview.detect.still import road_users_in_stills
     from topview.io.images import read_image
     from topview.io.models import ModelNotFoundError
 
@@ -130,7 +130,7 @@ def tfl(folder: Path) -> pd.DataFrame:
             print(f"  {camera}: {len(same)} of {len(paths)} stills show the first one's view: skipped")
             continue
         images = [images[i] for i in same]
-        users = [road_users_in_still(im, manifest) for im in images]
+        users = road_users_in_stills(images, manifest)
         h, w = images[0].shape[:2]
         along = np.array([[w / 2, 0.95 * h], [w / 2, 0.75 * h]])
         across = np.array([[0.25 * w, 0.9 * h], [0.75 * w, 0.9 * h]])

@@ -151,3 +151,22 @@ def test_a_camera_saved_from_stills_is_used_by_a_clip_of_their_view(tmp_path, ca
     record = json.loads(next((tmp_path / "out" / pose.camera_id).glob("*/calibration.json")).read_text())
     assert "saved in the manifest (pooled over 3 stills)" in record["scale_source"], record["scale_source"]
     assert record["focal_px"] == pytest.approx(saved.focal_px, rel=1e-3)
+
+
+@needs_data
+@needs_models
+def test_the_stills_road_users_found_in_one_batch_are_those_found_one_at_a_time():
+    from conftest import ROOT
+    from topview.detect.still import road_users_in_still, road_users_in_stills
+    from topview.io.images import read_image
+    from topview.io.manifest import load_manifest
+
+    manifest = load_manifest(ROOT / "data_manifest.yaml")
+    images = [read_image(p) for p in STILLS_08750]
+    together = road_users_in_stills(images, manifest)
+    assert len(together) == 3 and sum(len(t) for t in together) > 10
+    for image, found in zip(images, together):
+        alone = road_users_in_still(image, manifest)
+        assert found["class"].tolist() == alone["class"].tolist()
+        np.testing.assert_allclose(found[["x1", "y1", "x2", "y2", "score"]], alone[["x1", "y1", "x2", "y2", "score"]],
+                                   atol=1e-3)

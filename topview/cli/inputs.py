@@ -222,9 +222,9 @@ def pooled_stills(paths: list[str], manifest, detect: bool):
                     "background, half-transparent; pool three or more")
     road_users = None
     if detect:
-        from topview.detect.still import road_users_in_still
+        from topview.detect.still import road_users_in_stills
 
-        road_users = [road_users_in_still(image, manifest) for image in images]
+        road_users = road_users_in_stills(images, manifest)
     background, tracks = pool_stills(images, road_users)
     return background, tracks, None, skipped
 
