@@ -109,7 +109,7 @@ def tfl_groups(folder: Path) -> dict[str, list[Path]]:
 def tfl(folder: Path) -> pd.DataFrame:
     """Check 2: a row per camera and calibration (each still alone, each leave-one-out pool, all pooled)."""
     from topview.camera.select import calibrate_clip
-    from topview.camera.stills import pool_stills, view_problem
+    from topview.camera.stills import line_up, pool_stills
     from topview.cli.inputs import load_manifest_or_default
     from topview.detect import make_detector
     from topview.detect.still import road_users_in_stills
@@ -125,7 +125,7 @@ def tfl(folder: Path) -> pd.DataFrame:
     rows = []
     for camera, paths in tfl_groups(folder).items():
         images = [read_image(p, allow_greyscale=True) for p in paths]
-        same = [i for i in range(len(images)) if view_problem(images[0], images[i]) is None]
+        same, _, _ = line_up(images)
         if len(same) < 3:
             print(f"  {camera}: {len(same)} of {len(paths)} stills show the first one's view: skipped")
             continue

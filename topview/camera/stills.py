@@ -42,26 +42,48 @@ def shifted(image: np.ndarray, dx: int, dy: int) -> np.ndarray:
 
 def view_problem(reference: np.ndarray, image: np.ndarray) -> str | None:
     """Why ``image`` cannot be pooled with ``reference`` (another size, another view, a shifted one), or None."""
+    return _problem_and_offset(reference, background_signature(reference), image)[0]
+
+
+def line_up(images: list[np.ndarray]) -> tuple[list[int], list[tuple[int, int]], dict[int, str]]:
+    """Which of ``images`` can be pooled with the first (its index among them), each one's whole-pixel offset
+    from it, and why each of the others cannot (:func:`view_problem`); every image compared once."""
+    signature = background_signature(images[0])
+    kept, offsets, problems = [0], [(0, 0)], {}
+    for i, image in enumerate(images[1:], 1):
+        problem, offset = _problem_and_offset(images[0], signature, image)
+        if problem:
+            problems[i] = problem
+        else:
+            kept.append(i)
+            offsets.append(offset)
+    return kept, offsets, problems
+
+
+def _problem_and_offset(reference: np.ndarray, reference_signature: np.ndarray, image: np.ndarray
+                        ) -> tuple[str | None, tuple[int, int]]:
     if image.shape != reference.shape:
-        return (f"{image.shape[1]}x{image.shape[0]} against {reference.shape[1]}x{reference.shape[0]}: pooled stills "
-                "must share one view")
-    similarity = view_similarity(background_signature(reference), background_signature(image))
+        return (f"{image.shape[1]}x{image.shape[0]} against {reference.shape[1]}x{reference.shape[0]}: pooled "
+                "stills must share one view"), (0, 0)
+    similarity = view_similarity(reference_signature, background_signature(image))
     if similarity < SAME_VIEW_MIN:
         return (f"another view (similarity {similarity:.2f} < {SAME_VIEW_MIN}: the camera was turned or zoomed); "
-                "pool only stills of one view")
+                "pool only stills of one view"), (0, 0)
     dx, dy = view_offset(reference, image)
     if max(abs(dx), abs(dy)) > MAX_VIEW_OFFSET_PX:
         return (f"the view is {dx:+d}, {dy:+d} px off (more than {MAX_VIEW_OFFSET_PX} px: the camera was turned); "
-                "pool only stills of one view")
-    return None
+                "pool only stills of one view"), (dx, dy)
+    return None, (dx, dy)
 
 
-def pool_stills(images: list[np.ndarray], road_users: list[pd.DataFrame | None] | None = None
-                ) -> tuple[np.ndarray, pd.DataFrame | None]:
+def pool_stills(images: list[np.ndarray], road_users: list[pd.DataFrame | None] | None = None,
+                offsets: list[tuple[int, int]] | None = None) -> tuple[np.ndarray, pd.DataFrame | None]:
     """The stills' background (each lined up on the first to the pixel, then their per-pixel median) and their
     road users (one-frame Tracks tables, one per still, or None where a still has none found) moved onto the
-    first still's pixels, or None without any (:func:`link_stayers`)."""
-    offsets = [(0, 0)] + [view_offset(images[0], image) for image in images[1:]]
+    first still's pixels, or None without any (:func:`link_stayers`). ``offsets``: each still's against the first
+    where :func:`line_up` measured them already."""
+    if offsets is None:
+        offsets = [(0, 0)] + [view_offset(images[0], image) for image in images[1:]]
     background = np.median(np.stack([shifted(im, *off) for im, off in zip(images, offsets)]), axis=0)
     tables = [None if t is None else t.assign(x1=t["x1"] - dx, x2=t["x2"] - dx, y1=t["y1"] - dy, y2=t["y2"] - dy)
               for t, (dx, dy) in zip(road_users or [], offsets)]

@@ -197,26 +197,23 @@ def pooled_stills(paths: list[str], manifest, detect: bool):
     """Several stills of one camera's view as one (:mod:`topview.camera.stills`): their lined-up median and,
     with ``detect``, the road users of every still; no motion (stills have none); and ``{path: why}`` of the
     stills after the first left out (unreadable, a clip, another size or view)."""
-    from topview.camera.stills import pool_stills, view_problem
+    from topview.camera.stills import line_up, pool_stills
     from topview.io.images import ImageError, read_image
     from topview.io.video import STILL_SUFFIXES
 
-    first = read_image(paths[0], allow_greyscale=True)
-    images, skipped = [first], {}
+    readable, images, skipped = [paths[0]], [read_image(paths[0], allow_greyscale=True)], {}
     for path in paths[1:]:
         if Path(path).suffix.lower() not in STILL_SUFFIXES:
             skipped[path] = "a clip among stills; pool clips with clips and stills with stills"
             continue
         try:
-            image = read_image(path, allow_greyscale=True)
+            images.append(read_image(path, allow_greyscale=True))
+            readable.append(path)
         except ImageError as err:
             skipped[path] = str(err)
-            continue
-        problem = view_problem(first, image)
-        if problem:
-            skipped[path] = f"against {paths[0]}: {problem}"
-        else:
-            images.append(image)
+    kept, offsets, problems = line_up(images)
+    skipped.update({readable[i]: f"against {paths[0]}: {problem}" for i, problem in problems.items()})
+    images = [images[i] for i in kept]
     if len(images) == 2:
         log.warning("two stills pooled: their per-pixel median is their mean, so a road user in either stays in the "
                     "background, half-transparent; pool three or more")
@@ -225,7 +222,7 @@ def pooled_stills(paths: list[str], manifest, detect: bool):
         from topview.detect.still import road_users_in_stills
 
         road_users = road_users_in_stills(images, manifest)
-    background, tracks = pool_stills(images, road_users)
+    background, tracks = pool_stills(images, road_users, offsets)
     return background, tracks, None, skipped
 
 

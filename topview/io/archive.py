@@ -127,12 +127,13 @@ def ingest(endpoints, cameras: list[str] | None, archive: Path | str, now: datet
         with atomic_path(archive / f"{now:%Y-%m-%d}" / "jamcams.json") as tmp:
             tmp.write_bytes(meta.body)
     known = camera_urls(metadata)
-    kinds = [("clip", "videoUrl", endpoints.video_url, "mp4", "")]
+    # (kind, the metadata's URL key, the URL template without one, the body's format, file suffix, subfolder)
+    kinds = [("clip", "videoUrl", endpoints.video_url, "mp4", ".mp4", "")]
     if stills:
-        kinds.append(("still", "imageUrl", endpoints.image_url, "jpeg", "stills"))
+        kinds.append(("still", "imageUrl", endpoints.image_url, "jpeg", ".jpg", "stills"))
     for cid in (cameras if cameras else sorted(known)):
         info = known.get(cid, {})
-        for kind, key, template, expect, subfolder in kinds:
+        for kind, key, template, expect, suffix, subfolder in kinds:
             record = {"camera_id": cid, "kind": kind, "url": info.get(key) or template.format(camera_id=cid)}
             if info and not info.get("available", True):
                 result.failed.append(record | {"error": "TfL marks this camera unavailable"})
@@ -142,7 +143,7 @@ def ingest(endpoints, cameras: list[str] | None, archive: Path | str, now: datet
             except FetchError as err:
                 result.failed.append(record | {"error": str(err)})
                 continue
-            _keep(got, record, archive, subfolder, expect, info, now, result)
+            _keep(got, record, archive, subfolder, suffix, info, now, result)
     return result
 
 
@@ -163,7 +164,7 @@ def _keep(got: Fetched, record: dict, archive: Path, subfolder: str, suffix: str
     if sha in existing:
         result.unchanged.append(record)
         return
-    path = folder / f"{captured:%Y-%m-%d_%H-%M-%S.%f}_{cid}.{'jpg' if suffix == 'jpeg' else suffix}"
+    path = folder / f"{captured:%Y-%m-%d_%H-%M-%S.%f}_{cid}{suffix}"
     with atomic_path(path) as tmp:
         tmp.write_bytes(got.body)
     with atomic_path(path.with_suffix(".json")) as tmp:
