@@ -8,8 +8,14 @@ Two checks on real JamCam footage (docs/geometry.md, "People's against vehicles'
 2. ``--runs DIR`` (a ``topview nightly --out`` folder's ``runs/``): per clip, the people's and the vehicles'
    camera heights, refitted at several multiples of the clip's focal length. A ratio that stays put while the
    focal length moves is a disagreement of sizes, not of the camera.
+3. BrnoCompSpeed (``--brno DIR``; the one real truth of a camera here): every road user the stills' detector finds
+   in a session's ``screen.png`` is fitted under the camera of the calibration fitted to that session's ground truth
+   (``results_camera_calibrations.json``'s ``dubska_optimal_calib``: its two VPs, at the height that reproduces the
+   surveyed distances), so each class's reading of the camera height over the true one is the bias of its assumed
+   size and shape, with no error of ours in the camera.
 
     python pipelines/evaluate_size_agreement.py [--data ../shared/data/jamcam_labelled] [--runs OUT/runs]
+        [--brno ../shared/data/brnocompspeed] [--still-input-size 960]
 """
 
 from __future__ import annotations
@@ -122,11 +128,65 @@ def nightly_runs(runs: Path) -> pd.DataFrame:
     return table.set_index("clip") if len(table) else table
 
 
+def truth_fitted_camera(calibration: dict, pairs: list[dict], width: int, height: int):
+    """The camera of a published BrnoCompSpeed calibration (its road VP and second VP; the principal point at the
+    centre, as ours) at unit height, the height that reproduces the surveyed distances (the median of true over
+    unit-camera distances), and the pairs' median relative error once scaled, a check of the camera's shape."""
+    from topview.camera.calibrate import focal_from_vps
+
+    vp1, vp2 = (np.asarray(calibration[k][:2], float) for k in ("vp1", "vp2"))
+    d = vp2 - vp1
+    horizon = np.array([-d[1], d[0], d[1] * vp1[0] - d[0] * vp1[1]]) / np.hypot(*d)
+    horizon = horizon if horizon[1] > 0 else -horizon  # a x + b y + c = 0 with b > 0, as the VP estimators give it
+    cam1, ev = unit_camera(vp1, horizon, width, height, focal_px=focal_from_vps(vp1, vp2, width, height))
+    p1, p2 = (np.array([np.asarray(p[k], float)[:2] / p[k][2] for p in pairs]) for k in ("p1", "p2"))
+    unit = np.linalg.norm(cam1.ground_from_image(p1) - cam1.ground_from_image(p2), axis=1)
+    true = np.array([p["distance"] for p in pairs])
+    height_m = float(np.median(true / unit))
+    return cam1, ev["road_yaw_deg"], height_m, float(np.median(np.abs(unit * height_m / true - 1)))
+
+
+def brno_truth(root: Path, manifest: Path, still_input_size: int | None = None,
+               sizes: dict | None = None) -> pd.DataFrame:
+    """Check 3, a row per road user found in the 12 sessions' stills: the camera height it reads under the
+    truth-fitted camera, over that camera's. ``sizes``: class sizes over the defaults (``geometry.class_sizes_m``)."""
+    import cv2
+
+    from topview.detect.still import road_users_in_still
+    from topview.io.manifest import load_manifest
+
+    m = load_manifest(manifest)
+    if still_input_size:
+        m = m.model_copy(update={"detector": m.detector.model_copy(update={"input_size": still_input_size})})
+    published = json.loads((root / "results_camera_calibrations.json").read_text())
+    rows = []
+    for session_dir in sorted((root / "dataset").glob("session[0-3]_*")):
+        image = cv2.imread(str(session_dir / "screen.png"))
+        pairs = json.loads((session_dir / "gt_data.json").read_text())["distanceMeasurement"]
+        height, width = image.shape[:2]
+        cam1, yaw, true_m, shape_err = truth_fitted_camera(published[session_dir.name]["dubska_optimal_calib"],
+                                                           pairs, width, height)
+        found = road_users_in_still(image, m)
+        if found is None or found.empty:
+            continue
+        for cls, classes in (("person", PEOPLE), ("vehicle", VEHICLES)):
+            users = found[found["class"].isin(classes)]
+            # heights_from_boxes keeps one vote per track; each box of a still is its own road user
+            votes = heights_from_boxes(cam1, users.assign(track_id=np.arange(len(users))), yaw, classes=classes,
+                                       sizes=sizes)
+            rows += [{"session": session_dir.name, "class": cls, "read_m": v, "true_m": true_m,
+                      "ratio": v / true_m, "shape_err": shape_err} for v in votes]
+    return pd.DataFrame(rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--data", type=Path, default=HERE.parent.parent / "shared/data/jamcam_labelled")
     ap.add_argument("--manifest", type=Path, default=HERE.parent / "data_manifest.yaml")
     ap.add_argument("--runs", type=Path, help="a `topview nightly --out` folder's runs/, for check 2")
+    ap.add_argument("--brno", type=Path, default=HERE.parent.parent / "shared/data/brnocompspeed",
+                    help="BrnoCompSpeed's folder, for check 3")
+    ap.add_argument("--still-input-size", type=int, help="check 3's detector input (default the manifest's)")
     args = ap.parse_args()
     with pd.option_context("display.width", 250, "display.float_format", "{:.3f}".format):
         print("== Labelled JamCam clips: YOLOX's vehicle boxes against the annotators', and the heights they give ==")
@@ -145,6 +205,24 @@ def main() -> None:
                       f"({ratio.min():.2f}-{ratio.max():.2f}), above 1 on {int((ratio > 1).sum())}; over "
                       f"{FOCAL_FACTORS[0]:g}-{FOCAL_FACTORS[-1]:g}x the focal length it moves by "
                       f"{swing.min():.2f}-{swing.max():.2f}")
+        if not (args.brno / "dataset").is_dir():
+            print(f"\n{args.brno}: no BrnoCompSpeed sessions there, check 3 skipped")
+        else:
+            from evaluate_geometry import KITTI_CAR_M  # a European fleet's mean car, beside the 4.5 x 1.8 x 1.5 m
+
+            users = brno_truth(args.brno, args.manifest, args.still_input_size)
+            print("\n== BrnoCompSpeed: the camera height each road user reads under the truth-fitted camera, over "
+                  "that camera's ==")
+            shape_err = users.groupby("session")["shape_err"].first()
+            print(f"(the truth-fitted cameras reproduce the surveyed pairs to {shape_err.median():.1%} in the median "
+                  f"session, {shape_err.max():.1%} at worst)")
+            summary = users.groupby("class")["ratio"].describe(percentiles=[0.25, 0.5, 0.75])
+            print(summary[["count", "25%", "50%", "75%"]].to_string())
+            print(users.groupby(["session", "class"])["ratio"].agg(["count", "median"]).unstack().to_string())
+            kitti = brno_truth(args.brno, args.manifest, args.still_input_size, sizes={"car": KITTI_CAR_M})
+            ratio = kitti.loc[kitti["class"] == "vehicle", "ratio"].quantile([0.25, 0.5, 0.75]).to_numpy()
+            print(f"the vehicles with KITTI's mean car ({' x '.join(f'{d:g}' for d in KITTI_CAR_M)} m): median "
+                  f"{ratio[1]:.3f} (quartiles {ratio[0]:.3f}-{ratio[2]:.3f})")
 
 
 if __name__ == "__main__":

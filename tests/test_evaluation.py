@@ -161,6 +161,25 @@ def test_yolox_vehicle_boxes_match_the_annotators_in_size():
     assert ratio.between(0.94, 1.08).all(), table
 
 
+@needs_data
+@needs_models
+def test_brnocompspeed_truth_fitted_cameras_measure_the_class_sizes_bias():
+    """Check 3 of ``pipelines/evaluate_size_agreement.py``: the cameras built from the published truth-fitted VPs
+    reproduce every session's surveyed distances (the median pair within 0.3-2.2%, as the published fit's own 1.6%
+    mean; a wrong horizon sign or focal length would put them tens of percent off), and under them the stills' vehicles read the camera higher than it is
+    (1.15x in the median of 18, the cuboid being larger than Czech cars' boxes), the people about right (0.93-1.01
+    on three of four)."""
+    from conftest import DATA, ROOT, pipeline_module
+
+    users = pipeline_module("evaluate_size_agreement").brno_truth(DATA / "brnocompspeed", ROOT / "data_manifest.yaml")
+    assert (users["shape_err"] < 0.04).all(), users.groupby("session")["shape_err"].first()
+    vehicles = users.loc[users["class"] == "vehicle", "ratio"]
+    assert len(vehicles) >= 12 and users["session"].nunique() >= 8
+    assert 1.03 < vehicles.median() < 1.3, vehicles.describe()
+    people = users.loc[users["class"] == "person", "ratio"]
+    assert len(people) >= 3 and 0.85 < people.median() < 1.15, people.describe()
+
+
 def test_still_pooling_evaluation_places_road_users_of_one_synthetic_scene():
     """pipelines/evaluate_still_pooling.py, check 1, on one short scene: every calibration it compares is scored
     against the truth, and nine stills pooled place the clip's road users about as well as the clip's own camera
