@@ -118,6 +118,9 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     html = (day / "report.html").read_text()
     assert 'src="map.png"' in html and "Powered by TfL Open Data" in html and "90000.00099" in html
     assert "Read the counts as a floor." in html and "4 in 10 of the people" in html  # the measured people recall
+    from topview.camera.calibrate import DEFAULT_HFOV_DEG  # the legend names the prior the calibration takes
+
+    assert f"the {DEFAULT_HFOV_DEG:.0f}&deg; field-of-view prior" in html
     assert f"{POSE.lon:.5f}" in html and f"{POSE.lat:.5f}" in html  # degrees to ~1 m, not 0.1 deg (~10 km)
     img = mpimg.imread(day / "map.png")
     assert img.shape[0] > 400 and img.shape[1] > 400

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from topview.camera.calibrate import DEFAULT_HFOV_DEG
 from topview.outputs.atomic import atomic_path
 from topview.outputs.geopackage import ATTRIBUTION
 
@@ -229,7 +230,7 @@ is one pair's run of such instants (gaps up to 1 s joined); <i>pair-instants</i>
 <h2>Top cameras</h2>{_table_html(top)}
 <p><i>unstable_focal_clips</i>: clips whose automatic focal length moved more than 20% when the view was resampled
 by half a pixel; <i>prior_focal_clips</i>: clips whose view showed nothing to measure the focal length on, which took
-a 60&deg; field of view; <i>moved_clips</i>: clips in which the camera was panned, zoomed or switched to another
+the {DEFAULT_HFOV_DEG:.0f}&deg; field-of-view prior; <i>moved_clips</i>: clips in which the camera was panned, zoomed or switched to another
 preset, or showed no view for a while, of which only the view held longest was placed; <i>implausible_speed_clips</i>: clips where over 5% of the measured speeds were faster than
 the road user can move, a wrong scale or horizon; <i>walking_mps</i>: how fast its people walk under its
 calibration (the median of each walker's median speed; ETH's annotated walkers walk 1.5 m/s, crowds slower, so outside
