@@ -38,8 +38,9 @@ MIN_SIZED_TRACKS = 3  # road users of a class whose spread measures their estima
 ONE_ROAD_USER_ERROR = {"people": 0.10, "vehicles": 0.12}
 #: relative error a size prior keeps however many road users agree: the class's mean size differs from the
 #: prior's by about this much from place to place.
-#: - vehicles: the fleet's mix. BrnoCompSpeed's cars fit the 4.5 x 1.8 x 1.5 m box at 0.89 x its size under the
-#:   truth-fitted cameras, and KITTI's mean car (Karlsruhe) is 3.88 m long. At 0.02, three Czech cars that
+#: - vehicles: the fleet's mix. Under BrnoCompSpeed's truth-fitted cameras the stills' vehicles read the camera
+#:   1.15x as high with the 4.5 x 1.8 x 1.5 m box, 1.04x with KITTI's mean car (Karlsruhe, 3.88 m long; check 3 of
+#:   pipelines/evaluate_size_agreement.py). At 0.02, three Czech cars that
 #:   agreed within 2% outvoted session2_left's lane markings: 14.7% distance error, against 2.4% at 0.08.
 #: - people: adults' mean height differs between countries by a few percent (1.65-1.78 m). On the 12 synthetic
 #:   scenes (true sizes) 0.03 beside 0.08 for vehicles keeps the median error within 40 m at 0.47 m; raising
