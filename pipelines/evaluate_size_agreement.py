@@ -1,6 +1,7 @@
 """Do the people and the vehicles of a clip agree on its camera height, and is the detector to blame where not?
 
-Two checks on real JamCam footage (docs/geometry.md, "People's against vehicles' camera heights"):
+Three checks, two on real JamCam footage and one on BrnoCompSpeed's truth (docs/geometry.md, "People's against
+vehicles' camera heights"):
 
 1. The labelled clips (human vehicle boxes): each clip runs through the pipeline as ``topview run`` does. YOLOX's
    vehicle boxes are matched to the annotated ones (IoU >= 0.5, boxes clear of the frame's edge) and their sizes
@@ -146,10 +147,9 @@ def truth_fitted_camera(calibration: dict, pairs: list[dict], width: int, height
     return cam1, ev["road_yaw_deg"], height_m, float(np.median(np.abs(unit * height_m / true - 1)))
 
 
-def brno_truth(root: Path, manifest: Path, still_input_size: int | None = None,
-               sizes: dict | None = None) -> pd.DataFrame:
-    """Check 3, a row per road user found in the 12 sessions' stills: the camera height it reads under the
-    truth-fitted camera, over that camera's. ``sizes``: class sizes over the defaults (``geometry.class_sizes_m``)."""
+def brno_sessions(root: Path, manifest: Path, still_input_size: int | None = None) -> list[dict]:
+    """Each of the 12 sessions' truth-fitted camera (:func:`truth_fitted_camera`) and the road users the stills'
+    detector finds in its ``screen.png``, found once for every size tried on them."""
     import cv2
 
     from topview.detect.still import road_users_in_still
@@ -159,7 +159,7 @@ def brno_truth(root: Path, manifest: Path, still_input_size: int | None = None,
     if still_input_size:
         m = m.model_copy(update={"detector": m.detector.model_copy(update={"input_size": still_input_size})})
     published = json.loads((root / "results_camera_calibrations.json").read_text())
-    rows = []
+    sessions = []
     for session_dir in sorted((root / "dataset").glob("session[0-3]_*")):
         image = cv2.imread(str(session_dir / "screen.png"))
         pairs = json.loads((session_dir / "gt_data.json").read_text())["distanceMeasurement"]
@@ -167,15 +167,25 @@ def brno_truth(root: Path, manifest: Path, still_input_size: int | None = None,
         cam1, yaw, true_m, shape_err = truth_fitted_camera(published[session_dir.name]["dubska_optimal_calib"],
                                                            pairs, width, height)
         found = road_users_in_still(image, m)
-        if found is None or found.empty:
-            continue
+        sessions.append({"session": session_dir.name, "cam1": cam1, "road_yaw_deg": yaw, "true_m": true_m,
+                         "shape_err": shape_err, "found": found if found is not None else pd.DataFrame()})
+    return sessions
+
+
+def brno_truth(sessions: list[dict], sizes: dict | None = None) -> pd.DataFrame:
+    """Check 3, a row per road user of :func:`brno_sessions`: the camera height it reads under its session's
+    truth-fitted camera, over that camera's. ``sizes``: class sizes over the defaults (``geometry.class_sizes_m``)."""
+    rows = []
+    for s in sessions:
         for cls, classes in (("person", PEOPLE), ("vehicle", VEHICLES)):
-            users = found[found["class"].isin(classes)]
+            users = s["found"][s["found"]["class"].isin(classes)] if len(s["found"]) else s["found"]
+            if not len(users):
+                continue
             # heights_from_boxes keeps one vote per track; each box of a still is its own road user
-            votes = heights_from_boxes(cam1, users.assign(track_id=np.arange(len(users))), yaw, classes=classes,
-                                       sizes=sizes)
-            rows += [{"session": session_dir.name, "class": cls, "read_m": v, "true_m": true_m,
-                      "ratio": v / true_m, "shape_err": shape_err} for v in votes]
+            votes = heights_from_boxes(s["cam1"], users.assign(track_id=np.arange(len(users))), s["road_yaw_deg"],
+                                       classes=classes, sizes=sizes)
+            rows += [{"session": s["session"], "class": cls, "read_m": v, "true_m": s["true_m"],
+                      "ratio": v / s["true_m"], "shape_err": s["shape_err"]} for v in votes]
     return pd.DataFrame(rows)
 
 
@@ -210,7 +220,8 @@ def main() -> None:
         else:
             from evaluate_geometry import KITTI_CAR_M  # a European fleet's mean car, beside the 4.5 x 1.8 x 1.5 m
 
-            users = brno_truth(args.brno, args.manifest, args.still_input_size)
+            sessions = brno_sessions(args.brno, args.manifest, args.still_input_size)
+            users = brno_truth(sessions)
             print("\n== BrnoCompSpeed: the camera height each road user reads under the truth-fitted camera, over "
                   "that camera's ==")
             shape_err = users.groupby("session")["shape_err"].first()
@@ -219,7 +230,7 @@ def main() -> None:
             summary = users.groupby("class")["ratio"].describe(percentiles=[0.25, 0.5, 0.75])
             print(summary[["count", "25%", "50%", "75%"]].to_string())
             print(users.groupby(["session", "class"])["ratio"].agg(["count", "median"]).unstack().to_string())
-            kitti = brno_truth(args.brno, args.manifest, args.still_input_size, sizes={"car": KITTI_CAR_M})
+            kitti = brno_truth(sessions, sizes={"car": KITTI_CAR_M})
             ratio = kitti.loc[kitti["class"] == "vehicle", "ratio"].quantile([0.25, 0.5, 0.75]).to_numpy()
             print(f"the vehicles with KITTI's mean car ({' x '.join(f'{d:g}' for d in KITTI_CAR_M)} m): median "
                   f"{ratio[1]:.3f} (quartiles {ratio[0]:.3f}-{ratio[2]:.3f})")

@@ -171,7 +171,8 @@ def test_brnocompspeed_truth_fitted_cameras_measure_the_class_sizes_bias():
     on three of four)."""
     from conftest import DATA, ROOT, pipeline_module
 
-    users = pipeline_module("evaluate_size_agreement").brno_truth(DATA / "brnocompspeed", ROOT / "data_manifest.yaml")
+    esa = pipeline_module("evaluate_size_agreement")
+    users = esa.brno_truth(esa.brno_sessions(DATA / "brnocompspeed", ROOT / "data_manifest.yaml"))
     assert (users["shape_err"] < 0.04).all(), users.groupby("session")["shape_err"].first()
     vehicles = users.loc[users["class"] == "vehicle", "ratio"]
     assert len(vehicles) >= 12 and users["session"].nunique() >= 8
