@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from conftest import DATA, needs_data, needs_models
-from topview.camera.stills import link_stayers, pool_stills, shifted, view_offset, view_problem
+from topview.camera.stills import line_up, link_stayers, pool_stills, shifted, view_offset
 from topview.cli import main
 
 SERIES = DATA / "stills" / "time_series"
@@ -68,9 +68,10 @@ def test_a_road_user_that_stayed_through_the_stills_is_one_track():
 
 def test_a_still_of_another_size_or_view_is_named():
     base = scene()
-    assert view_problem(base, base) is None
-    assert "must share one view" in view_problem(base, base[:200])
-    assert "another view" in view_problem(base, np.ascontiguousarray(scene(seed=5)[::-1]))  # turned away
+    kept, offsets, problems = line_up([base, base, base[:200], np.ascontiguousarray(scene(seed=5)[::-1])])
+    assert kept == [0, 1] and offsets == [(0, 0), (0, 0)]
+    assert "must share one view" in problems[2]
+    assert "another view" in problems[3]  # turned away
 
 
 def _road_users(record: dict) -> int:

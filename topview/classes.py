@@ -24,18 +24,6 @@ ANNOTATION_TYPE_TO_CLASS = {
 }
 
 
-def coco_to_road_user(num_coco_classes: int = 80) -> np.ndarray:
-    """Lookup table: COCO class index -> road-user class id, or -1 for classes we drop."""
-    table = np.full(num_coco_classes, -1, dtype=np.int64)
-    table[list(COCO_INDEX)] = np.arange(len(COCO_INDEX))
-    return table
-
-
-def class_names(ids: np.ndarray) -> np.ndarray:
-    """Vectorised id -> name (object array)."""
-    return np.asarray(ROAD_USER_CLASSES, dtype=object)[np.asarray(ids, dtype=np.int64)]
-
-
 def class_factors(factors: dict[str, float] | None) -> np.ndarray:
     """A per-class factor in (0, 1] by class name (e.g. ByteTrack's ``class_score_scale``) as an array indexed
     by class id, 1 for the classes not named; ValueError naming an unknown class or a factor out of range."""

@@ -21,10 +21,6 @@ class ClipInfo:
     frame_count: int
     start_time_utc: datetime | None = None
 
-    @property
-    def duration_s(self) -> float:
-        return self.frame_count / self.fps if self.fps > 0 else 0.0
-
 
 @dataclass
 class Detections:

@@ -40,14 +40,10 @@ def shifted(image: np.ndarray, dx: int, dy: int) -> np.ndarray:
     return cv2.warpAffine(image, m, image.shape[1::-1], flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
 
 
-def view_problem(reference: np.ndarray, image: np.ndarray) -> str | None:
-    """Why ``image`` cannot be pooled with ``reference`` (another size, another view, a shifted one), or None."""
-    return _problem_and_offset(reference, background_signature(reference), image)[0]
-
-
 def line_up(images: list[np.ndarray]) -> tuple[list[int], list[tuple[int, int]], dict[int, str]]:
     """Which of ``images`` can be pooled with the first (its index among them), each one's whole-pixel offset
-    from it, and why each of the others cannot (:func:`view_problem`); every image compared once."""
+    from it, and why each of the others cannot (another size, another view, one shifted too far); every image
+    compared once."""
     signature = background_signature(images[0])
     kept, offsets, problems = [0], [(0, 0)], {}
     for i, image in enumerate(images[1:], 1):

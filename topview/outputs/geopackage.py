@@ -60,12 +60,6 @@ def write_geopackage(path: Path | str, layers: dict[str, gpd.GeoDataFrame], meta
     return path
 
 
-def read_geopackage(path: Path | str) -> dict[str, gpd.GeoDataFrame]:
-    """Every layer of a GeoPackage (for merging and for tests)."""
-    names = [row[0] for row in pyogrio.list_layers(path)]
-    return {name: gpd.read_file(path, layer=name) for name in names}
-
-
 def merge_layers(parts: list[dict[str, gpd.GeoDataFrame]]) -> dict[str, gpd.GeoDataFrame]:
     """Concatenate the same layers of several camera-days (the city-wide file)."""
     merged = {}
