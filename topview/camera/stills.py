@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from topview.camera.view import SAME_VIEW_MIN, background_signature, view_similarity
+from topview.camera.view import background_signature, pooling_problem
 
 #: boxes of one class in consecutive stills that overlap this much (IoU, lined up) are one road user that stayed
 SAME_ROAD_USER_IOU = 0.5
@@ -58,13 +58,9 @@ def line_up(images: list[np.ndarray]) -> tuple[list[int], list[tuple[int, int]],
 
 def _problem_and_offset(reference: np.ndarray, reference_signature: np.ndarray, image: np.ndarray
                         ) -> tuple[str | None, tuple[int, int]]:
-    if image.shape != reference.shape:
-        return (f"{image.shape[1]}x{image.shape[0]} against {reference.shape[1]}x{reference.shape[0]}: pooled "
-                "stills must share one view"), (0, 0)
-    similarity = view_similarity(reference_signature, background_signature(image))
-    if similarity < SAME_VIEW_MIN:
-        return (f"another view (similarity {similarity:.2f} < {SAME_VIEW_MIN}: the camera was turned or zoomed); "
-                "pool only stills of one view"), (0, 0)
+    problem = pooling_problem(reference, reference_signature, image, "stills")
+    if problem:
+        return problem, (0, 0)
     dx, dy = view_offset(reference, image)
     if max(abs(dx), abs(dy)) > MAX_VIEW_OFFSET_PX:
         return (f"the view is {dx:+d}, {dy:+d} px off (more than {MAX_VIEW_OFFSET_PX} px: the camera was turned); "

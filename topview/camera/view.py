@@ -47,3 +47,18 @@ def clip_background(path: Path | str, samples: int = BACKGROUND_SAMPLES) -> np.n
 
 def view_similarity(a: np.ndarray, b: np.ndarray) -> float:
     return float((a * b).sum())
+
+
+def pooling_problem(reference: np.ndarray, reference_signature: np.ndarray, image: np.ndarray,
+                    kind: str) -> str | None:
+    """Why ``image`` (a clip's background or a still) cannot be pooled with ``reference`` (the first input's, whose
+    :func:`background_signature` the caller computed once): another frame size or another view; None where it
+    can. ``kind``: "clips" or "stills", for the message."""
+    if image.shape != reference.shape:
+        return (f"{image.shape[1]}x{image.shape[0]} against {reference.shape[1]}x{reference.shape[0]}: pooled "
+                f"{kind} must share one view")
+    similarity = view_similarity(reference_signature, background_signature(image))
+    if similarity < SAME_VIEW_MIN:
+        return (f"another view: it does not show the view of the first (similarity {similarity:.2f} < "
+                f"{SAME_VIEW_MIN}: the camera was turned or zoomed); pool only {kind} of one view")
+    return None

@@ -128,12 +128,6 @@ def clip_background_once(path: str):
     return steady.background if steady.interrupted else clip_background(path)
 
 
-def clip_signature(path: str):
-    from topview.camera.view import background_signature
-
-    return background_signature(clip_background_once(path))
-
-
 def frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: bool = False,
                              with_motion: bool = True):
     """The first input's frame (a clip's median background), the tracks and feature tracks of it and of every
@@ -156,28 +150,22 @@ def frame_and_pooled_tracks(args, manifest, with_tracks: bool, detect_still: boo
                                               detect_still=detect_still, with_motion=with_motion)
     if not pool or not with_tracks:  # (a clip's VP from its lines or the CNN: only its own background counts)
         return frame, tracks, motion, {}
-    from topview.camera.view import SAME_VIEW_MIN, view_similarity
+    from topview.camera.view import background_signature, pooling_problem
     from topview.io.video import ClipError
     from topview.vp.motion import pool_motion
     from topview.vp.tracks import pool_tracks
 
     tables = [] if tracks is None else [tracks]
     motions = [] if tracks is None else [motion]
-    reference = clip_signature(str(args.input))
+    reference = background_signature(frame)  # the input's, compared with each pooled clip's once
     for clip in (p for p in pool if p not in skipped):
         try:
             other = clip_background_once(str(clip))
         except (ClipError, ValueError, OSError) as err:
             skipped[clip] = str(err)
             continue
-        if other.shape != frame.shape:
-            skipped[clip] = (f"{other.shape[1]}x{other.shape[0]} frames against {frame.shape[1]}x{frame.shape[0]}: "
-                             "pooled clips must share one view")
-            continue
-        similarity = view_similarity(reference, clip_signature(str(clip)))
-        if similarity < SAME_VIEW_MIN:
-            skipped[clip] = (f"it does not show the view of {args.input} (view similarity {similarity:.2f} < "
-                             f"{SAME_VIEW_MIN}: the camera was turned or zoomed)")
+        if problem := pooling_problem(frame, reference, other, "clips"):
+            skipped[clip] = f"against {args.input}: {problem}"
             continue
         _, more, more_motion = frame_and_tracks(clip, manifest, args.max_frames, with_tracks=True,
                                                 with_motion=with_motion)
