@@ -13,7 +13,8 @@ vehicles' camera heights"):
    in a session's ``screen.png`` is fitted under the camera of the calibration fitted to that session's ground truth
    (``results_camera_calibrations.json``'s ``dubska_optimal_calib``: its two VPs, at the height that reproduces the
    surveyed distances), so each class's reading of the camera height over the true one is the bias of its assumed
-   size and shape, with no error of ours in the camera.
+   size and shape, with no error of ours in the camera. It runs twice: on the 1080p stills and on the stills
+   resampled to JamCam's 352 px, where a person is 10-20 px tall, as loose small boxes would bias a London scale.
 
     python pipelines/evaluate_size_agreement.py [--data ../shared/data/jamcam_labelled] [--runs OUT/runs]
         [--brno ../shared/data/brnocompspeed] [--still-input-size 960]
@@ -38,6 +39,8 @@ from topview.frame_edge import EDGE_PX, whole_boxes
 HERE = Path(__file__).resolve().parent
 VEHICLES, PEOPLE = ("car", "bus", "truck"), ("person",)
 FOCAL_FACTORS = (0.6, 0.8, 1.0, 1.25, 1.6)
+#: JamCam's frame width: check 3 also runs on the stills resampled to it, where a person is 10-20 px tall
+JAMCAM_WIDTH = 352
 
 
 def frame_size(calibration: dict) -> tuple[int, int]:
@@ -147,9 +150,12 @@ def truth_fitted_camera(calibration: dict, pairs: list[dict], width: int, height
     return cam1, ev["road_yaw_deg"], height_m, float(np.median(np.abs(unit * height_m / true - 1)))
 
 
-def brno_sessions(root: Path, manifest: Path, still_input_size: int | None = None) -> list[dict]:
+def brno_sessions(root: Path, manifest: Path, still_input_size: int | None = None,
+                  width: int | None = None) -> list[dict]:
     """Each of the 12 sessions' truth-fitted camera (:func:`truth_fitted_camera`) and the road users the stills'
-    detector finds in its ``screen.png``, found once for every size tried on them."""
+    detector finds in its ``screen.png``, found once for every size tried on them. ``width``: the still, its
+    pairs and the published VPs resampled to that many pixels across first (JamCam's 352: are small boxes
+    looser?)."""
     import cv2
 
     from topview.detect.still import road_users_in_still
@@ -163,9 +169,13 @@ def brno_sessions(root: Path, manifest: Path, still_input_size: int | None = Non
     for session_dir in sorted((root / "dataset").glob("session[0-3]_*")):
         image = cv2.imread(str(session_dir / "screen.png"))
         pairs = json.loads((session_dir / "gt_data.json").read_text())["distanceMeasurement"]
-        height, width = image.shape[:2]
-        cam1, yaw, true_m, shape_err = truth_fitted_camera(published[session_dir.name]["dubska_optimal_calib"],
-                                                           pairs, width, height)
+        calibration = published[session_dir.name]["dubska_optimal_calib"]
+        if width:
+            k = width / image.shape[1]
+            image = cv2.resize(image, (width, round(image.shape[0] * k)), interpolation=cv2.INTER_AREA)
+            pairs = [{**p, **{e: [p[e][0] * k, p[e][1] * k, p[e][2]] for e in ("p1", "p2")}} for p in pairs]
+            calibration = {**calibration, **{v: [calibration[v][0] * k, calibration[v][1] * k] for v in ("vp1", "vp2")}}
+        cam1, yaw, true_m, shape_err = truth_fitted_camera(calibration, pairs, image.shape[1], image.shape[0])
         found = road_users_in_still(image, m)
         sessions.append({"session": session_dir.name, "cam1": cam1, "road_yaw_deg": yaw, "true_m": true_m,
                          "shape_err": shape_err, "found": found if found is not None else pd.DataFrame()})
@@ -187,6 +197,26 @@ def brno_truth(sessions: list[dict], sizes: dict | None = None) -> pd.DataFrame:
             rows += [{"session": s["session"], "class": cls, "read_m": v, "true_m": s["true_m"],
                       "ratio": v / s["true_m"], "shape_err": s["shape_err"]} for v in votes]
     return pd.DataFrame(rows)
+
+
+def print_brno_truth(sessions: list[dict], width: int | None) -> None:
+    """Check 3's tables: each class's reading over the truth, per class and per session, and with KITTI's car."""
+    from evaluate_geometry import KITTI_CAR_M  # a European fleet's mean car, beside the 4.5 x 1.8 x 1.5 m
+
+    users = brno_truth(sessions)
+    at = f", the stills resampled to {width} px wide" if width else ""
+    print(f"\n== BrnoCompSpeed{at}: the camera height each road user reads under the truth-fitted camera, over "
+          "that camera's ==")
+    shape_err = users.groupby("session")["shape_err"].first()
+    print(f"(the truth-fitted cameras reproduce the surveyed pairs to {shape_err.median():.1%} in the median "
+          f"session, {shape_err.max():.1%} at worst)")
+    summary = users.groupby("class")["ratio"].describe(percentiles=[0.25, 0.5, 0.75])
+    print(summary[["count", "25%", "50%", "75%"]].to_string())
+    print(users.groupby(["session", "class"])["ratio"].agg(["count", "median"]).unstack().to_string())
+    kitti = brno_truth(sessions, sizes={"car": KITTI_CAR_M})
+    ratio = kitti.loc[kitti["class"] == "vehicle", "ratio"].quantile([0.25, 0.5, 0.75]).to_numpy()
+    print(f"the vehicles with KITTI's mean car ({' x '.join(f'{d:g}' for d in KITTI_CAR_M)} m): median "
+          f"{ratio[1]:.3f} (quartiles {ratio[0]:.3f}-{ratio[2]:.3f})")
 
 
 def main() -> None:
@@ -218,23 +248,8 @@ def main() -> None:
         if not (args.brno / "dataset").is_dir():
             print(f"\n{args.brno}: no BrnoCompSpeed sessions there, check 3 skipped")
         else:
-            from evaluate_geometry import KITTI_CAR_M  # a European fleet's mean car, beside the 4.5 x 1.8 x 1.5 m
-
-            sessions = brno_sessions(args.brno, args.manifest, args.still_input_size)
-            users = brno_truth(sessions)
-            print("\n== BrnoCompSpeed: the camera height each road user reads under the truth-fitted camera, over "
-                  "that camera's ==")
-            shape_err = users.groupby("session")["shape_err"].first()
-            print(f"(the truth-fitted cameras reproduce the surveyed pairs to {shape_err.median():.1%} in the median "
-                  f"session, {shape_err.max():.1%} at worst)")
-            summary = users.groupby("class")["ratio"].describe(percentiles=[0.25, 0.5, 0.75])
-            print(summary[["count", "25%", "50%", "75%"]].to_string())
-            print(users.groupby(["session", "class"])["ratio"].agg(["count", "median"]).unstack().to_string())
-            kitti = brno_truth(sessions, sizes={"car": KITTI_CAR_M})
-            ratio = kitti.loc[kitti["class"] == "vehicle", "ratio"].quantile([0.25, 0.5, 0.75]).to_numpy()
-            print(f"the vehicles with KITTI's mean car ({' x '.join(f'{d:g}' for d in KITTI_CAR_M)} m): median "
-                  f"{ratio[1]:.3f} (quartiles {ratio[0]:.3f}-{ratio[2]:.3f})")
-
+            for width in (None, JAMCAM_WIDTH):
+                print_brno_truth(brno_sessions(args.brno, args.manifest, args.still_input_size, width), width)
 
 if __name__ == "__main__":
     main()

@@ -168,17 +168,18 @@ def test_brnocompspeed_truth_fitted_cameras_measure_the_class_sizes_bias():
     reproduce every session's surveyed distances (the median pair within 0.3-2.2%, as the published fit's own 1.6%
     mean; a wrong horizon sign or focal length would put them tens of percent off), and under them the stills' vehicles read the camera higher than it is
     (1.15x in the median of 18, the cuboid being larger than Czech cars' boxes), the people about right (0.93-1.01
-    on three of four)."""
+    on three of four); and so they do on the stills resampled to JamCam's 352 px (1.13x of 15; 0.91-1.03 of 3)."""
     from conftest import DATA, ROOT, pipeline_module
 
     esa = pipeline_module("evaluate_size_agreement")
-    users = esa.brno_truth(esa.brno_sessions(DATA / "brnocompspeed", ROOT / "data_manifest.yaml"))
-    assert (users["shape_err"] < 0.04).all(), users.groupby("session")["shape_err"].first()
-    vehicles = users.loc[users["class"] == "vehicle", "ratio"]
-    assert len(vehicles) >= 12 and users["session"].nunique() >= 8
-    assert 1.03 < vehicles.median() < 1.3, vehicles.describe()
-    people = users.loc[users["class"] == "person", "ratio"]
-    assert len(people) >= 3 and 0.85 < people.median() < 1.15, people.describe()
+    for width in (None, esa.JAMCAM_WIDTH):  # JamCam's 352 px too: its people are 21-31 px tall, as London's
+        users = esa.brno_truth(esa.brno_sessions(DATA / "brnocompspeed", ROOT / "data_manifest.yaml", width=width))
+        assert (users["shape_err"] < 0.04).all(), users.groupby("session")["shape_err"].first()
+        vehicles = users.loc[users["class"] == "vehicle", "ratio"]
+        assert len(vehicles) >= 12 and users["session"].nunique() >= 8, width
+        assert 1.03 < vehicles.median() < 1.3, (width, vehicles.describe())
+        people = users.loc[users["class"] == "person", "ratio"]
+        assert len(people) >= 3 and 0.85 < people.median() < 1.15, (width, people.describe())
 
 
 def test_still_pooling_evaluation_places_road_users_of_one_synthetic_scene():
