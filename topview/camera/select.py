@@ -120,7 +120,7 @@ def camera_mode(override=None, mode: str | None = None) -> str:
     return mode or "metric"
 
 
-def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, mode: str | None = None,
+def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame | None, override=None, mode: str | None = None,
                    vp_method: str = "auto", class_sizes: dict | None = None, lens: str = "auto",
                    motion: pd.DataFrame | None = None, dash_patterns: DashPatterns | None = None,
                    lane_width_m: float | None = None):
@@ -132,7 +132,10 @@ def calibrate_clip(frame_bgr: np.ndarray, tracks: pd.DataFrame, override=None, m
     ``motion``: the clip's feature tracks (:meth:`topview.vp.motion.FeatureTracer.points`), for the road VP;
     ``dash_patterns``: the manifest's ``geometry.lane_dashes_m`` (the road's broken-line standards);
     ``lane_width_m``: the manifest's ``geometry.lane_width_m``, where the camera's ``calibration`` sets none.
+    ``tracks`` None: no road users (a still whose detector is missing), the lane markings alone scale it.
     """
+    if tracks is None:
+        tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
     h, w = frame_bgr.shape[:2]
     mode = camera_mode(override, mode)
     if mode == "metric" and override is not None and override.has_metric_camera:

@@ -81,7 +81,6 @@ def cmd_camera(args: argparse.Namespace) -> int:
     import json
 
     import numpy as np
-    import pandas as pd
 
     from topview.camera.calibrate import scale_warnings
     from topview.camera.select import calibrate_clip
@@ -114,8 +113,6 @@ def cmd_camera(args: argparse.Namespace) -> int:
         frame, tracks, motion, left_out = frame_and_pooled_tracks(args, manifest, with_tracks=True,
                                                                    detect_still=True,
                                                                    with_motion=manifest.geometry.motion_vp)
-        if tracks is None:
-            tracks = pd.DataFrame(columns=["frame", "track_id", "class", "x1", "y1", "x2", "y2"])
         override = camera.calibration if camera else None
         afresh = (args.pool or args.save or args.lane_width is not None or dashes is not None
                   or args.road_standards is not None)
