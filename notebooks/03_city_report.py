@@ -23,7 +23,7 @@ import pandas as pd
 DEMO = Path(os.environ.get("TOPVIEW_DEMO", "../demo_out"))
 day = sorted((DEMO / "report").glob("*/london.gpkg"))[0].parent
 cams = gpd.read_file(day / "london.gpkg", layer="cameras")
-hourly = pd.read_csv(day / "contacts_hourly.csv", parse_dates=["hour_start_utc"])
+hourly = pd.read_csv(day / "contacts_hourly.csv", parse_dates=["hour_start_utc"], dtype={"camera_id": str})
 # each camera's counts with their range under its stated distance error (the larger of along / across the road)
 cams[["camera_id", "name", "people_observed", "people_exposed", "contact_events", "contact_events_low",
       "contact_events_high", "pair_instants", "along_road_rel_error", "across_road_rel_error"]]

@@ -124,9 +124,21 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert f"{POSE.lon:.5f}" in html and f"{POSE.lat:.5f}" in html  # degrees to ~1 m, not 0.1 deg (~10 km)
     img = mpimg.imread(day / "map.png")
     assert img.shape[0] > 400 and img.shape[1] > 400
-    cams = pd.read_csv(day / "cameras.csv")
-    assert list(cams["camera_id"].astype(str)) == [POSE.camera_id]
-    hourly = pd.read_csv(day / "contacts_hourly.csv")
+    cams = pd.read_csv(day / "cameras.csv", dtype={"camera_id": str})  # as tables.write_csv tells
+    assert list(cams["camera_id"]) == [POSE.camera_id]
+    hourly = pd.read_csv(day / "contacts_hourly.csv", dtype={"camera_id": str})
+    # measured columns to their unit's decimals (seconds summed from sample periods would print 80.08000000002357)
+    from topview.outputs.tables import csv_decimals
+
+    for name, table in (("cameras.csv", cams), ("contacts_hourly.csv", hourly)):
+        rows = (day / name).read_text().splitlines()
+        header, first = rows[0].split(","), rows[1].split(",")
+        decimals = csv_decimals(header)
+        assert {"lon", "lat", "easting"} <= set(decimals) or name != "cameras.csv"
+        for column, text in zip(header, first):
+            if column in decimals and "." in text:
+                assert len(text.split(".")[1]) <= decimals[column], (name, column, text)
+    assert cams["lon"].iloc[0] == pytest.approx(POSE.lon, abs=1e-6) and "person_s" in hourly
     assert hourly["contact_events"].sum() == cams["contact_events"].sum()
     city = day / "london.gpkg"
     assert len(gpd.read_file(city, layer="proximity_events")) == cams["contact_events"].sum()
@@ -140,10 +152,11 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
     assert 0 < calibration["scale_rel_error"] < 0.25  # its size evidence states how far its distances can be off
     assert "the size evidence of its clips" not in html  # ... and that is not a problem
     assert cam_layer["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
-    assert cams["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"])
+    assert cams["scale_rel_error"].iloc[0] == pytest.approx(calibration["scale_rel_error"], abs=5e-4)  # 3 decimals
     for key in ("along_road_rel_error", "across_road_rel_error"):  # the focal length's share, by direction
         assert calibration[key] >= calibration["scale_rel_error"]
-        assert cam_layer[key].iloc[0] == pytest.approx(calibration[key]) and cams[key].iloc[0] == cam_layer[key].iloc[0]
+        assert cam_layer[key].iloc[0] == pytest.approx(calibration[key])
+        assert cams[key].iloc[0] == pytest.approx(cam_layer[key].iloc[0], abs=5e-4)
         assert key in html
     # ... and into the range of its counts, in the layer, cameras.csv and the report's totals
     low, high = cam_layer["contact_events_low"].iloc[0], cam_layer["contact_events_high"].iloc[0]

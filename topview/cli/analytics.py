@@ -31,6 +31,7 @@ def cmd_analytics(args: argparse.Namespace) -> int:
     from topview.geo.transform import lonlat_to_bng
     from topview.io.manifest import ManifestError
     from topview.outputs.geopackage import write_geopackage
+    from topview.outputs.tables import write_csv
 
     try:
         manifest = load_manifest_or_default(args.manifest)
@@ -67,7 +68,7 @@ def cmd_analytics(args: argparse.Namespace) -> int:
     out = Path(args.out)
     path = write_geopackage(out / f"{args.camera}.gpkg", result.layers,
                             {"camera_id": args.camera, "source": str(src), "input_crs": args.crs})
-    result.hourly.to_csv(out / f"{args.camera}_hourly.csv", index=False)
+    write_csv(result.hourly, out / f"{args.camera}_hourly.csv")
     summary = {k: v for k, v in result.summary.items() if k not in ("lon", "lat")}
     print(json.dumps({"gpkg": str(path), **summary, "cleaning": result.cleaning.as_dict()}, indent=2, default=str))
     return 0

@@ -15,6 +15,7 @@ import pandas as pd
 from topview.camera.calibrate import DEFAULT_HFOV_DEG
 from topview.outputs.atomic import atomic_path
 from topview.outputs.geopackage import ATTRIBUTION
+from topview.outputs.tables import write_csv
 
 TOP_N = 15
 
@@ -198,9 +199,7 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
                                          cams["people_exposed"] / cams["people_observed"], np.nan)
     top = cams.sort_values(["contact_events", "pair_instants"], ascending=False).head(TOP_N)
     for name, df in (("contacts_hourly.csv", hourly), ("cameras.csv", cams), ("top_cameras.csv", top)):
-        with atomic_path(out / name) as tmp:
-            df.to_csv(tmp, index=False)
-        files[name] = out / name
+        files[name] = write_csv(df, out / name)
     if len(cams):
         files["map.png"] = draw_map(out / "map.png", cams, background,
                                     f"Pedestrian contacts closer than {threshold_m:g} m — {day}")
