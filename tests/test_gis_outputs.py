@@ -122,6 +122,8 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
 
     assert f"the {DEFAULT_HFOV_DEG:.0f}&deg; field-of-view prior" in html
     assert f"{POSE.lon:.5f}" in html and f"{POSE.lat:.5f}" in html  # degrees to ~1 m, not 0.1 deg (~10 km)
+    # a camera-day of one clip has no height spread: its cell reads as missing, not "NaN" (nor "None")
+    assert ">NaN<" not in html and ">None<" not in html and ">nan" not in html and ">—<" in html
     img = mpimg.imread(day / "map.png")
     assert img.shape[0] > 400 and img.shape[1] > 400
     cams = pd.read_csv(day / "cameras.csv", dtype={"camera_id": str})  # as tables.write_csv tells
@@ -242,6 +244,7 @@ def test_report_counts_a_camera_without_a_heading(synth_clip, tmp_path):
     pd.testing.assert_frame_equal(hourly[0], hourly[1])
     html = (days["none"] / "report.html").read_text()
     assert "<i>on_map</i> false (1 of 1 cameras" in html and "heading_deg" in html
+    assert ">None<" not in html  # its missing heading reads as missing
     # a camera with neither a heading nor a position cannot be placed at all: said, left out, the rest reported
     good = next((tmp_path / "none" / "runs").glob("*/*/run.json")).parent
     stray = tmp_path / "none" / "runs" / "90000.00098" / good.name.replace("00031", "00098")

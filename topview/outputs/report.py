@@ -150,10 +150,20 @@ _COLUMN_FORMATS = {"lon": "{:.5f}".format, "lat": "{:.5f}".format, "exposed_shar
                    "along_road_rel_error": "{:.1%}".format, "across_road_rel_error": "{:.1%}".format}
 
 
+#: what a cell with no value shows (a camera without a heading, a clip without walkers), not "None" or "NaN"
+MISSING = "—"
+
+
 def _table_html(df: pd.DataFrame) -> str:
-    formatters = {c: f for c, f in _COLUMN_FORMATS.items() if c in df}
+    def or_missing(format_value):
+        return lambda v: MISSING if pd.isna(v) else format_value(v)
+
+    formatters = {c: or_missing(f) for c, f in _COLUMN_FORMATS.items() if c in df}
+    # None in a column of no number type (a missing heading; a value no clip stated) prints "None"
+    text = [c for c in df.columns if c not in formatters and not pd.api.types.is_numeric_dtype(df[c])]
+    df = df.assign(**{c: df[c].fillna(MISSING) for c in text})
     return df.to_html(index=False, border=0, classes="t", float_format=lambda v: f"{v:,.1f}", escape=True,
-                      formatters=formatters)
+                      formatters=formatters, na_rep=MISSING)
 
 
 def _with_range(cams: pd.DataFrame, count: str) -> str:
@@ -236,8 +246,8 @@ calibration (the median of each walker's median speed; ETH's annotated walkers w
 0.9-2 m/s its distances along their paths are likely off); <i>camera_height_spread</i>: the tallest over the lowest camera
 height its clips were calibrated at, where one pole has one height (1.5 or more: the clips disagree on the camera);
 <i>scale_rel_error</i>: the largest relative error its clips' road-user and lane evidence states for the scale, and
-so for every distance (on the BrnoCompSpeed stills the true scale lay within one such error on half the views and
-within two on three quarters: read it as a lower bound); <i>along_road_rel_error</i> and
+so for every distance (on the 12 BrnoCompSpeed stills the true scale lay within one such error on 7 views and
+within two on 11: read it as a lower bound); <i>along_road_rel_error</i> and
 <i>across_road_rel_error</i>: the same for distances along the road (and so speeds) and across it, with the focal
 length's share added (on those stills the true scale lay within one of them on three quarters of the views and
 within two on all); <i>contact_events_low / _high</i> and <i>pair_instants_low / _high</i>: the counts were every
