@@ -300,9 +300,9 @@ def scale_rel_error(estimates, errors, height_m: float) -> float:
     ratio, sqrt(chi^2 / (n - 1)), where it exceeds 1). It leaves out the focal length's share, which
     :func:`distance_rel_errors` adds by direction. On BrnoCompSpeed's 12 stills the scale that fits the truth
     lies within one, two and three such errors of ours on 7, 11 and 12 views (a normal error: 8, 11.4, 12), with
-    the Czech broken lines on 9, 10 and 10 (2026-12-25); the scale that fits the pairs along the road lies within one, two
-    and three along-road errors on 9, 12, 12, the one across it within the across-road errors on 9, 12, 12
-    (``pipelines/evaluate_geometry.py --only brno``)."""
+    the Czech broken lines on 9, 10 and 10 (2026-12-25); the scale that fits the pairs along the road lies within
+    one, two and three along-road errors on 9, 12, 12, the one across it within the across-road errors on 9, 12,
+    12 (``pipelines/evaluate_geometry.py --only brno``)."""
     est = np.asarray(estimates, float)
     rel = np.asarray(errors, float) / est
     se = 1 / np.sqrt((1 / rel ** 2).sum())
