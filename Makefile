@@ -37,6 +37,7 @@ eval: $(STAMP)
 	$(BIN)/python pipelines/evaluate_heading.py
 	$(BIN)/python pipelines/evaluate_size_agreement.py
 	$(BIN)/python pipelines/evaluate_still_pooling.py
+	$(BIN)/python pipelines/evaluate_counts.py
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_pipeline.py

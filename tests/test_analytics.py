@@ -352,6 +352,49 @@ def test_camera_day_layers_are_consistent(truth):
     assert layers["cameras"]["attribution"].iloc[0] == "Powered by TfL Open Data"
 
 
+def test_road_users_are_counted_per_class_as_the_scene_holds_them(truth):
+    """The cameras layer and the hourly counts give each class's distinct road users: on exact positions (no
+    detector, cleaning on), as many as the renderer drew of each class."""
+    from topview.analytics.counts import OBSERVED_FIELDS
+
+    pos, _ = truth
+    result = analyse_camera(pos, "90000.00021")
+    drawn = pos.groupby("class")["track_id"].nunique()
+    for cls, field in OBSERVED_FIELDS.items():
+        assert result.summary[field] == drawn.get(cls, 0), cls
+        assert result.layers["cameras"][field].iloc[0] == drawn.get(cls, 0)
+    assert result.summary["cars_observed"] > 0 and result.summary["people_observed"] == drawn["person"]
+    # one clip inside one hour: the hour holds them all
+    hourly = result.layers["camera_hourly"]
+    assert len(hourly) == 1 and hourly["cars_observed"].iloc[0] == drawn["car"]
+
+
+def test_hourly_road_user_counts_count_a_road_user_in_every_hour_it_is_seen():
+    """Two cameras, two hours: a car seen either side of 10:00 counts in both hours; a car's id that two cameras
+    both use is two cars; an hour with vehicles and no people gets zero contacts, not a missing row."""
+    from datetime import datetime, timezone
+
+    from topview.analytics.camera_day import with_observed
+    from topview.analytics.counts import hourly_observed, observed_by_class
+
+    origin = datetime(2026, 6, 1, tzinfo=timezone.utc)
+    t = 10 * 3600.0
+    pos = pd.DataFrame({"camera_id": ["a", "a", "a", "a", "b", "b"], "track_id": [1, 1, 2, 3, 1, 1],
+                        "class": ["car", "car", "bus", "person", "car", "car"],
+                        "t_s": [t - 1, t + 1, t - 5, t - 5, t - 2, t - 1]})
+    hourly = hourly_observed(pos, origin).set_index(["camera_id", "hour_start_utc"])
+    nine, ten = (pd.Timestamp(origin) + pd.Timedelta(hours=h) for h in (9, 10))
+    assert hourly.loc[("a", nine), "cars_observed"] == 1 and hourly.loc[("a", ten), "cars_observed"] == 1
+    assert hourly.loc[("a", nine), "buses_observed"] == 1 and hourly.loc[("a", ten), "buses_observed"] == 0
+    assert hourly.loc[("b", nine), "cars_observed"] == 1 and ("b", ten) not in hourly.index
+    assert observed_by_class(pos) == {"cars_observed": 2, "buses_observed": 1, "trucks_observed": 0,
+                                      "motorcycles_observed": 0, "bicycles_observed": 0}
+    no_people = hourly_counts(pos[pos["class"] != "person"], proximity(pos[pos["class"] == "nobody"], 2.0), origin)
+    merged = with_observed(no_people, hourly_observed(pos, origin))
+    assert len(merged) == 3 and (merged["contact_events"] == 0).all() and (merged["people_observed"] == 0).all()
+    assert merged["cars_observed"].sum() == 3 and merged["pair_instants"].dtype == np.int64
+
+
 def test_a_camera_without_a_heading_counts_the_same_contacts_in_its_own_metres(truth):
     """The same road users in the camera's BEV metres (no heading to put them on the grid) give the same
     contacts, hourly counts and cleaning as on the national grid; only the layers that need the map are left
@@ -374,12 +417,15 @@ def test_a_camera_without_a_heading_counts_the_same_contacts_in_its_own_metres(t
         analyse_camera(bev, "90000.00021", on_map=False)  # nowhere to put it
 
 
-def test_a_camera_that_saw_no_one_has_no_people_hours(truth):
+def test_a_camera_that_saw_no_one_has_its_vehicles_hours_and_no_contacts(truth):
     pos, _ = truth
     cars = pos[pos["class"] != "person"]
     result = analyse_camera(cars, "90000.00021")
     assert result.summary["people_observed"] == 0 and result.summary["contact_events"] == 0
-    assert result.hourly.empty
+    assert len(result.hourly) == 1  # the hour its vehicles were seen in, with no people and no contacts
+    row = result.hourly.iloc[0]
+    assert row["people_observed"] == row["pair_instants"] == row["contact_events"] == 0 and row["person_s"] == 0
+    assert row["cars_observed"] == cars.loc[cars["class"] == "car", "track_id"].nunique() > 0
 
 
 @pytest.mark.skipif(not (Path(__file__).resolve().parent.parent.parent / "shared/data/opentraj_eth").is_dir(),

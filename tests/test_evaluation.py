@@ -182,6 +182,23 @@ def test_brnocompspeed_truth_fitted_cameras_measure_the_class_sizes_bias():
         assert len(people) >= 3 and 0.85 < people.median() < 1.15, (width, people.describe())
 
 
+@needs_data
+@needs_models
+def test_the_reports_vehicle_counts_match_the_annotated_tracks():
+    """``pipelines/evaluate_counts.py``: the day report's vehicles per clip, after detection, tracking and the
+    analytics' cleaning, against the tracks the annotators drew (20 against 23 on 03601, 20 against 18 on 07355,
+    2026-12-25). A tracker that broke every road user into two tracks, or missed half, would fail."""
+    from conftest import LABELLED, ROOT, pipeline_module
+
+    table = pipeline_module("evaluate_counts").evaluate(LABELLED, ROOT / "data_manifest.yaml")
+    vehicles = table[table["class"] == "vehicles"].set_index("clip")
+    assert set(vehicles.index) == {"00001.03601", "00001.07355"}
+    assert vehicles["annotated"].to_dict() == {"00001.03601": 23, "00001.07355": 18}  # the labels' own count
+    assert vehicles["counted_over_annotated"].between(0.75, 1.3).all(), vehicles
+    cars = table[table["class"] == "car"].set_index("clip")
+    assert (cars["counted"] >= 0.8 * cars["annotated"]).all(), cars  # most are cars (vans among them)
+
+
 def test_still_pooling_evaluation_places_road_users_of_one_synthetic_scene():
     """pipelines/evaluate_still_pooling.py, check 1, on one short scene: every calibration it compares is scored
     against the truth, and nine stills pooled place the clip's road users about as well as the clip's own camera

@@ -141,6 +141,15 @@ def test_report_over_pipeline_runs_with_a_broken_one(synth_clip, tmp_path):
             if column in decimals and "." in text:
                 assert len(text.split(".")[1]) <= decimals[column], (name, column, text)
     assert cams["lon"].iloc[0] == pytest.approx(POSE.lon, abs=1e-6) and "person_s" in hourly
+    # each class's road users, in the cameras and hourly tables alike, and near what the scene drew (a replay of
+    # its boxes with 2% noise: the tracker and the cleaning may split or lose one)
+    from topview.analytics.counts import OBSERVED_FIELDS
+
+    drawn = pd.read_parquet(synth_clip[1].objects).groupby("class")["object_id"].nunique()
+    for cls, field in OBSERVED_FIELDS.items():
+        assert cams[field].iloc[0] == hourly[field].sum(), field  # one clip, one hour
+        assert abs(cams[field].iloc[0] - drawn.get(cls, 0)) <= max(1, 0.2 * drawn.get(cls, 0)), (cls, drawn)
+    assert f"other road users tracked: <b>cars {int(cams['cars_observed'].iloc[0]):,}, buses " in html
     assert hourly["contact_events"].sum() == cams["contact_events"].sum()
     city = day / "london.gpkg"
     assert len(gpd.read_file(city, layer="proximity_events")) == cams["contact_events"].sum()

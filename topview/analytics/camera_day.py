@@ -14,6 +14,7 @@ import pandas as pd
 import shapely
 
 from topview.analytics.clean import CleaningConfig, CleaningReport, clean_trajectories
+from topview.analytics.counts import OBSERVED_FIELDS, hourly_observed, observed_by_class
 from topview.analytics.occupancy import occupancy_grid
 from topview.analytics.positions import BNG
 from topview.analytics.proximity import EPOCH, MIN_EVENT_S, counts_within_scale_error, hourly_counts, proximity
@@ -44,6 +45,16 @@ class CameraAnalytics:
     hourly: pd.DataFrame
     cleaning: CleaningReport
     summary: dict
+
+
+def with_observed(hourly: pd.DataFrame, observed: pd.DataFrame) -> pd.DataFrame:
+    """The contact counts per camera-hour beside each class's road users seen (an hour with vehicles and no
+    people gets a row of zero contacts)."""
+    out = hourly.merge(observed, on=["camera_id", "hour_start_utc"], how="outer").sort_values(
+        ["camera_id", "hour_start_utc"], ignore_index=True)
+    counts = ["pair_instants", "contact_events", "people_exposed", "people_observed", *OBSERVED_FIELDS.values()]
+    out[counts] = out[counts].fillna(0).astype("int64")
+    return out.fillna({"person_s": 0.0, "contact_s": 0.0})
 
 
 def area_from_positions(pos: pd.DataFrame, pad_m: float = 1.0):
@@ -78,7 +89,7 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         area = area_from_positions(pos)
     occ = occupancy_grid(pos, cfg.cell_m, {camera_id: area}) if on_map else None
     prox = proximity(pos, cfg.threshold_m, cfg.classes, cfg.event_gap_s, min_event_s=cfg.min_event_s)
-    hourly = hourly_counts(pos, prox, origin_utc, cfg.classes)
+    hourly = with_observed(hourly_counts(pos, prox, origin_utc, cfg.classes), hourly_observed(pos, origin_utc))
     # the counts' range under the camera's stated distance error; a pair's separation runs any way, so the larger
     # of the errors along and across the road
     stated = [cam.get(k) for k in ("along_road_rel_error", "across_road_rel_error") if cam.get(k) is not None]
@@ -97,6 +108,7 @@ def analyse_camera(pos: pd.DataFrame, camera_id: str, origin_utc: datetime = EPO
         "on_map": on_map, "clips": cam.get("clips", 0),
         "observations": len(pos), "tracks": int(pos["track_id"].nunique()) if len(pos) else 0,
         "people_observed": int(pos.loc[pos["class"] == "person", "track_id"].nunique()) if len(pos) else 0,
+        **observed_by_class(pos),
         "pair_instants": len(prox.pairs), "contact_events": len(prox.events), **ranges,
         "people_exposed": int(pd.unique(np.r_[prox.pairs["track_a"].to_numpy(), prox.pairs["track_b"].to_numpy()]).size),
         "contact_s": len(prox.pairs) * prox.period_s, "threshold_m": cfg.threshold_m,

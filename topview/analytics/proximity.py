@@ -139,14 +139,18 @@ def counts_within_scale_error(pos: pd.DataFrame, rel_error: float | None, thresh
     return {k: out[k] for k in keys}
 
 
+def utc_hours(t_s, origin_utc: datetime = EPOCH) -> np.ndarray:
+    """Clock hours (UTC, counted from :data:`EPOCH`) of times ``t_s`` counted from ``origin_utc``."""
+    offset = (pd.Timestamp(origin_utc) - pd.Timestamp(EPOCH)).total_seconds()
+    return (np.floor((np.asarray(t_s, float) + offset) / 3600.0)).astype(np.int64)
+
+
 def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: datetime = EPOCH,
                   classes: tuple[str, ...] = ("person",)) -> pd.DataFrame:
     """Per camera and UTC hour: pair-instants, contact events (by start), distinct people exposed, and the
     denominators: distinct people observed and person-seconds tracked."""
-    offset = (pd.Timestamp(origin_utc) - pd.Timestamp(EPOCH)).total_seconds()
-
-    def hour(t_s):  # clock hours (UTC), whatever time of day t_s counts from
-        return (np.floor((np.asarray(t_s, float) + offset) / 3600.0)).astype(np.int64)
+    def hour(t_s):
+        return utc_hours(t_s, origin_utc)
 
     people = sort_tracks(pos[pos["class"].isin(classes)])
     if "camera_id" not in people:

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from topview.analytics.counts import OBSERVED_FIELDS
 from topview.camera.calibrate import DEFAULT_HFOV_DEG
 from topview.outputs.atomic import atomic_path
 from topview.outputs.geopackage import ATTRIBUTION
@@ -194,10 +195,11 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     out.mkdir(parents=True, exist_ok=True)
     files = {}
     hourly_cols = ["camera_id", "hour_start_utc", "pair_instants", "contact_events", "people_exposed",
-                   "people_observed", "person_s", "contact_s"]
+                   "people_observed", "person_s", "contact_s", *OBSERVED_FIELDS.values()]
     hourly = hourly[hourly_cols] if len(hourly) else pd.DataFrame(columns=hourly_cols)
     cam_cols = ["camera_id", "name", "easting", "northing", "lon", "lat", "on_map", "heading_deg", "heading_source",
-                "clips", "observations", "tracks", "people_observed", "people_exposed", "pair_instants",
+                "clips", "observations", "tracks", "people_observed", *OBSERVED_FIELDS.values(), "people_exposed",
+                "pair_instants",
                 "contact_events", "contact_events_low",
                 "contact_events_high", "pair_instants_low", "pair_instants_high", "contact_s",
                 "visible_area_m2", "area_source", "calibration_confidence", "unstable_focal_clips", "prior_focal_clips",
@@ -216,7 +218,9 @@ def write_report(out_dir: Path | str, day: str, cameras: pd.DataFrame, hourly: p
     totals = {"cameras analysed": len(cams), "people observed": int(cams["people_observed"].sum()),
               "people within {:g} m of another".format(threshold_m): int(cams["people_exposed"].sum()),
               "contact events": _with_range(cams, "contact_events"),
-              "pair-instants": _with_range(cams, "pair_instants")}
+              "pair-instants": _with_range(cams, "pair_instants"),
+              "other road users tracked": ", ".join(f"{f.split('_')[0]} {int(cams[f].sum()):,}"
+                                                    for f in OBSERVED_FIELDS.values())}
     by_hour = (hourly.groupby("hour_start_utc")[["contact_events", "pair_instants", "people_exposed",
                                                  "people_observed"]].sum().reset_index()
                if len(hourly) else pd.DataFrame())
