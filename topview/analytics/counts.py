@@ -28,6 +28,8 @@ def hourly_observed(pos: pd.DataFrame, origin_utc: datetime = EPOCH) -> pd.DataF
     (:data:`OBSERVED_FIELDS`); a road user seen in two hours counts in both."""
     fields = list(OBSERVED_FIELDS.values())
     wanted = pos[pos["class"].isin(list(OBSERVED_FIELDS))]
+    if "camera_id" not in wanted:  # one camera's table, as hourly_counts takes it
+        wanted = wanted.assign(camera_id="")
     if not len(wanted):
         return pd.DataFrame({"camera_id": pd.Series(dtype=object),
                              "hour_start_utc": pd.Series(dtype="datetime64[ns, UTC]"),

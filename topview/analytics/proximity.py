@@ -149,17 +149,14 @@ def hourly_counts(pos: pd.DataFrame, result: ProximityResult, origin_utc: dateti
                   classes: tuple[str, ...] = ("person",)) -> pd.DataFrame:
     """Per camera and UTC hour: pair-instants, contact events (by start), distinct people exposed, and the
     denominators: distinct people observed and person-seconds tracked."""
-    def hour(t_s):
-        return utc_hours(t_s, origin_utc)
-
     people = sort_tracks(pos[pos["class"].isin(classes)])
     if "camera_id" not in people:
         people = people.assign(camera_id="")
-    people = people.assign(hour=hour(people["t_s"]), w=dwell_weights(people, result.period_s),
+    people = people.assign(hour=utc_hours(people["t_s"], origin_utc), w=dwell_weights(people, result.period_s),
                            key=track_key(people))
     base = people.groupby(["camera_id", "hour"]).agg(people_observed=("key", "nunique"), person_s=("w", "sum"))
-    pairs, events = result.pairs.assign(hour=hour(result.pairs["t_s"])), result.events.assign(
-        hour=hour(result.events["start_s"]))
+    pairs, events = result.pairs.assign(hour=utc_hours(result.pairs["t_s"], origin_utc)), result.events.assign(
+        hour=utc_hours(result.events["start_s"], origin_utc))
     pi = pairs.groupby(["camera_id", "hour"]).size().rename("pair_instants")
     ev = events.groupby(["camera_id", "hour"]).size().rename("contact_events")
     ids = pd.concat([pairs[["camera_id", "hour", "track_a"]].rename(columns={"track_a": "id"}),
