@@ -21,6 +21,7 @@ import pandas as pd
 
 from topview.analytics.counts import OBSERVED_FIELDS
 from topview.classes import ANNOTATION_TYPE_TO_CLASS
+from topview.evaluation.labelled import annotated_runs
 from topview.io.video import start_time_from_name
 
 HERE = Path(__file__).resolve().parent
@@ -40,14 +41,7 @@ def evaluate(data: Path, manifest: Path) -> pd.DataFrame:
 
     truth, days = {}, set()
     with tempfile.TemporaryDirectory() as tmp:
-        for video in sorted((data / "videos").glob("*.mp4")):
-            attrs = data / "mot_gt" / f"{video.stem}_attrs.csv"
-            if not attrs.exists() or pd.read_csv(attrs).empty:
-                print(f"  {video.name}: no annotations, skipped")
-                continue
-            if cli(["run", str(video), "--manifest", str(manifest), "--out", f"{tmp}/runs", "--no-rerun", "-q"]):
-                print(f"  {video.name}: the pipeline failed, skipped")
-                continue
+        for video, attrs, _ in annotated_runs(data, manifest, f"{tmp}/runs"):
             camera = video.stem.rsplit("_", 1)[-1]
             truth[camera] = annotated_counts(attrs)
             days.add(start_time_from_name(video.stem).date())

@@ -33,6 +33,7 @@ import pandas as pd
 from topview.camera.calibrate import MAX_HEIGHT_M, MIN_HEIGHT_M, heights_from_boxes, unit_camera
 from topview.camera.pinhole import PinholeCamera
 from topview.classes import ANNOTATION_TYPE_TO_CLASS
+from topview.evaluation.labelled import annotated_runs
 from topview.evaluation.stationary import match_boxes
 from topview.frame_edge import EDGE_PX, whole_boxes
 
@@ -69,19 +70,9 @@ def class_height(cam1: PinholeCamera, tracks: pd.DataFrame, road_yaw_deg: float,
 
 def labelled_clips(data: Path, manifest: Path) -> pd.DataFrame:
     """Check 1, a row per clip."""
-    from topview.cli import main as cli
-
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for video in sorted((data / "videos").glob("*.mp4")):
-            gt_path = data / "mot_gt" / f"{video.stem}_attrs.csv"
-            if not gt_path.exists() or pd.read_csv(gt_path).empty:
-                print(f"  {video.name}: no annotations, skipped")
-                continue
-            if cli(["run", str(video), "--manifest", str(manifest), "--out", tmp, "--no-rerun", "-q"]) != 0:
-                print(f"  {video.name}: the pipeline failed, skipped")
-                continue
-            run = next(Path(tmp).glob(f"*/{video.stem}"))
+        for video, gt_path, run in annotated_runs(data, manifest, tmp):
             calibration = json.loads((run / "calibration.json").read_text())
             ours = pd.read_parquet(run / "tracks.parquet")
             ours = ours[~ours["interpolated"]]

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from topview.evaluation.labelled import annotated_runs
 from topview.evaluation.stationary import (flag_agreement, leave_one_clip_out, match_boxes, read_cvat_attributes,
                                           threshold_sweep)
 
@@ -30,24 +31,13 @@ HERE = Path(__file__).resolve().parent
 
 def evaluate(data: Path, manifest: Path, max_frames: int | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """The agreement table per clip and pooled, and the matched pairs of every clip (with ``clip``)."""
-    from topview.cli import main as cli
-
     rows, pooled = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for video in sorted((data / "videos").glob("*.mp4")):
-            attrs = data / "mot_gt" / f"{video.stem}_attrs.csv"
-            truth = read_cvat_attributes(attrs) if attrs.exists() else pd.DataFrame()
-            if truth.empty:
-                print(f"  {video.name}: no annotations, skipped")
-                continue
-            args = ["run", str(video), "--manifest", str(manifest), "--out", tmp, "--no-rerun", "-q"]
+        for video, attrs, run in annotated_runs(data, manifest, tmp, max_frames):
+            truth = read_cvat_attributes(attrs)
             if max_frames:
-                args += ["--max-frames", str(max_frames)]
                 truth = truth[truth["frame"] < max_frames]
-            if cli(args) != 0:
-                print(f"  {video.name}: the pipeline failed, skipped")
-                continue
-            ours = pd.read_parquet(next(Path(tmp).glob(f"*/{video.stem}/tracks.parquet")))
+            ours = pd.read_parquet(run / "tracks.parquet")
             pairs = match_boxes(ours[["frame", "track_id", "x1", "y1", "x2", "y2", "stationary", "speed_mps"]],
                                 truth)
             camera = video.stem.split("_")[-1]
