@@ -45,3 +45,17 @@ plt.tight_layout()
 plt.show()
 cams.sort_values("contact_events", ascending=False)[["camera_id", "contact_events", "contact_events_low",
                                                      "contact_events_high", "exposed_share"]]
+
+# %% [markdown]
+# ## Road users by class
+# Distinct tracks of each class per camera and UTC hour, after cleaning: a sample of each hour's clips (about 10 s
+# each), not a flow count, and a floor where the detector misses road users (`docs/analytics.md`).
+
+# %%
+classes = ["people_observed", "cars_observed", "buses_observed", "trucks_observed", "motorcycles_observed",
+           "bicycles_observed"]
+by_hour = hourly.groupby("hour_start_utc")[classes].sum()
+by_hour.plot.bar(stacked=True, figsize=(8, 4), title="road users tracked, all cameras, by UTC hour")
+plt.tight_layout()
+plt.show()
+cams[["camera_id", "name", *classes]]

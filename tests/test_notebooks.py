@@ -73,3 +73,5 @@ def test_report_notebooks_run_on_a_day_with_no_camera_on_the_map(stem, unmapped_
                    for cell in nb.cells if cell.cell_type == "code" for o in cell.get("outputs", []))
     if stem == "02_camera_day":
         assert "no camera of this day is on the map" in text
+    else:  # the road users by class, counted off the map too
+        assert "cars_observed" in text and "bicycles_observed" in text
