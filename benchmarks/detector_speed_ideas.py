@@ -20,13 +20,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 
 from topview.detect.onnx_detector import _letterbox
 from topview.io.manifest import load_manifest
 from topview.io.models import resolve_model
+from topview.io.video import ClipReader
 
 ROOT = Path(__file__).resolve().parent.parent
 CLIPS = ROOT.parent / "shared/data/jamcam_clips"
@@ -37,17 +37,10 @@ def jamcam_inputs(every: int = 25) -> np.ndarray:
     """Every ``every``-th frame of the unlabelled clips, letterboxed as the detector feeds YOLOX (N, 3, 416, 416)."""
     out = []
     for clip in sorted(CLIPS.glob("*.mp4")):
-        cap = cv2.VideoCapture(str(clip))
-        k = 0
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                break
-            if k % every == 0:
-                canvas, _ = _letterbox(frame, (INPUT, INPUT), centred=False)
+        with ClipReader(clip) as reader:
+            for frame in reader.frames(strict=False, stride=every):
+                canvas, _ = _letterbox(frame.image_bgr, (INPUT, INPUT), centred=False)
                 out.append(canvas.astype(np.float32).transpose(2, 0, 1))
-            k += 1
-        cap.release()
     if not out:
         raise SystemExit(f"no clips under {CLIPS}")
     return np.stack(out)
